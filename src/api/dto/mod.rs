@@ -1,0 +1,11 @@
+//! Wire types (serde + utoipa) and their conversion to and from the physics core.
+//!
+//! Request types convert into model types with `to_model`-style functions that return
+//! `ValidationError`s carrying the JSON field path; response types are built `From` engine
+//! output. Every numeric field documents its SI unit in the schema.
+
+mod kinematics;
+mod request;
+
+pub use kinematics::*;
+pub use request::*;

@@ -1,0 +1,205 @@
+//! The cycle request: design, trajectory, time grid and options (shared by every cycle endpoint).
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use crate::engine::{CycleInput, DEFAULT_MAX_CONDITION};
+use crate::model::design::{Actuator, Design, Mantle};
+use crate::model::math::{Mat3, Vec3, Vec6};
+use crate::model::trajectory::{Harmonic, TimeGrid, Trajectory};
+use crate::model::validation::{finite_slice, positive, ValidationError};
+
+/// A cycle analysis request. The example `GET /v1/examples/paper` is a complete one.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct CycleRequest {
+    pub design: DesignDto,
+    pub trajectory: TrajectoryDto,
+    pub time: TimeDto,
+    /// Leg model of the dynamics: `full` (Newton–Euler, default), `paper` (seed Lagrangian),
+    /// `massless`. The kinematics do not depend on it.
+    #[serde(default)]
+    pub leg_model: LegModelDto,
+    /// Gravity vector in the base frame (m/s²); default `[0, 0, -9.80665]` (Z up).
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 3],
+    /// Bound on the Jacobian condition number cond(J_x) (dimensionless, SI units inside J);
+    /// samples above it are reported as near-singular. Default 1e4.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jacobian_condition: Option<f64>,
+}
+
+fn default_gravity() -> [f64; 3] {
+    [0.0, 0.0, -9.80665]
+}
+
+/// Machine geometry and masses (MODEL.md §1).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Design)]
+pub struct DesignDto {
+    /// Base joints b_i, six rows of [x, y, z] in the base frame (m).
+    pub base_joints: [[f64; 3]; 6],
+    /// Top joints a_i, six rows of [x, y, z] in the mantle frame (m).
+    pub platform_joints: [[f64; 3]; 6],
+    /// Home position of the mantle origin O1 in the base frame (m).
+    pub home: [f64; 3],
+    pub mantle: MantleDto,
+    pub actuator: ActuatorDto,
+}
+
+/// The mantle: a rigid body carried by the six legs.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Mantle)]
+pub struct MantleDto {
+    /// Mass M (kg), > 0.
+    pub mass: f64,
+    /// Inertia tensor about the centre of mass in the mantle frame, 3×3 row-major (kg·m²);
+    /// symmetric positive definite.
+    pub inertia: [[f64; 3]; 3],
+    /// Centre of mass in the mantle frame (m); default [0, 0, 0].
+    #[serde(default)]
+    pub com: [f64; 3],
+}
+
+/// One actuator (all six are identical): cylinder and piston on a prismatic joint.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Actuator)]
+pub struct ActuatorDto {
+    /// Cylinder mass m1 (kg), ≥ 0.
+    pub cylinder_mass: f64,
+    /// Cylinder centre-of-mass distance s1 from the base joint along the leg (m), ≥ 0.
+    pub cylinder_com: f64,
+    /// Cylinder transverse inertia I1t about its centre of mass (kg·m²), ≥ 0.
+    #[serde(default)]
+    pub cylinder_inertia: f64,
+    /// Piston mass m2 (kg), ≥ 0.
+    pub piston_mass: f64,
+    /// Piston centre-of-mass distance s2 from the top joint back along the leg (m), ≥ 0.
+    pub piston_com: f64,
+    /// Piston transverse inertia I2t about its centre of mass (kg·m²), ≥ 0.
+    #[serde(default)]
+    pub piston_inertia: f64,
+    /// Admissible leg length [l_min, l_max] between the joint centres (m).
+    pub stroke: [f64; 2],
+    /// Optional force rating (N); exceeding it is a warning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<f64>,
+}
+
+/// Mantle trajectory: give exactly one source.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
+#[schema(as = Trajectory)]
+pub struct TrajectoryDto {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub harmonic: Option<HarmonicDto>,
+}
+
+/// Fourier series per pose coordinate (MODEL.md §2; seed eq. 51 is first order):
+/// `q_j(t) = mean_j + Σ_k cos[k][j]·cos((k+1)ωt) + sin[k][j]·sin((k+1)ωt)`.
+/// Pose order x, y, z (m), α, β, γ (rad); absolute, not relative to `home`.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Harmonic)]
+pub struct HarmonicDto {
+    /// Fundamental angular frequency ω (rad/s), ≥ 0.
+    pub omega: f64,
+    /// Mean pose [x, y, z, α, β, γ] (m, m, m, rad, rad, rad).
+    pub mean: [f64; 6],
+    /// Cosine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
+    #[serde(default)]
+    pub cos: Vec<[f64; 6]>,
+    /// Sine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
+    #[serde(default)]
+    pub sin: Vec<[f64; 6]>,
+}
+
+/// Sample grid: `start, start + step, …` up to and including `end` (s).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Time)]
+pub struct TimeDto {
+    /// First sample time (s); default 0.
+    #[serde(default)]
+    pub start: f64,
+    /// Last sample time (s), ≥ start.
+    pub end: f64,
+    /// Sample step (s), > 0. The number of samples, floor((end − start)/step) + 1, is capped per request.
+    pub step: f64,
+}
+
+/// Leg model of the dynamics (MODEL.md §4).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = LegModel)]
+pub enum LegModelDto {
+    /// Newton–Euler with cylinder and piston bodies.
+    #[default]
+    Full,
+    /// The seed's Lagrangian, legs lumped at their combined centre of mass.
+    Paper,
+    /// Legs without mass.
+    Massless,
+}
+
+fn vec3(v: &[f64; 3]) -> Vec3 {
+    Vec3::from_column_slice(v)
+}
+
+fn mat3(rows: &[[f64; 3]; 3]) -> Mat3 {
+    Mat3::from_fn(|r, c| rows[r][c])
+}
+
+impl DesignDto {
+    pub fn to_model(&self) -> Result<Design, ValidationError> {
+        let a = &self.actuator;
+        let actuator = Actuator::new(
+            a.cylinder_mass,
+            a.cylinder_com,
+            a.cylinder_inertia,
+            a.piston_mass,
+            a.piston_com,
+            a.piston_inertia,
+            a.stroke,
+            a.max_force,
+        )
+        .map_err(|e| e.at("actuator"))?;
+        let m = &self.mantle;
+        let mantle = Mantle::new(m.mass, mat3(&m.inertia), vec3(&m.com)).map_err(|e| e.at("mantle"))?;
+        Design::new(
+            self.base_joints.map(|j| vec3(&j)),
+            self.platform_joints.map(|j| vec3(&j)),
+            vec3(&self.home),
+            mantle,
+            actuator,
+        )
+    }
+}
+
+impl TrajectoryDto {
+    pub fn to_model(&self) -> Result<Trajectory, ValidationError> {
+        match &self.harmonic {
+            Some(h) => Harmonic::new(
+                h.omega,
+                Vec6::from_column_slice(&h.mean),
+                h.cos.iter().map(|r| Vec6::from_column_slice(r)).collect(),
+                h.sin.iter().map(|r| Vec6::from_column_slice(r)).collect(),
+            )
+            .map(Trajectory::Harmonic)
+            .map_err(|e| e.at("harmonic")),
+            None => Err(ValidationError::new("", "give one trajectory source: `harmonic`")),
+        }
+    }
+}
+
+impl CycleRequest {
+    /// Validate and convert to the engine's input; field paths are relative to the request root.
+    pub fn to_model(&self, max_samples: usize) -> Result<CycleInput, ValidationError> {
+        let design = self.design.to_model().map_err(|e| e.at("design"))?;
+        let trajectory = self.trajectory.to_model().map_err(|e| e.at("trajectory"))?;
+        let time = TimeGrid::new(self.time.start, self.time.end, self.time.step, max_samples)
+            .map_err(|e| e.at("time"))?;
+        finite_slice("gravity", &self.gravity)?;
+        let max_condition = match self.max_jacobian_condition {
+            Some(c) => positive("max_jacobian_condition", c)?,
+            None => DEFAULT_MAX_CONDITION,
+        };
+        Ok(CycleInput { design, trajectory, time, gravity: vec3(&self.gravity), max_condition })
+    }
+}

@@ -1,0 +1,35 @@
+//! The HTTP layer: maps wire types to the physics core and errors to problem+json.
+//! [`app`] builds the whole router; `main`, the tests and the benches all use it.
+
+pub mod analysis;
+pub mod dto;
+pub mod error;
+pub mod extract;
+pub mod openapi;
+pub mod routes;
+pub mod state;
+
+use axum::extract::DefaultBodyLimit;
+use axum::routing::{get, post};
+use axum::Router;
+use utoipa::OpenApi;
+use utoipa_swagger_ui::SwaggerUi;
+
+use crate::config::Limits;
+pub use state::AppState;
+
+/// The application: every route, the docs, the body limit and the problem+json fallbacks.
+pub fn app(limits: Limits) -> Router {
+    let state = AppState::new(limits);
+    let body_limit = state.limits.max_body_bytes;
+    Router::new()
+        .route("/healthz", get(routes::healthz))
+        .route("/readyz", get(routes::readyz))
+        .route("/v1/examples/paper", get(routes::paper_example))
+        .route("/v1/kinematics", post(routes::kinematics))
+        .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
+        .fallback(routes::not_found)
+        .method_not_allowed_fallback(routes::method_not_allowed)
+        .layer(DefaultBodyLimit::max(body_limit))
+        .with_state(state)
+}

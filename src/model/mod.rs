@@ -1,0 +1,17 @@
+//! The physics core: plain Rust over nalgebra fixed-size types, free of HTTP, serde and tokio.
+//!
+//! | module | MODEL.md | what |
+//! |---|---|---|
+//! | [`math`] | §1, §3 | type aliases, `R = Rz Ry Rx`, `E(q)`, condition number |
+//! | [`design`] | §1 | immutable machine description |
+//! | [`pose`] | §1, §3 | pose state `q, q̇, q̈`, ω, ω̇ |
+//! | [`trajectory`] | §2 | trajectory sources and the sample grid |
+//! | [`kinematics`] | §3 | inverse kinematics and Jacobians |
+//! | [`validation`] | — | the one validation error type |
+
+pub mod design;
+pub mod kinematics;
+pub mod math;
+pub mod pose;
+pub mod trajectory;
+pub mod validation;

@@ -1,0 +1,93 @@
+//! Harmonic (Fourier) trajectory, MODEL.md §2; seed eq. 51 is a first-order one.
+
+use crate::model::math::Vec6;
+use crate::model::pose::{PoseState, POSE_COORDINATES};
+use crate::model::validation::{finite_slice, non_negative, ValidationError};
+
+/// Most harmonics a request may carry: bounds the per-sample work.
+pub const MAX_HARMONICS: usize = 64;
+
+/// `q_j(t) = c0_j + Σ_k (a_kj cos kωt + b_kj sin kωt)`, k = 1..K, for each pose coordinate j.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Harmonic {
+    /// Fundamental angular frequency ω (rad/s), ≥ 0.
+    pub omega: f64,
+    /// Mean values `c0` (m, m, m, rad, rad, rad).
+    pub mean: Vec6,
+    /// `cos[k]` = coefficients `a_{k+1}` of `cos((k+1)ωt)`.
+    pub cos: Vec<Vec6>,
+    /// `sin[k]` = coefficients `b_{k+1}` of `sin((k+1)ωt)`.
+    pub sin: Vec<Vec6>,
+}
+
+impl Harmonic {
+    /// Field paths in errors are relative to the `harmonic` object. `cos` and `sin` may differ in
+    /// length: the missing rows are zero.
+    pub fn new(omega: f64, mean: Vec6, cos: Vec<Vec6>, sin: Vec<Vec6>) -> Result<Self, ValidationError> {
+        non_negative("omega", omega)?;
+        finite_slice("mean", mean.as_slice())?;
+        for (name, rows) in [("cos", &cos), ("sin", &sin)] {
+            if rows.len() > MAX_HARMONICS {
+                return Err(ValidationError::new(
+                    name,
+                    format!("at most {MAX_HARMONICS} harmonics are accepted, got {}", rows.len()),
+                ));
+            }
+            for (k, row) in rows.iter().enumerate() {
+                if let Some(j) = row.iter().position(|x| !x.is_finite()) {
+                    return Err(ValidationError::new(
+                        format!("{name}[{k}][{j}]"),
+                        format!("must be a finite number ({} of harmonic {})", POSE_COORDINATES[j], k + 1),
+                    ));
+                }
+            }
+        }
+        Ok(Self { omega, mean, cos, sin })
+    }
+
+    /// Analytic pose, velocity and acceleration at `t`.
+    pub fn state(&self, t: f64) -> PoseState {
+        let mut q = self.mean;
+        let mut q_dot = Vec6::zeros();
+        let mut q_ddot = Vec6::zeros();
+        let harmonics = self.cos.len().max(self.sin.len());
+        for k in 0..harmonics {
+            let w = (k + 1) as f64 * self.omega;
+            let (s, c) = (w * t).sin_cos();
+            let a = self.cos.get(k).copied().unwrap_or_else(Vec6::zeros);
+            let b = self.sin.get(k).copied().unwrap_or_else(Vec6::zeros);
+            q += a * c + b * s;
+            q_dot += (b * c - a * s) * w;
+            q_ddot -= (a * c + b * s) * (w * w);
+        }
+        PoseState { q, q_dot, q_ddot }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn derivatives_match_central_differences() {
+        let h = Harmonic::new(
+            1.7,
+            Vec6::new(0.0, 0.1, 0.45, 0.0, 0.01, 0.0),
+            vec![Vec6::new(0.01, 0.0, 0.002, 0.03, 0.0, 0.01), Vec6::repeat(0.001)],
+            vec![Vec6::new(0.0, -0.02, 0.0, 0.0, 0.04, -0.05)],
+        )
+        .unwrap();
+        let (t, dt) = (0.83, 1e-5);
+        let (m, s, p) = (h.state(t - dt), h.state(t), h.state(t + dt));
+        assert_relative_eq!(s.q_dot, (p.q - m.q) / (2.0 * dt), epsilon = 1e-8);
+        assert_relative_eq!(s.q_ddot, (p.q_dot - m.q_dot) / (2.0 * dt), epsilon = 1e-8);
+    }
+
+    #[test]
+    fn names_the_bad_coefficient() {
+        let e = Harmonic::new(1.0, Vec6::zeros(), vec![Vec6::new(0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0)], vec![])
+            .unwrap_err();
+        assert_eq!(e.field, "cos[0][3]");
+    }
+}
