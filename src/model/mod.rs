@@ -9,6 +9,7 @@
 //! | [`kinematics`] | §3 | inverse kinematics and Jacobians |
 //! | [`validation`] | — | the one validation error type |
 
+pub mod chamber;
 pub mod design;
 pub mod kinematics;
 pub mod math;
