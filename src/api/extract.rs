@@ -60,10 +60,17 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<ApiJson<T>, ApiEr
     let value = value.map_err(|e| {
         let field = e.path().to_string();
         let inner = e.into_inner();
+        // A number too large for f64 (1e999) is a syntax error to serde_json, but to the user it
+        // is a non-finite value at a known field.
+        let out_of_range = inner.to_string().starts_with("number out of range");
         match inner.classify() {
             serde_json::error::Category::Data => ApiError::Shape {
                 field: if field == "." { String::new() } else { field },
                 reason: strip_position(&inner.to_string()),
+            },
+            serde_json::error::Category::Syntax if out_of_range => ApiError::Shape {
+                field: if field == "." { String::new() } else { field },
+                reason: "must be a finite number (it overflows a 64-bit float)".to_string(),
             },
             _ => ApiError::MalformedJson(inner.to_string()),
         }

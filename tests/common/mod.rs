@@ -22,6 +22,14 @@ pub struct Reply {
     pub raw: Vec<u8>,
 }
 
+impl Reply {
+    /// The body, cut to a readable length for assertion messages.
+    pub fn short(&self) -> String {
+        let text = self.body.to_string();
+        text.chars().take(600).collect()
+    }
+}
+
 pub async fn send(request: Request<Body>) -> Reply {
     send_with(Limits::default(), request).await
 }
@@ -55,7 +63,7 @@ pub async fn post_raw(path: &str, body: Vec<u8>) -> Reply {
 
 /// Assert an RFC 9457 problem response with the given status, naming `field` when given.
 pub fn assert_problem(reply: &Reply, status: u16, field: Option<&str>) {
-    assert_eq!(reply.status.as_u16(), status, "body: {}", reply.body);
+    assert_eq!(reply.status.as_u16(), status, "body: {}", reply.short());
     assert_eq!(
         reply.headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()),
         Some("application/problem+json")
@@ -64,7 +72,7 @@ pub fn assert_problem(reply: &Reply, status: u16, field: Option<&str>) {
     assert!(reply.body["type"].is_string() && reply.body["title"].is_string());
     assert!(reply.body["detail"].as_str().is_some_and(|d| !d.is_empty()));
     if let Some(field) = field {
-        assert_eq!(reply.body["field"], field, "body: {}", reply.body);
+        assert_eq!(reply.body["field"], field, "body: {}", reply.short());
     }
 }
 
@@ -72,3 +80,6 @@ pub fn assert_problem(reply: &Reply, status: u16, field: Option<&str>) {
 pub fn column(v: &Value) -> Vec<f64> {
     v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
 }
+
+/// The endpoint whose JSON `crusher-cycle run` prints.
+pub const CLI_ENDPOINT: &str = "/v1/kinematics";
