@@ -1,0 +1,509 @@
+//! The chamber geometry, the mantle motion over a cycle and the gap between the liners
+//! (MODEL.md §7).
+//!
+//! **Gap definition.** At base height `z` and azimuth `θ` the gap is the *horizontal* distance,
+//! along the base radial direction `e_r(θ)`, from the mantle surface to the concave surface:
+//! `g(z, θ, t) = r_c(z) − ρ_m(z, θ, t)`, where `ρ_m` is where the horizontal half-line
+//! `{ρ e_r(θ) + z e_z, ρ ≥ 0}` meets the mantle surface of revolution moved by the pose `(R, p)`.
+//! CSS and OSS are quoted the same way (horizontal, at the discharge level), the way a setting
+//! is measured with a lead plug dropped past the discharge; the normal gap is `g cos φ` for a
+//! liner at half-angle φ to the axis.
+//!
+//! `ρ_m` solves `f(ρ) = |X_⊥(ρ)| − r_m(X_3(ρ)) = 0` with `X(ρ) = Rᵀ(ρ e_r + z e_z − p)` the point
+//! in the mantle frame. `f(0) < 0` (the base axis is inside the mantle) and `f(r_c) > 0` (the
+//! concave is outside it) bracket the root; a bracketing Illinois iteration converges in a few
+//! steps because `f` is nearly linear in ρ. A non-positive `f(r_c)` means the liners touch or cross.
+
+use crate::model::math::{Mat3, Vec3};
+use crate::model::pose::PoseState;
+use crate::model::trajectory::TimeGrid;
+use crate::model::validation::{finite, finite_slice, positive, ValidationError};
+
+use super::liner::LinerProfile;
+
+/// Most azimuth sectors: 0.5° resolution, far finer than a crusher's gap varies.
+pub const MAX_SECTORS: usize = 720;
+/// Default azimuth sectors (10° each).
+pub const DEFAULT_SECTORS: usize = 36;
+/// Most height bands per zone in the load quadrature.
+pub const MAX_BANDS_PER_ZONE: usize = 64;
+/// Default height bands per zone (midpoint rule in z).
+pub const DEFAULT_BANDS_PER_ZONE: usize = 8;
+/// Most samples of a cycle motion.
+pub const MAX_CYCLE_SAMPLES: usize = 200_000;
+/// Root-search iteration cap; Illinois needs 5–10 here, so 200 never binds on valid geometry.
+const MAX_ROOT_ITERATIONS: usize = 200;
+/// Heights within this distance (m) of a profile end count as on the profile (root round-off).
+const PROFILE_TOLERANCE: f64 = 1e-9;
+/// `n̂·e_r` below this: the mantle surface is horizontal there and `ρ_m(z, θ)` is not a graph.
+const MIN_RADIAL_NORMAL: f64 = 1e-6;
+
+/// The crushing chamber: liners, feed level and the azimuth/height resolution of the load model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chamber {
+    /// Concave liner `r_c(z)`, base frame (m).
+    pub concave: LinerProfile,
+    /// Mantle liner `r_m(ζ)`, mantle frame (m).
+    pub mantle: LinerProfile,
+    /// Height (base frame, m) at which the feed enters the chamber; the top of the first zone.
+    pub feed_level: f64,
+    /// Number of equal azimuth sectors; sector s spans `[s, s+1)·2π/n`, evaluated at its middle.
+    pub sectors: usize,
+    /// Height bands per zone of the load quadrature (midpoint rule).
+    pub bands_per_zone: usize,
+}
+
+impl Chamber {
+    /// Field paths: `feed_level`, `sectors`, `bands_per_zone` (profiles are validated by
+    /// [`LinerProfile::new`]; the caller prefixes those with `concave` / `mantle`).
+    pub fn new(
+        concave: LinerProfile,
+        mantle: LinerProfile,
+        feed_level: f64,
+        sectors: usize,
+        bands_per_zone: usize,
+    ) -> Result<Self, ValidationError> {
+        finite("feed_level", feed_level)?;
+        if !(1..=MAX_SECTORS).contains(&sectors) {
+            return Err(ValidationError::new("sectors", format!("must be in 1..={MAX_SECTORS}, got {sectors}")));
+        }
+        if !(1..=MAX_BANDS_PER_ZONE).contains(&bands_per_zone) {
+            return Err(ValidationError::new(
+                "bands_per_zone",
+                format!("must be in 1..={MAX_BANDS_PER_ZONE}, got {bands_per_zone}"),
+            ));
+        }
+        if feed_level <= concave.z_min() {
+            return Err(ValidationError::new(
+                "feed_level",
+                format!(
+                    "the feed level {feed_level} m is at or below the bottom of the concave ({} m): the chamber is empty",
+                    concave.z_min()
+                ),
+            ));
+        }
+        Ok(Self { concave, mantle, feed_level, sectors, bands_per_zone })
+    }
+
+    /// Angular width of a sector (rad).
+    pub fn sector_width(&self) -> f64 {
+        std::f64::consts::TAU / self.sectors as f64
+    }
+
+    /// Azimuth of the middle of sector `s` (rad).
+    pub fn sector_angle(&self, s: usize) -> f64 {
+        (s as f64 + 0.5) * self.sector_width()
+    }
+
+    /// The mantle surface on the horizontal half-line at height `z`, azimuth `(cos θ, sin θ)`.
+    pub(crate) fn mantle_point(&self, m: &MantleSample, z: f64, cs: (f64, f64)) -> Result<SurfacePoint, GapFailure> {
+        let (c, s) = cs;
+        let (r_c, _) = self.concave.radius_clamped(z);
+        let rt = m.rotation.transpose();
+        let a = rt * Vec3::new(c, s, 0.0);
+        let b = rt * (Vec3::new(0.0, 0.0, z) - m.position);
+        let f = |rho: f64| {
+            let x = b + a * rho;
+            x.x.hypot(x.y) - self.mantle.radius_clamped(x.z).0
+        };
+        let (mut lo, mut hi) = (0.0, r_c);
+        let (mut f_lo, mut f_hi) = (f(lo), f(hi));
+        if f_hi <= 0.0 {
+            return Err(GapFailure::Touch { gap: -f_hi });
+        }
+        if f_lo >= 0.0 {
+            return Err(GapFailure::AxisOutside);
+        }
+        // Illinois (modified regula falsi): stays in the bracket, superlinear.
+        let mut rho = lo;
+        let mut side = 0i8;
+        for _ in 0..MAX_ROOT_ITERATIONS {
+            rho = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+            let fr = f(rho);
+            if fr == 0.0 || (hi - lo) <= 1e-14 * r_c {
+                break;
+            }
+            if fr > 0.0 {
+                hi = rho;
+                f_hi = fr;
+                if side == 1 {
+                    f_lo *= 0.5;
+                }
+                side = 1;
+            } else {
+                lo = rho;
+                f_lo = fr;
+                if side == -1 {
+                    f_hi *= 0.5;
+                }
+                side = -1;
+            }
+            if fr.abs() <= 1e-15 * r_c {
+                break;
+            }
+        }
+        let x = b + a * rho;
+        if !self.mantle.covers(x.z, PROFILE_TOLERANCE) {
+            return Err(GapFailure::OffProfile { zeta: x.z });
+        }
+        let radial = x.x.hypot(x.y);
+        let (_, slope) = self.mantle.radius_clamped(x.z);
+        // Outward normal of r = r_m(ζ) in the mantle frame, then in the base frame.
+        let normal_m = Vec3::new(x.x / radial, x.y / radial, -slope);
+        let normal = (m.rotation * normal_m).normalize();
+        let radial_normal = normal.x * c + normal.y * s;
+        if radial_normal < MIN_RADIAL_NORMAL {
+            return Err(GapFailure::Horizontal);
+        }
+        Ok(SurfacePoint { rho, gap: r_c - rho, concave_radius: r_c, normal, radial_normal })
+    }
+
+    /// The gap at height `z`, azimuth `theta`, at sample `i` of `motion`, with errors that name
+    /// the field and say when and where.
+    pub fn gap_at(&self, motion: &CycleMotion, i: usize, z: f64, theta: f64) -> Result<SurfacePoint, ValidationError> {
+        let m = motion.sample(i);
+        let t = motion.time(i);
+        self.mantle_point(&m, z, (theta.cos(), theta.sin())).map_err(|e| e.at(t, z, theta))
+    }
+}
+
+/// Why the gap could not be evaluated (mapped to a [`ValidationError`] with time and place).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum GapFailure {
+    Touch { gap: f64 },
+    AxisOutside,
+    OffProfile { zeta: f64 },
+    Horizontal,
+}
+
+impl GapFailure {
+    pub(crate) fn at(self, t: f64, z: f64, theta: f64) -> ValidationError {
+        let deg = theta.to_degrees();
+        match self {
+            GapFailure::Touch { gap } => ValidationError::new(
+                "mantle",
+                format!(
+                    "the mantle liner touches or crosses the concave at t = {t} s, z = {z} m, θ = {deg:.1}° \
+                     (penetration {gap:.3e} m): the mantle must stay inside the concave at every pose"
+                ),
+            ),
+            GapFailure::AxisOutside => ValidationError::new(
+                "mantle",
+                format!(
+                    "at t = {t} s, z = {z} m the base axis lies outside the mantle: the mantle moves off \
+                     the axis by more than its radius"
+                ),
+            ),
+            GapFailure::OffProfile { zeta } => ValidationError::new(
+                "mantle",
+                format!(
+                    "at t = {t} s the chamber height z = {z} m (θ = {deg:.1}°) meets the mantle at ζ = {zeta} m, \
+                     beyond its profile: extend the mantle profile"
+                ),
+            ),
+            GapFailure::Horizontal => ValidationError::new(
+                "mantle",
+                format!("the mantle surface is horizontal at t = {t} s, z = {z} m, θ = {deg:.1}°: the gap is undefined"),
+            ),
+        }
+    }
+}
+
+/// A [`GapFailure`] with the place it happened (the time is added by the caller).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct GapFailureAt {
+    pub failure: GapFailure,
+    pub z: f64,
+    pub theta: f64,
+}
+
+/// The mantle surface where the horizontal half-line at (z, θ) meets it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfacePoint {
+    /// Radius of the mantle surface point, `ρ_m` (m).
+    pub rho: f64,
+    /// Horizontal gap `r_c(z) − ρ_m` (m).
+    pub gap: f64,
+    /// Concave radius `r_c(z)` (m).
+    pub concave_radius: f64,
+    /// Outward unit normal of the mantle surface, base frame.
+    pub normal: Vec3,
+    /// `n̂ · e_r(θ)` (dimensionless, > 0).
+    pub radial_normal: f64,
+}
+
+/// The mantle pose and velocity at one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MantleSample {
+    /// R (mantle → base).
+    pub rotation: Mat3,
+    /// O1 in the base frame (m).
+    pub position: Vec3,
+    /// Velocity of O1 (m/s).
+    pub velocity: Vec3,
+    /// Angular velocity ω, base frame (rad/s).
+    pub angular_velocity: Vec3,
+}
+
+impl MantleSample {
+    pub fn from_pose(pose: &PoseState) -> Self {
+        Self {
+            rotation: pose.rotation(),
+            position: pose.position(),
+            velocity: pose.velocity(),
+            angular_velocity: pose.angular_velocity(),
+        }
+    }
+
+    /// Velocity of the base-frame point `x` fixed to the mantle, `v + ω × (x − p)` (MODEL.md §3).
+    pub fn point_velocity(&self, x: &Vec3) -> Vec3 {
+        self.velocity + self.angular_velocity.cross(&(x - self.position))
+    }
+}
+
+/// The mantle motion over (at least) one cycle: sample times, poses and the period.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleMotion {
+    times: Vec<f64>,
+    samples: Vec<MantleSample>,
+    period: f64,
+}
+
+impl CycleMotion {
+    /// Field paths: `times`, `poses`, `period`. The samples must cover one period (the last
+    /// sample within one step of `t0 + T`), so that max/min over the samples are the open and
+    /// closed gaps; they may cover more.
+    pub fn new(times: &[f64], poses: &[PoseState], period: f64) -> Result<Self, ValidationError> {
+        positive("period", period)?;
+        finite_slice("times", times)?;
+        if times.len() != poses.len() {
+            return Err(ValidationError::new(
+                "poses",
+                format!("{} poses for {} times: one pose per sample", poses.len(), times.len()),
+            ));
+        }
+        if times.len() < 3 || times.len() > MAX_CYCLE_SAMPLES {
+            return Err(ValidationError::new(
+                "times",
+                format!("needs 3..={MAX_CYCLE_SAMPLES} samples over a cycle, got {}", times.len()),
+            ));
+        }
+        if let Some(i) = times.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(ValidationError::new(format!("times[{}]", i + 1), "sample times must increase strictly"));
+        }
+        for (i, p) in poses.iter().enumerate() {
+            for (name, v) in [("q", &p.q), ("q_dot", &p.q_dot)] {
+                finite_slice(name, v.as_slice()).map_err(|e| e.at(&format!("poses[{i}]")))?;
+            }
+        }
+        let (first, last) = (times[0], times[times.len() - 1]);
+        let step = (last - first) / (times.len() - 1) as f64;
+        if last - first + step < period * (1.0 - 1e-9) {
+            return Err(ValidationError::new(
+                "times",
+                format!(
+                    "the samples span {} s but one cycle takes {period} s: cover at least one period",
+                    last - first
+                ),
+            ));
+        }
+        Ok(Self { times: times.to_vec(), samples: poses.iter().map(MantleSample::from_pose).collect(), period })
+    }
+
+    /// Samples on a [`TimeGrid`].
+    pub fn on_grid(grid: &TimeGrid, poses: &[PoseState], period: f64) -> Result<Self, ValidationError> {
+        let times: Vec<f64> = grid.times().collect();
+        Self::new(&times, poses, period)
+    }
+
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Period T (s).
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+
+    /// Time of sample `i` (s); `i < len()`.
+    pub fn time(&self, i: usize) -> f64 {
+        self.times[i]
+    }
+
+    /// All sample times (s).
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// Sample `i`; `i < len()`.
+    pub fn sample(&self, i: usize) -> MantleSample {
+        self.samples[i]
+    }
+
+    pub fn samples(&self) -> &[MantleSample] {
+        &self.samples
+    }
+}
+
+/// The height range where both liners exist at every pose of the cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChamberRange {
+    /// Discharge level (m): the highest of the concave bottom and the mantle's lower rim at its
+    /// highest point over the cycle.
+    pub discharge: f64,
+    /// Top of the liners (m): the lowest of the concave top and the mantle's upper rim at its
+    /// lowest point over the cycle.
+    pub top: f64,
+}
+
+impl ChamberRange {
+    /// Field paths: `feed_level` (feed below the discharge or above the liners).
+    pub fn new(chamber: &Chamber, motion: &CycleMotion) -> Result<Self, ValidationError> {
+        let (mut rim_low, mut rim_high) = (f64::NEG_INFINITY, f64::INFINITY);
+        for m in motion.samples() {
+            let r = &m.rotation;
+            // z of R (r cos φ, r sin φ, ζ) + p ranges over p_z + R₂₂ ζ ± r √(R₂₀² + R₂₁²).
+            let tilt = r[(2, 0)].hypot(r[(2, 1)]);
+            let bottom = m.position.z + r[(2, 2)] * chamber.mantle.z_min() + chamber.mantle.r_bottom() * tilt;
+            let top = m.position.z + r[(2, 2)] * chamber.mantle.z_max() - chamber.mantle.r_top() * tilt;
+            rim_low = rim_low.max(bottom);
+            rim_high = rim_high.min(top);
+        }
+        let discharge = chamber.concave.z_min().max(rim_low);
+        let top = chamber.concave.z_max().min(rim_high);
+        if top <= discharge {
+            return Err(ValidationError::new(
+                "mantle",
+                format!("the liners overlap nowhere over the cycle (discharge {discharge} m, top {top} m)"),
+            ));
+        }
+        if chamber.feed_level <= discharge {
+            return Err(ValidationError::new(
+                "feed_level",
+                format!(
+                    "the feed level {} m is at or below the discharge level {discharge} m: the chamber is empty",
+                    chamber.feed_level
+                ),
+            ));
+        }
+        if chamber.feed_level > top {
+            return Err(ValidationError::new(
+                "feed_level",
+                format!("the feed level {} m is above the top of the liners ({top} m) over the cycle", chamber.feed_level),
+            ));
+        }
+        Ok(Self { discharge, top })
+    }
+}
+
+/// Open/closed gap and opening time per sector at one height, over all samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightGaps {
+    /// Height (m).
+    pub z: f64,
+    /// Open gap `g_o = max_t g` per sector (m).
+    pub open: Vec<f64>,
+    /// Closed gap `g_c = min_t g` per sector (m).
+    pub closed: Vec<f64>,
+    /// Time from the closed to the open position, `(t_open − t_closed) mod T`, per sector (s).
+    pub opening_time: Vec<f64>,
+}
+
+impl HeightGaps {
+    /// Gap statistics at height `z` over every sample of `motion`.
+    pub fn at(chamber: &Chamber, motion: &CycleMotion, z: f64) -> Result<Self, ValidationError> {
+        let n = chamber.sectors;
+        let (mut open, mut closed, mut opening_time) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        for s in 0..n {
+            let theta = chamber.sector_angle(s);
+            let (mut g_max, mut g_min, mut i_max, mut i_min) = (f64::NEG_INFINITY, f64::INFINITY, 0, 0);
+            for i in 0..motion.len() {
+                let g = chamber.gap_at(motion, i, z, theta)?.gap;
+                if g > g_max {
+                    (g_max, i_max) = (g, i);
+                }
+                if g < g_min {
+                    (g_min, i_min) = (g, i);
+                }
+            }
+            open[s] = g_max;
+            closed[s] = g_min;
+            opening_time[s] = (motion.time(i_max) - motion.time(i_min)).rem_euclid(motion.period());
+        }
+        Ok(Self { z, open, closed, opening_time })
+    }
+
+    /// `ε = (g_o − g_c)/g_o` of sector `s` (dimensionless).
+    pub fn epsilon(&self, s: usize) -> f64 {
+        (self.open[s] - self.closed[s]) / self.open[s]
+    }
+
+    /// Sector mean of the opening time (s); zero when the gap does not move.
+    pub fn mean_opening_time(&self) -> f64 {
+        self.opening_time.iter().sum::<f64>() / self.opening_time.len() as f64
+    }
+
+    /// Whether the gap moves at all at this height (relative to the open gap, beyond round-off).
+    pub fn moves(&self) -> bool {
+        (0..self.open.len()).any(|s| self.open[s] - self.closed[s] > 1e-12 * self.open[s])
+    }
+
+    fn mean(xs: &[f64]) -> f64 {
+        xs.iter().sum::<f64>() / xs.len() as f64
+    }
+
+    /// Sector mean of the open gap (m).
+    pub fn mean_open(&self) -> f64 {
+        Self::mean(&self.open)
+    }
+
+    /// Sector mean of the closed gap (m).
+    pub fn mean_closed(&self) -> f64 {
+        Self::mean(&self.closed)
+    }
+}
+
+/// The gap over the chamber height: `levels` equally spaced heights from the discharge (first)
+/// to the feed level (last), and the settings at the discharge.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GapProfile {
+    pub levels: Vec<HeightGaps>,
+    /// Closed side setting: the smallest closed gap at the discharge over the sectors (m).
+    pub css: f64,
+    /// Open side setting: the largest open gap at the discharge over the sectors (m).
+    pub oss: f64,
+}
+
+/// Most height levels of a gap profile.
+pub const MAX_PROFILE_LEVELS: usize = 501;
+/// Default height levels of the gap profile.
+pub const DEFAULT_PROFILE_LEVELS: usize = 21;
+
+impl GapProfile {
+    /// Field path: `profile_levels` (2..=[`MAX_PROFILE_LEVELS`]).
+    pub fn new(chamber: &Chamber, motion: &CycleMotion, range: &ChamberRange, levels: usize) -> Result<Self, ValidationError> {
+        if !(2..=MAX_PROFILE_LEVELS).contains(&levels) {
+            return Err(ValidationError::new(
+                "profile_levels",
+                format!("must be in 2..={MAX_PROFILE_LEVELS}, got {levels}"),
+            ));
+        }
+        let dz = (chamber.feed_level - range.discharge) / (levels - 1) as f64;
+        let levels = (0..levels)
+            .map(|j| HeightGaps::at(chamber, motion, range.discharge + j as f64 * dz))
+            .collect::<Result<Vec<_>, _>>()?;
+        let discharge = &levels[0];
+        let css = discharge.closed.iter().copied().fold(f64::INFINITY, f64::min);
+        let oss = discharge.open.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Ok(Self { levels, css, oss })
+    }
+
+    /// Gaps at the discharge level.
+    pub fn discharge(&self) -> &HeightGaps {
+        &self.levels[0]
+    }
+}

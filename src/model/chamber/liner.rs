@@ -1,0 +1,159 @@
+//! Axisymmetric liner profiles (MODEL.md §7): the concave in the base frame, the mantle in the
+//! mantle frame, each a polyline of `(z, r)` points with z strictly increasing.
+
+use crate::model::validation::{finite, positive, ValidationError};
+
+/// Most points a liner profile may carry: bounds the per-evaluation work (binary search) and the
+/// request size. Real liner drawings need a few dozen.
+pub const MAX_PROFILE_POINTS: usize = 1024;
+
+/// A liner surface of revolution `r(z)` about its frame's z axis: a piecewise-linear polyline
+/// through `(z, r)` points (m), z strictly increasing, r > 0.
+///
+/// Between points the radius is interpolated linearly (a conical band); beyond the ends the end
+/// radius is held ([`LinerProfile::radius_clamped`]), which only root searches use — callers
+/// check that the heights they report lie on the profile.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinerProfile {
+    z: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl LinerProfile {
+    /// Field paths are relative to the profile: `[i].z`, `[i].r`, or empty for the whole list.
+    pub fn new(points: &[(f64, f64)]) -> Result<Self, ValidationError> {
+        if points.len() < 2 {
+            return Err(ValidationError::new(
+                "",
+                format!("a liner profile needs at least 2 (z, r) points, got {}", points.len()),
+            ));
+        }
+        if points.len() > MAX_PROFILE_POINTS {
+            return Err(ValidationError::new(
+                "",
+                format!("at most {MAX_PROFILE_POINTS} profile points are accepted, got {}", points.len()),
+            ));
+        }
+        for (i, &(z, r)) in points.iter().enumerate() {
+            finite("z", z).map_err(|e| e.at(&format!("[{i}]")))?;
+            positive("r", r).map_err(|e| e.at(&format!("[{i}]")))?;
+        }
+        for (i, pair) in points.windows(2).enumerate() {
+            if pair[1].0 <= pair[0].0 {
+                return Err(ValidationError::new(
+                    format!("[{}].z", i + 1),
+                    format!(
+                        "profile heights must increase strictly (monotone in z): {} m follows {} m",
+                        pair[1].0, pair[0].0
+                    ),
+                ));
+            }
+        }
+        Ok(Self { z: points.iter().map(|p| p.0).collect(), r: points.iter().map(|p| p.1).collect() })
+    }
+
+    /// Lowest profile height (m).
+    pub fn z_min(&self) -> f64 {
+        self.z[0]
+    }
+
+    /// Highest profile height (m).
+    pub fn z_max(&self) -> f64 {
+        self.z[self.z.len() - 1]
+    }
+
+    /// Radius at the lowest point (m).
+    pub fn r_bottom(&self) -> f64 {
+        self.r[0]
+    }
+
+    /// Radius at the highest point (m).
+    pub fn r_top(&self) -> f64 {
+        self.r[self.r.len() - 1]
+    }
+
+    /// The points `(z, r)` (m).
+    pub fn points(&self) -> impl ExactSizeIterator<Item = (f64, f64)> + '_ {
+        self.z.iter().copied().zip(self.r.iter().copied())
+    }
+
+    /// Whether `z` lies on the profile, within `tol` (m).
+    pub fn covers(&self, z: f64, tol: f64) -> bool {
+        z >= self.z_min() - tol && z <= self.z_max() + tol
+    }
+
+    /// Index of the segment `[z_i, z_{i+1}]` holding `z` (the end segments beyond the ends).
+    fn segment(&self, z: f64) -> usize {
+        let n = self.z.len();
+        // partition_point: first index with z_i > z; the segment starts one before it.
+        self.z.partition_point(|&zi| zi <= z).clamp(1, n - 1) - 1
+    }
+
+    /// Radius `r(z)` (m) and slope `dr/dz` (dimensionless) on the segment holding `z`; beyond
+    /// the ends the end radius with zero slope (a cylindrical continuation).
+    pub fn radius_clamped(&self, z: f64) -> (f64, f64) {
+        if z <= self.z_min() {
+            return (self.r_bottom(), 0.0);
+        }
+        if z >= self.z_max() {
+            return (self.r_top(), 0.0);
+        }
+        let i = self.segment(z);
+        let (z0, z1, r0, r1) = (self.z[i], self.z[i + 1], self.r[i], self.r[i + 1]);
+        let slope = (r1 - r0) / (z1 - z0);
+        (r0 + slope * (z - z0), slope)
+    }
+
+    /// Lateral area of the surface between heights `a < b` (m²), `2π ∫ r √(1 + r'²) dz` on the
+    /// polyline (exact for conical bands), clipped to the profile.
+    pub fn lateral_area(&self, a: f64, b: f64) -> f64 {
+        let mut area = 0.0;
+        for i in 0..self.z.len() - 1 {
+            let (lo, hi) = (a.max(self.z[i]), b.min(self.z[i + 1]));
+            if hi <= lo {
+                continue;
+            }
+            let (r_lo, slope) = self.radius_clamped(lo);
+            let r_hi = r_lo + slope * (hi - lo);
+            area += std::f64::consts::PI * (r_lo + r_hi) * (hi - lo) * (1.0 + slope * slope).sqrt();
+        }
+        area
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolates_linearly_and_holds_the_ends() {
+        let p = LinerProfile::new(&[(0.0, 0.30), (0.1, 0.25), (0.3, 0.15)]).unwrap();
+        let (r, s) = p.radius_clamped(0.05);
+        assert!((r - 0.275).abs() < 1e-15 && (s + 0.5).abs() < 1e-15);
+        assert_eq!(p.radius_clamped(0.1).0, 0.25);
+        assert!((p.radius_clamped(0.2).0 - 0.20).abs() < 1e-15);
+        assert_eq!(p.radius_clamped(-1.0), (0.30, 0.0));
+        assert_eq!(p.radius_clamped(9.0), (0.15, 0.0));
+    }
+
+    #[test]
+    fn lateral_area_of_a_frustum() {
+        // Frustum r 0.3 → 0.1 over height 0.2: π (r1 + r2) s, slant s = √(0.2² + 0.2²).
+        let p = LinerProfile::new(&[(0.0, 0.3), (0.1, 0.2), (0.2, 0.1)]).unwrap();
+        let exact = std::f64::consts::PI * 0.4 * (0.08f64).sqrt();
+        assert!((p.lateral_area(-1.0, 1.0) - exact).abs() < 1e-14);
+        // Additive over a split at an interior height.
+        let split = p.lateral_area(0.0, 0.037) + p.lateral_area(0.037, 0.2);
+        assert!((split - exact).abs() < 1e-14);
+    }
+
+    #[test]
+    fn degenerate_profiles_name_the_field() {
+        assert_eq!(LinerProfile::new(&[(0.0, 0.3)]).unwrap_err().field, "");
+        let e = LinerProfile::new(&[(0.0, 0.3), (0.1, 0.2), (0.1, 0.1)]).unwrap_err();
+        assert_eq!(e.field, "[2].z");
+        assert!(e.reason.contains("monotone"));
+        assert_eq!(LinerProfile::new(&[(0.0, 0.3), (0.1, -0.2)]).unwrap_err().field, "[1].r");
+        assert_eq!(LinerProfile::new(&[(f64::NAN, 0.3), (0.1, 0.2)]).unwrap_err().field, "[0].z");
+    }
+}

@@ -1,0 +1,155 @@
+//! Crushing load on the mantle, crushing energy E1 and a capacity estimate (MODEL.md §7, §4;
+//! seed eq. 53).
+//!
+//! **Load.** At each sample every zone-sector cell whose bed is being compressed (its volume
+//! decreasing, `dV/dt < 0`) presses on the mantle liner inside the cell with the uniform bed
+//! pressure `p(ε(t), σ_k)` of [`PressureLaw`], `ε(t) = 1 − V(t)/V_o`, along the liner normal; an
+//! opening cell carries no load (the crushed bed does not spring back). Summed over the cells:
+//! `F_ext = −Σ p ∫ n̂ dA` and `N_ext = −Σ p ∫ (x − O1) × n̂ dA`, the force the bed exerts ON the
+//! mantle and its moment about O1, both in the base frame: the external wrench of §4.
+//!
+//! **Energy identity.** Because the load and the bed volume use the same quadrature nodes, the
+//! mantle's power on the bed is `−(F_ext·v_O1 + N_ext·ω) = −Σ p dV/dt` at every sample, and over
+//! one compression stroke `−∫ p(1 − V/V_o) dV = V_o ∫_0^{ε_cell} p dε`: the work per cycle equals
+//! `E1 = Σ_k Σ_s A_ks b_ks ∫_0^{ε_ks} p dε` (seed eq. 53 first term, per sector) up to the time
+//! discretisation of the work integral (trapezoid, O(Δt²)) and of `V_o`, `V_c` as sample
+//! extremes (O(Δt²)). The sector and band counts refine the load's spatial resolution (the wrench
+//! converges to the continuum one) but do not enter the identity. tests/chamber.rs shows both:
+//! the identity error falls ~4× per halving of Δt, and the wrench converges with the sectors.
+//! The identity assumes one compression stroke per cell per cycle (gyration, first-order
+//! harmonic motion); with several, the load is still right and E1 from the load is the work.
+//!
+//! **Capacity.** Free-fall discharge estimate: in each sector, once per cycle the discharge
+//! opens and the bed above it falls `½ g t_open²` (at most the chamber height) through the open
+//! horizontal annulus `½ (r_c² − (r_c − g_o)²) Δθ`; so `Q = ρ_bulk f Σ_s A_open,s min(½ g t_open,s², H)`.
+//! It is an upper bound set by the discharge opening (a choke-fed chamber can pass no more);
+//! calibrate it with plant data.
+
+use crate::model::math::Vec3;
+use crate::model::validation::{non_negative, positive, ValidationError};
+
+use super::gap::{Chamber, CycleMotion};
+use super::pressure::PressureLaw;
+use super::zones::ChamberCycle;
+
+/// Default bulk density of crushed rock in the chamber (kg/m³), a typical 1.6 t/m³.
+pub const DEFAULT_BULK_DENSITY: f64 = 1600.0;
+
+/// The crushing wrench series and the crushing energy of one cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrushingLoad {
+    /// Sample times (s).
+    pub times: Vec<f64>,
+    /// `F_ext`: force of the bed on the mantle, base frame (N), per sample.
+    pub force: Vec<Vec3>,
+    /// `N_ext`: its moment about O1, base frame (N·m), per sample.
+    pub moment: Vec<Vec3>,
+    /// `E1_k` per zone and cycle (J).
+    pub zone_energy: Vec<f64>,
+    /// `E1 = Σ_k E1_k` per cycle (J).
+    pub energy: f64,
+}
+
+impl CrushingLoad {
+    /// Load of the beds of `cycle` under `motion`. `spreads` are the zones' feed spreads σ_k
+    /// (dimensionless, field `spreads`), one per zone, or empty for σ = 0 everywhere.
+    pub fn new(
+        chamber: &Chamber,
+        motion: &CycleMotion,
+        cycle: &ChamberCycle,
+        law: &PressureLaw,
+        spreads: &[f64],
+    ) -> Result<Self, ValidationError> {
+        let zones = &cycle.zones;
+        if !spreads.is_empty() && spreads.len() != zones.len() {
+            return Err(ValidationError::new(
+                "spreads",
+                format!("{} spreads for {} zones: one per zone, or none", spreads.len(), zones.len()),
+            ));
+        }
+        for (k, &s) in spreads.iter().enumerate() {
+            non_negative(&format!("spreads[{k}]"), s)?;
+        }
+        let sigma = |k: usize| spreads.get(k).copied().unwrap_or(0.0);
+        chamber.check_work(motion.len(), zones.len())?;
+
+        // E1 from the pressure integral, seed eq. 53: A b ∫_0^ε p dε per cell (A b = V_o).
+        let zone_energy: Vec<f64> = zones
+            .iter()
+            .enumerate()
+            .map(|(k, z)| z.cells.iter().map(|c| law.zone_energy(c.area, c.bed_height(), c.epsilon(), sigma(k))).sum())
+            .collect();
+        let energy = zone_energy.iter().sum();
+
+        let mut force = Vec::with_capacity(motion.len());
+        let mut moment = Vec::with_capacity(motion.len());
+        for (i, m) in motion.samples().iter().enumerate() {
+            let (mut f, mut n) = (Vec3::zeros(), Vec3::zeros());
+            for (k, zone) in zones.iter().enumerate() {
+                for (s, cell) in zone.cells.iter().enumerate() {
+                    if cell.epsilon() <= 0.0 {
+                        continue;
+                    }
+                    let st = chamber
+                        .cell_state(m, zone.bottom, zone.top, s)
+                        .map_err(|e| e.failure.at(motion.time(i), e.z, e.theta))?;
+                    if st.volume_rate >= 0.0 {
+                        continue; // opening: no load
+                    }
+                    let p = law.pressure(1.0 - st.volume / cell.open_volume, sigma(k));
+                    f += st.force * p;
+                    n += st.moment * p;
+                }
+            }
+            if !(f.iter().all(|x| x.is_finite()) && n.iter().all(|x| x.is_finite())) {
+                return Err(ValidationError::new(
+                    "",
+                    format!("the crushing wrench is not a finite number at t = {} s", motion.time(i)),
+                ));
+            }
+            force.push(f);
+            moment.push(n);
+        }
+        Ok(Self { times: motion.times().to_vec(), force, moment, zone_energy, energy })
+    }
+}
+
+/// Throughput estimate of the chamber (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Capacity {
+    /// Bulk volume discharged per cycle (m³).
+    pub volume_per_cycle: f64,
+    /// Mass throughput (kg/s).
+    pub mass_flow: f64,
+    /// Crushing energy per kilogram discharged, `E1 / (ρ_bulk V_cycle)` (J/kg).
+    pub specific_energy: f64,
+}
+
+impl Capacity {
+    /// Field path: `bulk_density` (kg/m³, > 0). `energy` is E1 per cycle (J).
+    pub fn new(chamber: &Chamber, cycle: &ChamberCycle, period: f64, bulk_density: f64, energy: f64) -> Result<Self, ValidationError> {
+        positive("bulk_density", bulk_density)?;
+        let discharge = cycle.profile.discharge();
+        let (r_c, _) = chamber.concave.radius_clamped(cycle.range.discharge);
+        let height = chamber.feed_level - cycle.range.discharge;
+        let volume_per_cycle: f64 = (0..chamber.sectors)
+            .map(|s| {
+                let rho_open = r_c - discharge.open[s];
+                let annulus = 0.5 * (r_c * r_c - rho_open * rho_open) * chamber.sector_width();
+                let t = discharge.opening_time[s];
+                annulus * (0.5 * cycle.gravity * t * t).min(height)
+            })
+            .sum();
+        let mass = bulk_density * volume_per_cycle;
+        Ok(Self {
+            volume_per_cycle,
+            mass_flow: mass / period,
+            specific_energy: if mass > 0.0 { energy / mass } else { 0.0 },
+        })
+    }
+
+    /// Specific energy in kWh/t (1 kWh/t = 3600 J/kg).
+    pub fn specific_energy_kwh_per_t(&self) -> f64 {
+        self.specific_energy / 3600.0
+    }
+}
