@@ -2,7 +2,7 @@
 //! seed eq. 53).
 //!
 //! **Load.** At each sample every zone-sector cell whose bed is being compressed (its volume
-//! decreasing, `dV/dt < 0`) presses on the mantle liner inside the cell with the uniform bed
+//! decreasing, `dV/dt < 0`, or at its closed position) presses on the mantle liner inside the cell with the uniform bed
 //! pressure `p(ε(t), σ_k)` of [`PressureLaw`], `ε(t) = 1 − V(t)/V_o`, along the liner normal; an
 //! opening cell carries no load (the crushed bed does not spring back). Summed over the cells:
 //! `F_ext = −Σ p ∫ n̂ dA` and `N_ext = −Σ p ∫ (x − O1) × n̂ dA`, the force the bed exerts ON the
@@ -14,8 +14,16 @@
 //! `E1 = Σ_k Σ_s A_ks b_ks ∫_0^{ε_ks} p dε` (seed eq. 53 first term, per sector) up to the time
 //! discretisation of the work integral (trapezoid, O(Δt²)) and of `V_o`, `V_c` as sample
 //! extremes (O(Δt²)). The sector and band counts refine the load's spatial resolution (the wrench
-//! converges to the continuum one) but do not enter the identity. tests/chamber.rs shows both:
-//! the identity error falls ~4× per halving of Δt, and the wrench converges with the sectors.
+//! converges to the continuum one) but do not enter the identity. tests/chamber.rs shows both.
+//! For the test cone chamber (0.3 m concave, ω = 30 rad/s, θ = 0.01 rad, 8 sectors, 4 bands):
+//!
+//! | samples per cycle | 64 | 128 | 256 | 512 |
+//! |---|---|---|---|---|
+//! | \|work − E1\| / E1 | 1.27e-3 | 3.17e-4 | 7.92e-5 | 1.98e-5 |
+//!
+//! (×4 per halving); at 192 samples the error is 1.43e-4 for 6, 12, 24 and 48 sectors alike,
+//! while the cycle-mean horizontal force goes 909.7, 894.1, 890.8, 890.0 kN (differences
+//! 15.6, 3.3, 0.8 kN: converging).
 //! The identity assumes one compression stroke per cell per cycle (gyration, first-order
 //! harmonic motion); with several, the load is still right and E1 from the load is the work.
 //!
@@ -25,12 +33,18 @@
 //! It is an upper bound set by the discharge opening (a choke-fed chamber can pass no more);
 //! calibrate it with plant data.
 
+use std::f64::consts::TAU;
+
 use crate::model::math::Vec3;
 use crate::model::validation::{non_negative, positive, ValidationError};
 
 use super::gap::{Chamber, CycleMotion};
 use super::pressure::PressureLaw;
 use super::zones::ChamberCycle;
+
+/// A bed expands (opens) when `dV/dt` exceeds this fraction of its cycle rate scale
+/// `(V_o − V_c) 2π/T`; below it the rate is round-off around the closed position.
+const OPENING_RATE_TOLERANCE: f64 = 1e-9;
 
 /// Default bulk density of crushed rock in the chamber (kg/m³), a typical 1.6 t/m³.
 pub const DEFAULT_BULK_DENSITY: f64 = 1600.0;
@@ -93,8 +107,12 @@ impl CrushingLoad {
                     let st = chamber
                         .cell_state(m, zone.bottom, zone.top, s)
                         .map_err(|e| e.failure.at(motion.time(i), e.z, e.theta))?;
-                    if st.volume_rate >= 0.0 {
-                        continue; // opening: no load
+                    // Opening: no load. At the closed position itself (rate zero up to round-off)
+                    // the bed carries its peak pressure, so the sampled series does not depend
+                    // on the sign of a round-off rate.
+                    let rate_scale = (cell.open_volume - cell.closed_volume) * TAU / motion.period();
+                    if st.volume_rate > OPENING_RATE_TOLERANCE * rate_scale {
+                        continue;
                     }
                     let p = law.pressure(1.0 - st.volume / cell.open_volume, sigma(k));
                     f += st.force * p;

@@ -3,7 +3,7 @@
 //!
 //! **Stacking (free-fall rule).** Zone 1 starts at the feed level `h_0`. Material at `h_{k−1}`
 //! falls freely while the gap there opens, for the opening time `t_open` (closed → open
-//! position, the sector mean), and is caught by the next closing stroke `½ g t_open²` lower:
+//! position, the sector mean, resolved to one sample step), and is caught by the next closing stroke `½ g t_open²` lower:
 //! `h_k = h_{k−1} − ½ g t_open(h_{k−1})²`. Zone k spans `[h_k, h_{k−1}]` and is compressed at
 //! its lower edge `h_k`; the last zone is cut at the discharge level. So the number of zones
 //! follows from ω and the chamber: slower gyration, longer falls, fewer zones. When the first

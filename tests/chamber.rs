@@ -1,0 +1,378 @@
+//! The crushing chamber (MODEL.md §7): gap geometry against closed forms, zones from ω and the
+//! eccentric angle, the crushing wrench against the energy identity work = E1.
+
+use std::f64::consts::{PI, TAU};
+
+use crusher_cycle::model::chamber::{
+    Capacity, Chamber, ChamberCycle, ChamberWarning, CrushingLoad, CycleMotion, LinerProfile, PressureLaw,
+    DEFAULT_BULK_DENSITY, STANDARD_GRAVITY,
+};
+use crusher_cycle::model::math::{euler_rate_matrix, Mat3, Vec3, Vec6};
+use crusher_cycle::model::pose::PoseState;
+use crusher_cycle::model::trajectory::Harmonic;
+use nalgebra::Rotation3;
+
+/// Root-search and round-off level of a gap (m): the Illinois iteration stops at 1e-14 r_c.
+const GAP_ROUNDOFF: f64 = 1e-11;
+/// Home of O1 and the gyration pivot (m): a spider bearing 0.75 m above O1.
+const HOME: [f64; 3] = [0.0, 0.0, 0.45];
+const PIVOT: [f64; 3] = [0.0, 0.0, 1.2];
+
+fn rz(a: f64) -> Mat3 {
+    *Rotation3::from_axis_angle(&Vec3::z_axis(), a).matrix()
+}
+fn ry(a: f64) -> Mat3 {
+    *Rotation3::from_axis_angle(&Vec3::y_axis(), a).matrix()
+}
+
+/// Gyration (MODEL.md §2): `R = Rz(ωt) Ry(θ) Rz(−ωt)`, `p = pivot + R (home − pivot)`,
+/// `ω_vec = ω (e_z − R e_z)` (from `Ṙ Rᵀ`), `v = ω_vec × (p − pivot)`; Euler ZYX angles from R
+/// and rates `q̇_e = E⁻¹ ω_vec`. Accelerations are not used by the chamber and left zero.
+fn gyration_pose(omega: f64, theta: f64, t: f64) -> PoseState {
+    let (home, pivot) = (Vec3::from(HOME), Vec3::from(PIVOT));
+    let r = rz(omega * t) * ry(theta) * rz(-omega * t);
+    let p = pivot + r * (home - pivot);
+    let w = (Vec3::z() - r * Vec3::z()) * omega;
+    let v = w.cross(&(p - pivot));
+    let beta = -r[(2, 0)].asin();
+    let alpha = r[(2, 1)].atan2(r[(2, 2)]);
+    let gamma = r[(1, 0)].atan2(r[(0, 0)]);
+    let rates = euler_rate_matrix(beta, gamma).lu().solve(&w).expect("E regular away from β = ±π/2");
+    let pose = PoseState {
+        q: Vec6::new(p.x, p.y, p.z, alpha, beta, gamma),
+        q_dot: Vec6::new(v.x, v.y, v.z, rates.x, rates.y, rates.z),
+        q_ddot: Vec6::zeros(),
+    };
+    assert!((pose.rotation() - r).norm() < 1e-12 && (pose.angular_velocity() - w).norm() < 1e-12);
+    pose
+}
+
+/// One period sampled at `m` equal steps, both ends included.
+fn gyration_cycle(omega: f64, theta: f64, m: usize) -> CycleMotion {
+    let period = TAU / omega;
+    let times: Vec<f64> = (0..=m).map(|i| i as f64 * period / m as f64).collect();
+    let poses: Vec<PoseState> = times.iter().map(|&t| gyration_pose(omega, theta, t)).collect();
+    CycleMotion::new(&times, &poses, period).unwrap()
+}
+
+/// A converging cone chamber: concave r 0.33 → 0.19 m over z 0.42 → 0.82 m (base frame);
+/// mantle r 0.29 → 0.11 m over ζ −0.05 → 0.40 m (mantle frame, O1 at z = 0.45 m at home).
+/// Open gap ≈ 48 mm at the discharge, 68 mm at the top.
+fn cone_chamber(sectors: usize, bands: usize) -> Chamber {
+    let concave = LinerProfile::new(&[(0.42, 0.33), (0.62, 0.26), (0.82, 0.19)]).unwrap();
+    let mantle = LinerProfile::new(&[(-0.05, 0.29), (0.40, 0.11)]).unwrap();
+    Chamber::new(concave, mantle, 0.80, sectors, bands).unwrap()
+}
+
+/// Two coaxial cylinders at home: concave r = 0.35 m, mantle r = 0.30 m.
+fn cylinder_chamber(sectors: usize) -> Chamber {
+    let concave = LinerProfile::new(&[(0.30, 0.35), (0.90, 0.35)]).unwrap();
+    let mantle = LinerProfile::new(&[(-0.20, 0.30), (0.50, 0.30)]).unwrap();
+    Chamber::new(concave, mantle, 0.85, sectors, 4).unwrap()
+}
+
+/// Horizontal distance from the base axis to a cylinder of radius `r` whose axis passes through
+/// the pivot tilted by θ towards azimuth `tilt_az`, along azimuth `az` at height `z`: the section
+/// is an ellipse centred at `c = (z − z_p) tan θ` (along the tilt) with semi-axes `r / cos θ`
+/// (along the tilt) and `r`; the positive root of the ray–ellipse quadratic.
+fn tilted_cylinder_radius(r: f64, theta: f64, tilt_az: f64, az: f64, z: f64) -> f64 {
+    let c = (z - PIVOT[2]) * theta.tan();
+    let (a, b) = (r / theta.cos(), r);
+    let psi = az - tilt_az;
+    let qa = psi.cos().powi(2) / (a * a) + psi.sin().powi(2) / (b * b);
+    let qb = -2.0 * c * psi.cos() / (a * a);
+    let qc = c * c / (a * a) - 1.0;
+    (-qb + (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa)
+}
+
+#[test]
+fn tilted_cylinder_gap_matches_the_ellipse_and_css_oss_by_hand() {
+    let (omega, theta, sectors) = (30.0, 0.01, 36);
+    // 2·sectors samples per period: every sector's mid-azimuth meets the tilt direction and
+    // its opposite at a sample, so the sampled extremes are the true ones.
+    let motion = gyration_cycle(omega, theta, 2 * sectors);
+    let chamber = cylinder_chamber(sectors);
+    for i in [0, 5, 17] {
+        for (z, az) in [(0.4, 0.3), (0.6, 2.0), (0.8, 4.4)] {
+            let g = chamber.gap_at(&motion, i, z, az).unwrap().gap;
+            let exact = 0.35 - tilted_cylinder_radius(0.30, theta, omega * motion.time(i), az, z);
+            assert!((g - exact).abs() < GAP_ROUNDOFF, "t {} z {z} az {az}: {g} vs {exact}", motion.time(i));
+        }
+    }
+    let cycle = ChamberCycle::new(&chamber, &motion, STANDARD_GRAVITY, 11).unwrap();
+    // At the discharge: closest approach |c| + a on the side opposite the tilt, farthest a − |c|.
+    let zd = cycle.range.discharge;
+    let c = (PIVOT[2] - zd) * theta.tan();
+    let a = 0.30 / theta.cos();
+    assert!((cycle.profile.css - (0.35 - (c + a))).abs() < GAP_ROUNDOFF);
+    assert!((cycle.profile.oss - (0.35 - (a - c))).abs() < GAP_ROUNDOFF);
+    // Throw = OSS − CSS = 2 (z_p − z_d) tan θ.
+    assert!((cycle.profile.oss - cycle.profile.css - 2.0 * c).abs() < GAP_ROUNDOFF);
+    // The discharge is the mantle's lower rim at its highest: p_z + cos θ ζ0 + r0 sin θ.
+    let rim = PIVOT[2] + (HOME[2] - PIVOT[2]) * theta.cos() - 0.20 * theta.cos() + 0.30 * theta.sin();
+    assert!((zd - rim.max(0.30)).abs() < 1e-12);
+}
+
+/// First-harmonic fit of `g(θ)` over `n` equally spaced azimuths: `(mean, a1, b1, rms residual)`.
+fn first_harmonic(gaps: &[f64]) -> (f64, f64, f64, f64) {
+    let n = gaps.len() as f64;
+    let angle = |k: usize| TAU * k as f64 / n;
+    let mean = gaps.iter().sum::<f64>() / n;
+    let a1 = 2.0 / n * gaps.iter().enumerate().map(|(k, g)| g * angle(k).cos()).sum::<f64>();
+    let b1 = 2.0 / n * gaps.iter().enumerate().map(|(k, g)| g * angle(k).sin()).sum::<f64>();
+    let rms = (gaps.iter().enumerate().map(|(k, g)| (g - mean - a1 * angle(k).cos() - b1 * angle(k).sin()).powi(2)).sum::<f64>() / n)
+        .sqrt();
+    (mean, a1, b1, rms)
+}
+
+#[test]
+fn gyration_gap_is_a_sinusoid_with_the_throw_of_the_geometry() {
+    // First order in θ: the mantle point moves by θ u × (x − pivot) with u ⊥ the tilt, so the
+    // horizontal gap changes by θ cos ψ (z_p − z − r_m' ρ), ψ the azimuth from the tilt
+    // direction: the half-throw is θ (z_p − z − r_m' ρ) and the gap is largest towards the tilt.
+    let (omega, theta) = (30.0, 0.01);
+    let chamber = cone_chamber(36, 4);
+    let motion = gyration_cycle(omega, theta, 48);
+    let slope = (0.11 - 0.29) / 0.45;
+    // Second-order terms are O(θ) relative to the first-order half-throw.
+    let rel_tol = 2.0 * theta;
+    for i in [0, 7, 30] {
+        let tilt_az = omega * motion.time(i);
+        for z in [0.45, 0.6, 0.75] {
+            let gaps: Vec<f64> =
+                (0..144).map(|k| chamber.gap_at(&motion, i, z, TAU * k as f64 / 144.0).unwrap().gap).collect();
+            let (mean, a1, b1, rms) = first_harmonic(&gaps);
+            let rho = chamber.concave.radius_clamped(z).0 - mean;
+            let half_throw = theta * (PIVOT[2] - z - slope * rho);
+            let amp = a1.hypot(b1);
+            assert!((amp - half_throw).abs() < rel_tol * half_throw, "z {z}: {amp} vs {half_throw}");
+            // The open side faces the tilt direction.
+            let phase = b1.atan2(a1);
+            let dphi = (phase - tilt_az).rem_euclid(TAU);
+            assert!(dphi.min(TAU - dphi) < rel_tol, "phase {phase} vs tilt {tilt_az}");
+            assert!(rms < rel_tol * half_throw, "not a sinusoid: rms {rms} vs amplitude {amp}");
+        }
+    }
+}
+
+#[test]
+fn slower_gyration_stacks_fewer_zones_and_the_seed_speed_falls_through() {
+    let chamber = cone_chamber(12, 2);
+    let count = |omega: f64| {
+        let cycle = ChamberCycle::new(&chamber, &gyration_cycle(omega, 0.01, 24), STANDARD_GRAVITY, 5).unwrap();
+        // Zones tile [discharge, feed] without gaps; every fall but the last is ½ g (T/2)².
+        let t_half = PI / omega;
+        assert!((cycle.zones[0].top - chamber.feed_level).abs() < 1e-15);
+        assert!((cycle.zones.last().unwrap().bottom - cycle.range.discharge).abs() < 1e-15);
+        for pair in cycle.zones.windows(2) {
+            assert_eq!(pair[0].bottom, pair[1].top);
+            let fall = pair[0].top - pair[0].bottom;
+            assert!((fall - 0.5 * STANDARD_GRAVITY * t_half * t_half).abs() < 1e-12);
+        }
+        (cycle.zone_count(), cycle.warnings)
+    };
+    let (fast, slow, slower) = (count(40.0), count(25.0), count(12.0));
+    assert!(fast.0 > slow.0 && slow.0 > slower.0, "{} {} {}", fast.0, slow.0, slower.0);
+    assert!(fast.1.is_empty());
+    let (seed, warnings) = count(1.483);
+    assert_eq!(seed, 1);
+    match warnings.as_slice() {
+        [ChamberWarning::FallsThrough { fall, chamber_height }] => assert!(fall > chamber_height),
+        other => panic!("expected a falls-through warning, got {other:?}"),
+    }
+}
+
+#[test]
+fn larger_eccentric_angle_compresses_more() {
+    let chamber = cone_chamber(12, 2);
+    let zones = |theta: f64| ChamberCycle::new(&chamber, &gyration_cycle(30.0, theta, 24), STANDARD_GRAVITY, 5).unwrap();
+    let (small, large) = (zones(0.006), zones(0.012));
+    assert_eq!(small.zone_count(), large.zone_count()); // zones depend on ω only
+    for (a, b) in small.zones.iter().zip(&large.zones) {
+        assert!(b.epsilon > a.epsilon && a.epsilon > 0.0);
+        assert!(b.closed_gap < a.closed_gap);
+    }
+    assert!(large.profile.oss - large.profile.css > small.profile.oss - small.profile.css);
+}
+
+/// Mantle's work on the bed over the samples, `−∫ (F_ext·v_O1 + N_ext·ω) dt` (trapezoid), from
+/// the wrench series and the pose velocities only.
+fn work_on_bed(load: &CrushingLoad, motion: &CycleMotion) -> f64 {
+    let power: Vec<f64> = motion
+        .samples()
+        .iter()
+        .zip(load.force.iter().zip(&load.moment))
+        .map(|(m, (f, n))| -(f.dot(&m.velocity) + n.dot(&m.angular_velocity)))
+        .collect();
+    let t = motion.times();
+    (1..t.len()).map(|i| 0.5 * (power[i] + power[i - 1]) * (t[i] - t[i - 1])).sum()
+}
+
+fn energy_error(chamber: &Chamber, motion: &CycleMotion, law: &PressureLaw) -> (f64, CrushingLoad) {
+    let cycle = ChamberCycle::new(chamber, motion, STANDARD_GRAVITY, 5).unwrap();
+    let load = CrushingLoad::new(chamber, motion, &cycle, law, &[]).unwrap();
+    assert!(load.energy > 0.0);
+    ((work_on_bed(&load, motion) - load.energy).abs() / load.energy, load)
+}
+
+/// The trapezoid work and the sampled V_o, V_c are O(Δt²): halving Δt must cut the error by
+/// well over 2 (4 asymptotically); 3 leaves room for the pre-asymptotic range.
+const MIN_CONVERGENCE_RATIO: f64 = 3.0;
+
+#[test]
+fn mantle_work_on_the_bed_equals_e1_and_converges_with_the_step() {
+    let law = PressureLaw::new(2.0e6, 2.5e8, 0.0).unwrap();
+    let chamber = cone_chamber(8, 4);
+    let errors: Vec<f64> =
+        [64, 128, 256, 512].iter().map(|&m| energy_error(&chamber, &gyration_cycle(30.0, 0.01, m), &law).0).collect();
+    eprintln!("gyration: relative |work − E1| / E1 for 64, 128, 256, 512 samples: {errors:?}");
+    for pair in errors.windows(2) {
+        assert!(pair[0] > MIN_CONVERGENCE_RATIO * pair[1], "errors {errors:?}");
+    }
+    assert!(errors[3] < 1e-3, "errors {errors:?}");
+}
+
+#[test]
+fn identity_holds_for_every_sector_count_and_the_wrench_converges_with_sectors() {
+    // The load and the bed volumes share their quadrature nodes, so the identity error is the
+    // time discretisation alone, whatever the sector count; the wrench itself converges to the
+    // continuum one as the sectors are refined.
+    let law = PressureLaw::default();
+    let motion = gyration_cycle(30.0, 0.01, 192);
+    let mut forces = Vec::new();
+    for sectors in [6, 12, 24, 48] {
+        let (err, load) = energy_error(&cone_chamber(sectors, 2), &motion, &law);
+        assert!(err < 1e-3, "sectors {sectors}: error {err}");
+        // Cycle-mean horizontal force magnitude.
+        eprintln!("sectors {sectors}: identity error {err:e}");
+        forces.push(load.force.iter().map(|f| f.x.hypot(f.y)).sum::<f64>() / load.force.len() as f64);
+    }
+    eprintln!("cycle-mean horizontal force (N) for 6, 12, 24, 48 sectors: {forces:?}");
+    let diffs: Vec<f64> = forces.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+    for pair in diffs.windows(2) {
+        assert!(pair[1] < pair[0], "force {forces:?}");
+    }
+    // Kilonewton order for this 0.3 m chamber at 286 rpm.
+    assert!(forces[3] > 1e3, "force {forces:?}");
+}
+
+#[test]
+fn identity_holds_for_a_harmonic_trajectory_too() {
+    // Circular translation of O1 with a small first-order tilt: any trajectory source works.
+    let omega = 25.0;
+    let e = 0.004;
+    let h = Harmonic::new(
+        omega,
+        Vec6::new(0.0, 0.0, HOME[2], 0.0, 0.0, 0.0),
+        vec![Vec6::new(e, 0.0, 0.0, 0.0, 0.004, 0.0)],
+        vec![Vec6::new(0.0, e, 0.0, -0.004, 0.0, 0.0)],
+    )
+    .unwrap();
+    let period = TAU / omega;
+    let law = PressureLaw::default();
+    let chamber = cone_chamber(12, 4);
+    let errors: Vec<f64> = [96, 192, 384]
+        .iter()
+        .map(|&m| {
+            let times: Vec<f64> = (0..=m).map(|i| i as f64 * period / m as f64).collect();
+            let poses: Vec<PoseState> = times.iter().map(|&t| h.state(t)).collect();
+            energy_error(&chamber, &CycleMotion::new(&times, &poses, period).unwrap(), &law).0
+        })
+        .collect();
+    eprintln!("harmonic: relative |work − E1| / E1 for 96, 192, 384 samples: {errors:?}");
+    for pair in errors.windows(2) {
+        assert!(pair[0] > MIN_CONVERGENCE_RATIO * pair[1], "errors {errors:?}");
+    }
+}
+
+#[test]
+fn crushing_wrench_rotates_with_the_gyration() {
+    // A quarter period later the pose is the current one turned by Rz(π/2); with sectors and
+    // samples both divisible by 4 the discretised chamber has the same symmetry, so the wrench
+    // (force and moment about O1) turns with it to round-off.
+    let (m, sectors) = (64, 16);
+    let chamber = cone_chamber(sectors, 4);
+    let motion = gyration_cycle(30.0, 0.01, m);
+    let cycle = ChamberCycle::new(&chamber, &motion, STANDARD_GRAVITY, 5).unwrap();
+    let load = CrushingLoad::new(&chamber, &motion, &cycle, &PressureLaw::default(), &[]).unwrap();
+    let quarter = rz(PI / 2.0);
+    let scale = load.force.iter().map(|f| f.norm()).fold(0.0, f64::max);
+    let mscale = load.moment.iter().map(|n| n.norm()).fold(0.0, f64::max);
+    assert!(scale > 0.0 && mscale > 0.0);
+    for i in 0..m - m / 4 {
+        let j = i + m / 4;
+        assert!((load.force[j] - quarter * load.force[i]).norm() < 1e-9 * scale, "sample {i}");
+        assert!((load.moment[j] - quarter * load.moment[i]).norm() < 1e-9 * mscale, "sample {i}");
+    }
+    // The closing sectors lie just behind the closed side (ψ ∈ (π, 2π)); the bed pushes the
+    // mantle away from them, so the horizontal force has a positive component along the tilt.
+    for (i, f) in load.force.iter().enumerate() {
+        let tilt = Vec3::new((30.0 * motion.time(i)).cos(), (30.0 * motion.time(i)).sin(), 0.0);
+        assert!(f.dot(&tilt) > 0.0, "sample {i}: force {f:?}");
+    }
+}
+
+#[test]
+fn capacity_is_the_free_fall_slug_through_the_open_discharge() {
+    let (omega, theta, sectors) = (30.0, 0.01, 36);
+    let chamber = cylinder_chamber(sectors);
+    let motion = gyration_cycle(omega, theta, 2 * sectors);
+    let cycle = ChamberCycle::new(&chamber, &motion, STANDARD_GRAVITY, 5).unwrap();
+    let law = PressureLaw::default();
+    let load = CrushingLoad::new(&chamber, &motion, &cycle, &law, &[]).unwrap();
+    let cap = Capacity::new(&chamber, &cycle, motion.period(), DEFAULT_BULK_DENSITY, load.energy).unwrap();
+    // Every sector opens to OSS once per cycle and the bed falls ½ g (T/2)²; the open annulus of
+    // the whole discharge, summed over sectors, is ½ Σ (r_c² − ρ_o²) Δθ.
+    let t_half = PI / omega;
+    let fall = 0.5 * STANDARD_GRAVITY * t_half * t_half;
+    let zd = cycle.range.discharge;
+    let annulus: f64 = (0..sectors)
+        .map(|s| {
+            let az = chamber.sector_angle(s);
+            // Open when the tilt faces the sector (ψ = 0).
+            let rho_open = tilted_cylinder_radius(0.30, theta, az, az, zd);
+            0.5 * (0.35f64.powi(2) - rho_open.powi(2)) * TAU / sectors as f64
+        })
+        .sum();
+    let expected = DEFAULT_BULK_DENSITY * annulus * fall / motion.period();
+    assert!((cap.mass_flow - expected).abs() < 1e-9 * expected);
+    assert!((cap.specific_energy * cap.mass_flow * motion.period() - load.energy).abs() < 1e-9 * load.energy);
+}
+
+#[test]
+fn bad_chambers_name_the_field() {
+    let concave = LinerProfile::new(&[(0.42, 0.33), (0.82, 0.19)]).unwrap();
+    let mantle = LinerProfile::new(&[(-0.05, 0.29), (0.40, 0.11)]).unwrap();
+    // Penetration: an eccentric angle whose throw exceeds the gap.
+    let chamber = Chamber::new(concave.clone(), mantle.clone(), 0.80, 12, 2).unwrap();
+    let e = ChamberCycle::new(&chamber, &gyration_cycle(30.0, 0.08, 24), STANDARD_GRAVITY, 5).unwrap_err();
+    assert_eq!(e.field, "mantle");
+    assert!(e.reason.contains("touches or crosses") && e.reason.contains("t = ") && e.reason.contains("z = "), "{e}");
+    // Feed below the discharge; feed above the liners.
+    // (a mantle starting at ζ = 0 puts the discharge at its rim, ≈ 0.45 m, above the concave bottom)
+    let short_mantle = LinerProfile::new(&[(0.0, 0.27), (0.40, 0.11)]).unwrap();
+    let low = Chamber::new(concave.clone(), short_mantle, 0.44, 12, 2).unwrap();
+    assert_eq!(ChamberCycle::new(&low, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field, "feed_level");
+    assert_eq!(Chamber::new(concave.clone(), mantle.clone(), 0.30, 12, 2).unwrap_err().field, "feed_level");
+    let high = Chamber::new(concave.clone(), mantle.clone(), 0.95, 12, 2).unwrap();
+    assert_eq!(ChamberCycle::new(&high, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field, "feed_level");
+    // A mantle at rest compresses nothing.
+    let rest = PoseState::at_rest(Vec6::new(0.0, 0.0, HOME[2], 0.0, 0.0, 0.0));
+    let still = CycleMotion::new(&[0.0, 0.1, 0.2], &[rest; 3], 0.2).unwrap();
+    assert_eq!(ChamberCycle::new(&chamber, &still, STANDARD_GRAVITY, 5).unwrap_err().field, "poses");
+    // Sector bounds, motion shape, spreads.
+    assert_eq!(Chamber::new(concave.clone(), mantle.clone(), 0.8, 0, 2).unwrap_err().field, "sectors");
+    assert_eq!(Chamber::new(concave, mantle, 0.8, 721, 2).unwrap_err().field, "sectors");
+    assert_eq!(CycleMotion::new(&[0.0, 0.1], &[rest; 2], 0.1).unwrap_err().field, "times");
+    assert_eq!(CycleMotion::new(&[0.0, 0.1, 0.1], &[rest; 3], 0.1).unwrap_err().field, "times[2]");
+    assert_eq!(CycleMotion::new(&[0.0, 0.1, 0.2], &[rest; 3], 1.0).unwrap_err().field, "times");
+    assert_eq!(CycleMotion::new(&[0.0, 0.1, 0.2], &[rest; 3], -1.0).unwrap_err().field, "period");
+    let motion = gyration_cycle(30.0, 0.01, 24);
+    let cycle = ChamberCycle::new(&chamber, &motion, STANDARD_GRAVITY, 5).unwrap();
+    let e = CrushingLoad::new(&chamber, &motion, &cycle, &PressureLaw::default(), &[0.1]).unwrap_err();
+    assert_eq!(e.field, "spreads");
+    assert_eq!(ChamberCycle::new(&chamber, &motion, 0.0, 5).unwrap_err().field, "gravity");
+    // Profile errors carry their index (the caller prefixes `concave` / `mantle`).
+    assert_eq!(LinerProfile::new(&[(0.4, 0.3), (0.3, 0.2)]).unwrap_err().at("concave").field, "concave[1].z");
+    assert_eq!(LinerProfile::new(&[(0.4, -0.3), (0.5, 0.2)]).unwrap_err().at("mantle").field, "mantle[0].r");
+}
