@@ -376,3 +376,30 @@ fn bad_chambers_name_the_field() {
     assert_eq!(LinerProfile::new(&[(0.4, 0.3), (0.3, 0.2)]).unwrap_err().at("concave").field, "concave[1].z");
     assert_eq!(LinerProfile::new(&[(0.4, -0.3), (0.5, 0.2)]).unwrap_err().at("mantle").field, "mantle[0].r");
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+    /// The solved mantle point lies on the moved mantle surface, `|X_⊥| = r_m(X_3)` with
+    /// `X = Rᵀ(x − p)`, and its normal is orthogonal to the surface's meridian and hoop tangents.
+    #[test]
+    fn solved_point_is_on_the_mantle_surface(
+        omega in 5.0f64..60.0, theta in 0.0f64..0.02, t in 0.0f64..1.0, z in 0.43f64..0.80, az in 0.0f64..TAU,
+    ) {
+        let chamber = cone_chamber(4, 1);
+        let pose = gyration_pose(omega, theta, t);
+        let motion = CycleMotion::new(&[0.0, 0.5, 1.0], &[pose; 3], 1.0).unwrap();
+        let pt = chamber.gap_at(&motion, 0, z, az).unwrap();
+        proptest::prop_assert!(pt.gap > 0.0);
+        let (r, p) = (pose.rotation(), pose.position());
+        let x = Vec3::new(pt.rho * az.cos(), pt.rho * az.sin(), z);
+        let xm = r.transpose() * (x - p);
+        let (rm, slope) = chamber.mantle.radius_clamped(xm.z);
+        proptest::prop_assert!((xm.x.hypot(xm.y) - rm).abs() < GAP_ROUNDOFF);
+        let radial = Vec3::new(xm.x, xm.y, 0.0).normalize();
+        let meridian = r * (radial * slope + Vec3::z());
+        let hoop = r * Vec3::z().cross(&radial);
+        proptest::prop_assert!(pt.normal.dot(&meridian).abs() < 1e-12 && pt.normal.dot(&hoop).abs() < 1e-12);
+        proptest::prop_assert!((pt.gap - (chamber.concave.radius_clamped(z).0 - pt.rho)).abs() < 1e-15);
+    }
+}

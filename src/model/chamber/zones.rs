@@ -172,35 +172,37 @@ impl Chamber {
     }
 }
 
-/// Zone edges `[(bottom, top, fall_time)]` by the free-fall rule, from the feed level down.
+/// One zone's edges from the stacking, with the gaps at its compression height.
+struct ZoneEdge {
+    bottom: f64,
+    top: f64,
+    fall_time: f64,
+    bottom_gaps: HeightGaps,
+}
+
+/// Zone edges by the free-fall rule, from the feed level down.
 fn stack(
     chamber: &Chamber,
     motion: &CycleMotion,
     range: &ChamberRange,
     gravity: f64,
-) -> Result<(Vec<(f64, f64, f64)>, Vec<HeightGaps>, Option<ChamberWarning>), ValidationError> {
+) -> Result<(Vec<ZoneEdge>, Option<ChamberWarning>), ValidationError> {
     let mut edges = Vec::new();
-    let mut bottoms = Vec::new();
-    let mut warning = None;
     let mut top = chamber.feed_level;
     for k in 0..MAX_ZONES {
         let gaps = HeightGaps::at(chamber, motion, top)?;
-        let t_open = gaps.mean_opening_time();
+        let fall_time = gaps.mean_opening_time();
         // MODEL.md §7: the next compression starts ½ g t_open² lower. A gap that does not move
         // lets the material fall straight through.
-        let fall = if gaps.moves() { 0.5 * gravity * t_open * t_open } else { f64::INFINITY };
-        let next = top - fall;
-        if next <= range.discharge {
-            if k == 0 {
-                warning = Some(ChamberWarning::FallsThrough { fall, chamber_height: chamber.feed_level - range.discharge });
-            }
-            edges.push((range.discharge, top, t_open));
-            bottoms.push(HeightGaps::at(chamber, motion, range.discharge)?);
-            return Ok((edges, bottoms, warning));
+        let fall = if gaps.moves() { 0.5 * gravity * fall_time * fall_time } else { f64::INFINITY };
+        let bottom = (top - fall).max(range.discharge);
+        edges.push(ZoneEdge { bottom, top, fall_time, bottom_gaps: HeightGaps::at(chamber, motion, bottom)? });
+        if bottom <= range.discharge {
+            let warning = (k == 0)
+                .then_some(ChamberWarning::FallsThrough { fall, chamber_height: chamber.feed_level - range.discharge });
+            return Ok((edges, warning));
         }
-        edges.push((next, top, t_open));
-        bottoms.push(HeightGaps::at(chamber, motion, next)?);
-        top = next;
+        top = bottom;
     }
     Err(ValidationError::new(
         "period",
@@ -219,10 +221,11 @@ impl ChamberCycle {
         positive("gravity", gravity)?;
         let range = ChamberRange::new(chamber, motion)?;
         let profile = GapProfile::new(chamber, motion, &range, profile_levels)?;
-        let (edges, bottoms, warning) = stack(chamber, motion, &range, gravity)?;
+        let (edges, warning) = stack(chamber, motion, &range, gravity)?;
         chamber.check_work(motion.len(), edges.len())?;
         let mut zones = Vec::with_capacity(edges.len());
-        for (&(bottom, top, fall_time), gaps) in edges.iter().zip(&bottoms) {
+        for ZoneEdge { bottom, top, fall_time, bottom_gaps: gaps } in &edges {
+            let (bottom, top, fall_time) = (*bottom, *top, *fall_time);
             let mut cells = Vec::with_capacity(chamber.sectors);
             for s in 0..chamber.sectors {
                 let (mut v_max, mut v_min, mut area) = (f64::NEG_INFINITY, f64::INFINITY, 0.0);
