@@ -403,3 +403,22 @@ proptest::proptest! {
         proptest::prop_assert!((pt.gap - (chamber.concave.radius_clamped(z).0 - pt.rho)).abs() < 1e-15);
     }
 }
+
+#[test]
+fn zone_liner_areas_add_up_to_the_mantle_band() {
+    // Σ A_k over the zones is the mantle's lateral area between the discharge and the feed
+    // level. The cone's area element is linear in z (midpoint rule exact) and the first-order
+    // tilt terms cancel over the sectors, so the residue is O(θ²) ≈ 1e-6 relative at θ = 1e-3.
+    let theta = 1e-3;
+    let chamber = cone_chamber(12, 2);
+    let cycle = ChamberCycle::new(&chamber, &gyration_cycle(30.0, theta, 24), STANDARD_GRAVITY, 5).unwrap();
+    let total: f64 = cycle.zones.iter().map(|z| z.area).sum();
+    // At home O1 is at z = 0.45 m; the gyration moves it by O(θ²) vertically.
+    let band = chamber.mantle.lateral_area(cycle.range.discharge - HOME[2], chamber.feed_level - HOME[2]);
+    assert!((total - band).abs() < 1e-5 * band, "{total} vs {band}");
+    // E1_k = A_k b_k ∫p dε with A_k b_k the open bed volume (seed eq. 53).
+    for z in &cycle.zones {
+        let v_open: f64 = z.cells.iter().map(|c| c.open_volume).sum();
+        assert!((z.area * z.bed_height - v_open).abs() < 1e-12 * v_open);
+    }
+}

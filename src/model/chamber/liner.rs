@@ -92,10 +92,10 @@ impl LinerProfile {
     /// Radius `r(z)` (m) and slope `dr/dz` (dimensionless) on the segment holding `z`; beyond
     /// the ends the end radius with zero slope (a cylindrical continuation).
     pub fn radius_clamped(&self, z: f64) -> (f64, f64) {
-        if z <= self.z_min() {
+        if z < self.z_min() {
             return (self.r_bottom(), 0.0);
         }
-        if z >= self.z_max() {
+        if z > self.z_max() {
             return (self.r_top(), 0.0);
         }
         let i = self.segment(z);
@@ -113,8 +113,8 @@ impl LinerProfile {
             if hi <= lo {
                 continue;
             }
-            let (r_lo, slope) = self.radius_clamped(lo);
-            let r_hi = r_lo + slope * (hi - lo);
+            let slope = (self.r[i + 1] - self.r[i]) / (self.z[i + 1] - self.z[i]);
+            let (r_lo, r_hi) = (self.r[i] + slope * (lo - self.z[i]), self.r[i] + slope * (hi - self.z[i]));
             area += std::f64::consts::PI * (r_lo + r_hi) * (hi - lo) * (1.0 + slope * slope).sqrt();
         }
         area
@@ -134,6 +134,8 @@ mod tests {
         assert!((p.radius_clamped(0.2).0 - 0.20).abs() < 1e-15);
         assert_eq!(p.radius_clamped(-1.0), (0.30, 0.0));
         assert_eq!(p.radius_clamped(9.0), (0.15, 0.0));
+        // The ends themselves belong to their segments (slope kept).
+        assert!((p.radius_clamped(0.0).1 + 0.5).abs() < 1e-15 && (p.radius_clamped(0.3).1 + 0.5).abs() < 1e-15);
     }
 
     #[test]
