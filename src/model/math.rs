@@ -33,6 +33,14 @@ pub fn rotation_zyx(alpha: f64, beta: f64, gamma: f64) -> Mat3 {
     )
 }
 
+/// Euler ZYX angles `[α, β, γ]` of a rotation, the inverse of [`rotation_zyx`], with
+/// `β = −asin(R₃₁) ∈ [−π/2, π/2]`, `α = atan2(R₃₂, R₃₃)`, `γ = atan2(R₂₁, R₁₁)` (MODEL.md §1).
+/// At `|β| = π/2` (gimbal lock, `E` singular) α and γ are not unique; callers check `cos β`.
+pub fn euler_zyx_from_rotation(r: &Mat3) -> Vec3 {
+    let beta = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    Vec3::new(r[(2, 1)].atan2(r[(2, 2)]), beta, r[(1, 0)].atan2(r[(0, 0)]))
+}
+
 /// Euler-rate map `E(β, γ)` with `ω = E q̇_e`, `q_e = [α, β, γ]` (MODEL.md §3, seed eq. 19).
 ///
 /// `E = [[cγcβ, −sγ, 0], [sγcβ, cγ, 0], [−sβ, 0, 1]]`: its columns are the rotation axes of
@@ -94,6 +102,13 @@ mod tests {
         let ours = rotation_zyx(a, b, g);
         let theirs = *Rotation3::from_euler_angles(a, b, g).matrix();
         assert_relative_eq!(ours, theirs, epsilon = 1e-15);
+    }
+
+    #[test]
+    fn euler_angles_invert_the_rotation() {
+        let (a, b, g) = (0.3, -0.7, 1.9);
+        let e = euler_zyx_from_rotation(&rotation_zyx(a, b, g));
+        assert_relative_eq!(e, Vec3::new(a, b, g), epsilon = 1e-14);
     }
 
     #[test]

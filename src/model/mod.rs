@@ -7,10 +7,14 @@
 //! | [`pose`] | §1, §3 | pose state `q, q̇, q̈`, ω, ω̇ |
 //! | [`trajectory`] | §2 | trajectory sources and the sample grid |
 //! | [`kinematics`] | §3 | inverse kinematics and Jacobians |
+//! | [`forward_kinematics`] | §3 | pose from measured leg lengths (Newton–Raphson on SO(3)) |
+//! | [`csv`] | §2 | seed Table 2 (ADAMS export) parser for sampled trajectories |
 //! | [`validation`] | — | the one validation error type |
 
 pub mod chamber;
+pub mod csv;
 pub mod design;
+pub mod forward_kinematics;
 pub mod kinematics;
 pub mod math;
 pub mod pose;
