@@ -1,10 +1,17 @@
 //! Request → engine → response, synchronously. The HTTP handlers run these on a blocking
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
-use super::dto::{CycleRequest, KinematicsResponse, WarningDto};
+use super::dto::{
+    CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse,
+    LegLengthsDto, PoseSeriesDto, WarningDto, WorkspaceResponse,
+};
 use super::error::ApiError;
 use crate::config::Limits;
-use crate::engine::run_kinematics;
+use crate::engine::{check_finite, run_kinematics};
+use crate::model::forward_kinematics::forward_kinematics_series;
+use crate::model::math::Vec3;
+use crate::model::trajectory::{fit_harmonic, OmegaChoice};
+use crate::model::validation::{finite_slice, ValidationError};
 
 /// `POST /v1/kinematics`.
 pub fn kinematics(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<KinematicsResponse, ApiError> {
@@ -12,6 +19,106 @@ pub fn kinematics(request: &CycleRequest, ignored_fields: &[String], limits: &Li
     let mut response = KinematicsResponse::from(run_kinematics(&input)?);
     response.summary.warnings.extend(ignored_field_warnings(ignored_fields));
     Ok(response)
+}
+
+/// `POST /v1/workspace`: leg ranges against the stroke and the worst cond(J_x), from the
+/// kinematics summary of the cycle.
+pub fn workspace(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<WorkspaceResponse, ApiError> {
+    let input = request.to_model(limits.max_samples)?;
+    let series = run_kinematics(&input)?;
+    let mut response = WorkspaceResponse::new(&series, &input.design, input.max_condition);
+    response.warnings.extend(ignored_field_warnings(ignored_fields));
+    Ok(response)
+}
+
+/// `POST /v1/trajectory/fit`: harmonic least-squares fit of sampled poses (MODEL.md §2).
+pub fn trajectory_fit(request: &FitRequest, ignored_fields: &[String], limits: &Limits) -> Result<FitResponse, ApiError> {
+    let home = match &request.home {
+        Some(h) => {
+            finite_slice("home", h)?;
+            Some(Vec3::from_column_slice(h))
+        }
+        None => None,
+    };
+    let rows = request.samples.rows(home, limits.max_samples).map_err(|e| e.at("samples"))?;
+    let (t, pose, relative) = (rows.t, rows.pose, rows.relative);
+    // Same sample rules as a sampled trajectory (≥ 4, strictly increasing, finite).
+    request.samples.sampled(t.clone(), pose.clone(), limits.max_samples).map_err(|e| e.at("samples"))?;
+    let choice = match (request.omega, request.omega_range) {
+        (Some(w), None) => OmegaChoice::Given(w),
+        (None, range) => OmegaChoice::Estimate(range.map(|[a, b]| (a, b))),
+        (Some(_), Some(_)) => return Err(ValidationError::new("omega_range", "give `omega` or `omega_range`, not both").into()),
+    };
+    let fit = fit_harmonic(&t, &pose, request.order, choice)
+        .map_err(|e| if e.field.starts_with('t') { e.at("samples") } else { e })?;
+    let mut response = FitResponse::new(fit, t.len(), relative);
+    for (name, column) in [("residual_rms", &response.residual_rms), ("r_squared", &response.r_squared)] {
+        check_finite(name, column, &[])?;
+    }
+    response.warnings.extend(ignored_field_warnings(ignored_fields));
+    Ok(response)
+}
+
+/// `POST /v1/forward-kinematics`: poses from measured leg lengths, warm-started sample to sample.
+pub fn forward_kinematics(
+    request: &ForwardKinematicsRequest,
+    ignored_fields: &[String],
+    limits: &Limits,
+) -> Result<ForwardKinematicsResponse, ApiError> {
+    let (design, rows, start, options) = request.to_model(limits.max_samples)?;
+    let solutions = forward_kinematics_series(&design, &rows, start, &options).map_err(|(k, e)| {
+        let field = match request.lengths {
+            LegLengthsDto::One(_) => "lengths".to_string(),
+            LegLengthsDto::Series(_) => format!("lengths[{k}]"),
+        };
+        ApiError::Invalid(ValidationError::new(field, e.to_string()))
+    })?;
+    let times: Vec<f64> = match &request.t {
+        Some(t) => t.clone(),
+        None => (0..rows.len()).map(|k| k as f64).collect(),
+    };
+    let column = |j: usize| solutions.iter().map(|s| s.pose[j]).collect::<Vec<f64>>();
+    let pose = PoseSeriesDto { x: column(0), y: column(1), z: column(2), alpha: column(3), beta: column(4), gamma: column(5) };
+    for (name, c) in [("pose.x", &pose.x), ("pose.y", &pose.y), ("pose.z", &pose.z), ("pose.alpha", &pose.alpha), ("pose.beta", &pose.beta), ("pose.gamma", &pose.gamma)] {
+        check_finite(name, c, &times)?;
+    }
+    let mut warnings = stroke_warnings(&rows, design.actuator.stroke_min, design.actuator.stroke_max, request.t.as_deref());
+    warnings.extend(ignored_field_warnings(ignored_fields));
+    Ok(ForwardKinematicsResponse {
+        t: request.t.clone(),
+        pose,
+        iterations: solutions.iter().map(|s| s.iterations).collect(),
+        residual: solutions.iter().map(|s| s.residual).collect(),
+        jacobian_condition: solutions.iter().map(|s| s.condition).collect(),
+        warnings,
+    })
+}
+
+/// Measured lengths outside the stroke: one warning per leg and side, with the sample count.
+fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> Vec<WarningDto> {
+    let mut out = Vec::new();
+    let when = |k: usize| t.and_then(|t| t.get(k).copied());
+    for leg in 0..6 {
+        for (code, outside, bound) in [("stroke_below_min", true, min), ("stroke_above_max", false, max)] {
+            let hits: Vec<usize> =
+                (0..rows.len()).filter(|&k| if outside { rows[k][leg] < bound } else { rows[k][leg] > bound }).collect();
+            if let (Some(&first), Some(&last)) = (hits.first(), hits.last()) {
+                out.push(WarningDto {
+                    code: code.to_string(),
+                    message: format!(
+                        "measured length of leg {} is outside the stroke [{min}, {max}] m at {} samples (first sample {first})",
+                        leg + 1,
+                        hits.len()
+                    ),
+                    leg: Some(leg + 1),
+                    count: hits.len(),
+                    first_time: when(first),
+                    last_time: when(last),
+                });
+            }
+        }
+    }
+    out
 }
 
 /// One `unknown_field` warning per request field that was not recognised (likely a typo).

@@ -38,6 +38,37 @@ where
     }
 }
 
+/// A body that is JSON (`T`) or, with `Content-Type: text/csv`, CSV text: for the endpoints that
+/// accept a seed Table 2 CSV directly (`POST /v1/trajectory/fit`).
+pub enum JsonOrCsv<T> {
+    Json(ApiJson<T>),
+    Csv(String),
+}
+
+impl<T> FromRequest<AppState> for JsonOrCsv<T>
+where
+    T: DeserializeOwned,
+{
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
+        let is_csv = req
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .and_then(|ct| ct.to_str().ok())
+            .is_some_and(|ct| ct.trim_start().to_ascii_lowercase().starts_with("text/csv"));
+        if !is_csv {
+            return ApiJson::from_request(req, state).await.map(JsonOrCsv::Json);
+        }
+        let limit = state.limits.max_body_bytes;
+        let bytes = Bytes::from_request(req, state).await.map_err(|r| body_error(r, limit))?;
+        String::from_utf8(bytes.to_vec()).map(JsonOrCsv::Csv).map_err(|e| ApiError::Shape {
+            field: String::new(),
+            reason: format!("the text/csv body is not valid UTF-8 (byte {})", e.utf8_error().valid_up_to()),
+        })
+    }
+}
+
 /// Map a body-read failure: an exceeded body limit is 413, anything else 400.
 fn body_error(rejection: axum::extract::rejection::BytesRejection, limit: usize) -> ApiError {
     if rejection.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {

@@ -1,6 +1,7 @@
 //! Thin handlers: extract, run the analysis on a blocking thread, answer.
 
-use axum::extract::State;
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{Query, State};
 use axum::http::{header, Method, Uri};
 use axum::response::IntoResponse;
 use axum::Json;
@@ -8,9 +9,12 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::analysis;
-use super::dto::{CycleRequest, KinematicsResponse};
+use super::dto::{
+    CycleRequest, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse,
+    WorkspaceResponse,
+};
 use super::error::{ApiError, Problem};
-use super::extract::ApiJson;
+use super::extract::{ApiJson, JsonOrCsv};
 use super::state::AppState;
 
 /// The paper example request, embedded at build time (`data/paper_example.json`).
@@ -59,6 +63,71 @@ pub async fn kinematics(
 ) -> Result<Json<KinematicsResponse>, ApiError> {
     let limits = state.limits.clone();
     run_blocking(move || analysis::kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+}
+
+/// Workspace check of a cycle: every leg's length range against its stroke, the worst
+/// cond(J_x) and where, and `feasible` with reasons.
+#[utoipa::path(post, path = "/v1/workspace", tag = "analysis", request_body = CycleRequest,
+    responses(
+        (status = 200, description = "Leg ranges, worst condition number, feasibility", body = WorkspaceResponse),
+        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn workspace(
+    State(state): State<AppState>,
+    body: ApiJson<CycleRequest>,
+) -> Result<Json<WorkspaceResponse>, ApiError> {
+    let limits = state.limits.clone();
+    run_blocking(move || analysis::workspace(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+}
+
+/// Least-squares harmonic fit (seed eq. 51 form) of sampled poses; ω given or estimated.
+/// JSON body, or the samples as a `text/csv` body (seed Table 2 layout) with the options as query
+/// parameters (the query applies to CSV bodies only).
+#[utoipa::path(post, path = "/v1/trajectory/fit", tag = "analysis",
+    request_body(description = "A FitRequest, or the samples as CSV (Time,AX,AY,AZ,DX,DY,DZ)",
+        content((FitRequest = "application/json"), (String = "text/csv"))),
+    params(FitQuery),
+    responses(
+        (status = 200, description = "Harmonic coefficients (paste as trajectory.harmonic), residuals, R²", body = FitResponse),
+        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Neither JSON nor CSV", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid samples, option or query parameter; ω not determined", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn trajectory_fit(
+    State(state): State<AppState>,
+    query: Result<Query<FitQuery>, QueryRejection>,
+    body: JsonOrCsv<FitRequest>,
+) -> Result<Json<FitResponse>, ApiError> {
+    let limits = state.limits.clone();
+    let (request, ignored) = match body {
+        JsonOrCsv::Json(json) => (json.value, json.ignored_fields),
+        JsonOrCsv::Csv(csv) => {
+            let Query(query) = query.map_err(|e| ApiError::Shape { field: "query".to_string(), reason: e.body_text() })?;
+            (query.into_request(csv)?, Vec::new())
+        }
+    };
+    run_blocking(move || analysis::trajectory_fit(&request, &ignored, &limits)).await.map(Json)
+}
+
+/// Forward kinematics: mantle pose(s) from measured leg lengths (Newton–Raphson on SO(3)).
+#[utoipa::path(post, path = "/v1/forward-kinematics", tag = "analysis", request_body = ForwardKinematicsRequest,
+    responses(
+        (status = 200, description = "Poses, iterations and residuals per set of lengths", body = ForwardKinematicsResponse),
+        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid field, lengths not reachable (no convergence) or singular pose", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn forward_kinematics(
+    State(state): State<AppState>,
+    body: ApiJson<ForwardKinematicsRequest>,
+) -> Result<Json<ForwardKinematicsResponse>, ApiError> {
+    let limits = state.limits.clone();
+    run_blocking(move || analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
 }
 
 /// Run CPU-bound work off the async executor, keeping the current tracing span.

@@ -6,6 +6,8 @@
 
 mod kinematics;
 mod request;
+mod trajectory;
 
 pub use kinematics::*;
 pub use request::*;
+pub use trajectory::*;

@@ -9,6 +9,8 @@ use crate::model::math::{Mat3, Vec3, Vec6};
 use crate::model::trajectory::{Harmonic, TimeGrid, Trajectory};
 use crate::model::validation::{finite_slice, positive, ValidationError};
 
+use super::trajectory::{GyrationDto, SamplesDto};
+
 /// A cycle analysis request. The example `GET /v1/examples/paper` is a complete one.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct CycleRequest {
@@ -85,12 +87,16 @@ pub struct ActuatorDto {
     pub max_force: Option<f64>,
 }
 
-/// Mantle trajectory: give exactly one source.
+/// Mantle trajectory: give exactly one source (`harmonic`, `samples` or `gyration`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
 #[schema(as = Trajectory)]
 pub struct TrajectoryDto {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub harmonic: Option<HarmonicDto>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples: Option<SamplesDto>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gyration: Option<GyrationDto>,
 }
 
 /// Fourier series per pose coordinate (MODEL.md §2; seed eq. 51 is first order):
@@ -173,9 +179,11 @@ impl DesignDto {
 }
 
 impl TrajectoryDto {
-    pub fn to_model(&self) -> Result<Trajectory, ValidationError> {
-        match &self.harmonic {
-            Some(h) => Harmonic::new(
+    /// Exactly one source; `home` is the reference of relative samples and of the gyration,
+    /// `max_samples` bounds a sampled table.
+    pub fn to_model(&self, home: Vec3, max_samples: usize) -> Result<Trajectory, ValidationError> {
+        match (&self.harmonic, &self.samples, &self.gyration) {
+            (Some(h), None, None) => Harmonic::new(
                 h.omega,
                 Vec6::from_column_slice(&h.mean),
                 h.cos.iter().map(|r| Vec6::from_column_slice(r)).collect(),
@@ -183,7 +191,13 @@ impl TrajectoryDto {
             )
             .map(Trajectory::Harmonic)
             .map_err(|e| e.at("harmonic")),
-            None => Err(ValidationError::new("", "give one trajectory source: `harmonic`")),
+            (None, Some(s), None) => s.to_model(home, max_samples).map(Trajectory::Sampled).map_err(|e| e.at("samples")),
+            (None, None, Some(g)) => g.to_model(home).map(Trajectory::Gyration).map_err(|e| e.at("gyration")),
+            (None, None, None) => Err(ValidationError::new("", "give one trajectory source: `harmonic`, `samples` or `gyration`")),
+            _ => Err(ValidationError::new(
+                "",
+                "give exactly one trajectory source: `harmonic`, `samples` or `gyration`, not several",
+            )),
         }
     }
 }
@@ -192,9 +206,10 @@ impl CycleRequest {
     /// Validate and convert to the engine's input; field paths are relative to the request root.
     pub fn to_model(&self, max_samples: usize) -> Result<CycleInput, ValidationError> {
         let design = self.design.to_model().map_err(|e| e.at("design"))?;
-        let trajectory = self.trajectory.to_model().map_err(|e| e.at("trajectory"))?;
+        let trajectory = self.trajectory.to_model(design.home, max_samples).map_err(|e| e.at("trajectory"))?;
         let time = TimeGrid::new(self.time.start, self.time.end, self.time.step, max_samples)
             .map_err(|e| e.at("time"))?;
+        trajectory.check_covers(&time).map_err(|e| e.at("time"))?;
         finite_slice("gravity", &self.gravity)?;
         let max_condition = match self.max_jacobian_condition {
             Some(c) => positive("max_jacobian_condition", c)?,

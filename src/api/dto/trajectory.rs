@@ -1,0 +1,497 @@
+//! Trajectory sources beyond the harmonic (sampled, gyration) and the endpoints built on them:
+//! `POST /v1/trajectory/fit`, `POST /v1/forward-kinematics`, `POST /v1/workspace`.
+
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+
+use super::kinematics::{PoseSeriesDto, WarningDto};
+use super::request::{DesignDto, HarmonicDto};
+use crate::engine::{KinematicsSeries, DEFAULT_MAX_CONDITION};
+use crate::model::csv::parse_sample_table;
+use crate::model::design::Design;
+use crate::model::forward_kinematics::{FkOptions, DEFAULT_FK_ITERATIONS, DEFAULT_FK_TOLERANCE};
+use crate::model::math::{Vec3, Vec6};
+use crate::model::trajectory::{Gyration, HarmonicFit, Periodicity, SampleConversion, Sampled};
+use crate::model::validation::{finite_slice, positive, ValidationError};
+
+/// Unit of the x, y, z sample columns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = LengthUnit)]
+pub enum LengthUnitDto {
+    /// Metres.
+    M,
+    /// Millimetres (seed Table 2).
+    Mm,
+}
+
+/// Unit of the α, β, γ sample columns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = AngleUnit)]
+pub enum AngleUnitDto {
+    /// Radians (seed Table 2).
+    Rad,
+    /// Degrees.
+    Deg,
+}
+
+/// Units of sampled poses. Defaults: `m`/`rad` for `pose`, `mm`/`rad` for `csv` (seed Table 2).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
+#[schema(as = SampleUnits)]
+pub struct SampleUnitsDto {
+    /// Unit of x, y, z (DX, DY, DZ): `m` or `mm`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub length: Option<LengthUnitDto>,
+    /// Unit of α, β, γ (AX, AY, AZ): `rad` or `deg`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle: Option<AngleUnitDto>,
+}
+
+/// A sampled trajectory (MODEL.md §2), interpolated by a C² cubic spline: periodic when
+/// `periodic` is true (the samples cover whole periods, the last sample closes the last period
+/// and repeats the first pose), natural (zero second derivative at both ends) otherwise.
+/// Give either `t` + `pose` or `csv`. At least 4 samples, times strictly increasing, at most the
+/// per-request sample limit; analysis times must lie inside [t₀, tₙ]: the spline does not
+/// extrapolate. Angles are Euler ZYX angles like every pose.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
+#[schema(as = Samples)]
+pub struct SamplesDto {
+    /// Sample times (s), strictly increasing; with `pose`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t: Option<Vec<f64>>,
+    /// One pose [x, y, z, α, β, γ] per time, in `units` (default m, rad); absolute unless `relative_to_home`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<Vec<[f64; 6]>>,
+    /// The samples as CSV text in the seed's Table 2 layout: a header row `Time,AX,AY,AZ,DX,DY,DZ`
+    /// (any order) and one row per sample, Time in s, AX/AY/AZ (→ α, β, γ) in rad, DX/DY/DZ
+    /// (→ x, y, z) in mm unless `units` says otherwise. Relative to `design.home` unless `relative_to_home` is false.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub csv: Option<String>,
+    /// Units of the pose columns (defaults: m and rad for `pose`, mm and rad for `csv`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub units: Option<SampleUnitsDto>,
+    /// Positions are displacements of O1 about `design.home` (true) or absolute base-frame positions (false).
+    /// Default: true for `csv` (seed Table 2 gives O1 relative to its initial point, DZ = 0 throughout), false for `pose`.
+    /// Angles are always absolute (the home orientation is R = I).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relative_to_home: Option<bool>,
+    /// The samples cover whole periods (periodic spline); default false (natural spline).
+    #[serde(default)]
+    pub periodic: bool,
+    /// Number of whole periods covered when `periodic` (dimensionless count, default 1): ω = 2π·periods/(tₙ − t₀).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub periods: Option<u32>,
+}
+
+/// Raw samples converted to absolute SI rows, and whether a home offset is still missing.
+pub struct SampleRows {
+    pub t: Vec<f64>,
+    pub pose: Vec<Vec6>,
+    /// Samples were relative to home but no home was known: positions are displacements.
+    pub relative: bool,
+}
+
+impl SamplesDto {
+    /// Parse and convert the rows to SI (field paths relative to `samples`). `home` is the
+    /// reference of relative samples; `None` leaves them as displacements (the fit endpoint).
+    pub fn rows(&self, home: Option<Vec3>, max_samples: usize) -> Result<SampleRows, ValidationError> {
+        let (t, raw, is_csv) = match (&self.t, &self.pose, &self.csv) {
+            (Some(t), Some(pose), None) => {
+                if t.len() > max_samples {
+                    return Err(ValidationError::new("t", format!("at most {max_samples} samples are allowed per request, got {}", t.len())));
+                }
+                (t.clone(), pose.iter().map(|r| Vec6::from_column_slice(r)).collect(), false)
+            }
+            (None, None, Some(csv)) => {
+                let table = parse_sample_table(csv, max_samples).map_err(|e| e.at("csv"))?;
+                (table.t, table.pose, true)
+            }
+            (None, None, None) => return Err(ValidationError::new("", "give the samples as `t` and `pose`, or as `csv`")),
+            (_, _, Some(_)) => return Err(ValidationError::new("csv", "give either `csv` or `t` and `pose`, not both")),
+            (Some(_), None, None) => return Err(ValidationError::new("pose", "`t` needs `pose`: one pose per time")),
+            (None, Some(_), None) => return Err(ValidationError::new("t", "`pose` needs `t`: one time per pose")),
+        };
+        let units = self.units.clone().unwrap_or_default();
+        let length = units.length.unwrap_or(if is_csv { LengthUnitDto::Mm } else { LengthUnitDto::M });
+        let angle = units.angle.unwrap_or(AngleUnitDto::Rad);
+        let relative = self.relative_to_home.unwrap_or(is_csv);
+        let conversion = SampleConversion {
+            length_scale: match length {
+                LengthUnitDto::M => 1.0,
+                LengthUnitDto::Mm => 1e-3,
+            },
+            angle_scale: match angle {
+                AngleUnitDto::Rad => 1.0,
+                AngleUnitDto::Deg => std::f64::consts::PI / 180.0,
+            },
+            origin: if relative { home.unwrap_or_else(Vec3::zeros) } else { Vec3::zeros() },
+        };
+        let pose = raw.iter().map(|r| conversion.apply(r)).collect();
+        Ok(SampleRows { t, pose, relative: relative && home.is_none() })
+    }
+
+    fn periodicity(&self) -> Result<Periodicity, ValidationError> {
+        match (self.periodic, self.periods) {
+            (true, p) => Ok(Periodicity::Periods(p.unwrap_or(1))),
+            (false, None) => Ok(Periodicity::None),
+            (false, Some(_)) => Err(ValidationError::new("periods", "only meaningful with `periodic: true`")),
+        }
+    }
+
+    /// The spline trajectory; field paths relative to `samples`.
+    pub fn to_model(&self, home: Vec3, max_samples: usize) -> Result<Sampled, ValidationError> {
+        let rows = self.rows(Some(home), max_samples)?;
+        self.sampled(rows.t, rows.pose, max_samples)
+    }
+
+    /// The spline through converted rows: validates times (strictly increasing, ≥ 4) and values.
+    pub fn sampled(&self, t: Vec<f64>, pose: Vec<Vec6>, max_samples: usize) -> Result<Sampled, ValidationError> {
+        let periodicity = self.periodicity()?;
+        // Errors in rows of a CSV are better named by line than by `pose[k]`; `t`/`pose` paths are kept.
+        Sampled::new(t, pose, periodicity, max_samples).map_err(|e| if self.csv.is_some() { csv_row_error(e) } else { e })
+    }
+}
+
+/// `pose[k][j]` / `t[k]` of a CSV become `csv` with the data row number (header is row 0).
+fn csv_row_error(e: ValidationError) -> ValidationError {
+    let row = e.field.split(['[', ']']).nth(1).and_then(|k| k.parse::<usize>().ok());
+    match row {
+        Some(k) => ValidationError::new("csv", format!("data row {}: {}", k + 1, e.reason)),
+        None => ValidationError::new("csv", e.reason),
+    }
+}
+
+/// Gyration of the mantle (MODEL.md §2): the mantle axis tilted by the eccentric angle θ about
+/// `pivot`, precessing at ω: `R(t) = Rz(φ) Ry(θ) Rz(−φ) Rz(spin·t)`, `φ = ωt + phase`,
+/// `p(t) = pivot + R(t)(home − pivot)`. Poses are reported as Euler ZYX angles; derivatives are analytic.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Gyration)]
+pub struct GyrationDto {
+    /// Precession (gyration) rate ω (rad/s); the sign is the sense about +Z.
+    pub omega: f64,
+    /// Eccentric angle θ between the mantle axis and the vertical (rad), 0 … 85°.
+    pub eccentric_angle: f64,
+    /// Pivot point, base frame (m): the fixed point of the gyration (e.g. the spherical bearing).
+    pub pivot: [f64; 3],
+    /// Offset of the precession angle, φ = ωt + phase (rad); default 0: at t = 0 the axis leans towards +X.
+    #[serde(default)]
+    pub phase: f64,
+    /// Rotation rate of the mantle about its own axis (rad/s), the twist of the swing–twist decomposition; default 0 (no spin).
+    #[serde(default)]
+    pub spin: f64,
+}
+
+impl GyrationDto {
+    pub fn to_model(&self, home: Vec3) -> Result<Gyration, ValidationError> {
+        Gyration::new(self.omega, self.eccentric_angle, Vec3::from_column_slice(&self.pivot), home, self.phase, self.spin)
+    }
+}
+
+// ---------------------------------------------------------------- POST /v1/trajectory/fit
+
+/// Fit a harmonic (seed eq. 51 form) to samples: `POST /v1/trajectory/fit`. As `text/csv`, the
+/// body is the CSV and the options are query parameters.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct FitRequest {
+    pub samples: SamplesDto,
+    /// Fundamental angular frequency ω (rad/s); estimated from the samples when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<f64>,
+    /// Search interval [min, max] for the estimate of ω (rad/s); default [2π/span, Nyquist/order].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega_range: Option<[f64; 2]>,
+    /// Harmonic order K (dimensionless count, 0 … 64); default 1 (seed eq. 51).
+    #[serde(default = "default_order")]
+    pub order: usize,
+    /// Home position (m) for samples relative to home; without it the fitted mean positions are displacements about home.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub home: Option<[f64; 3]>,
+}
+
+fn default_order() -> usize {
+    1
+}
+
+/// Query parameters of `POST /v1/trajectory/fit` with a `text/csv` body.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct FitQuery {
+    /// Fundamental angular frequency ω (rad/s); estimated when absent.
+    pub omega: Option<f64>,
+    /// Lower end of the ω search (rad/s).
+    pub omega_min: Option<f64>,
+    /// Upper end of the ω search (rad/s).
+    pub omega_max: Option<f64>,
+    /// Harmonic order K (default 1).
+    pub order: Option<usize>,
+    /// Unit of DX, DY, DZ: `mm` (default) or `m`.
+    pub length_unit: Option<LengthUnitDto>,
+    /// Unit of AX, AY, AZ: `rad` (default) or `deg`.
+    pub angle_unit: Option<AngleUnitDto>,
+    /// DX, DY, DZ are displacements about home (default true).
+    pub relative_to_home: Option<bool>,
+    /// Home position `x,y,z` (m), comma-separated.
+    pub home: Option<String>,
+}
+
+impl FitQuery {
+    /// The JSON request equivalent to this query and CSV body.
+    pub fn into_request(self, csv: String) -> Result<FitRequest, ValidationError> {
+        let omega_range = match (self.omega_min, self.omega_max) {
+            (Some(a), Some(b)) => Some([a, b]),
+            (None, None) => None,
+            _ => return Err(ValidationError::new("omega_min", "give both `omega_min` and `omega_max`, or neither")),
+        };
+        let home = match &self.home {
+            None => None,
+            Some(s) => {
+                let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| {
+                    ValidationError::new("home", format!("must be three numbers `x,y,z` in m, got `{s}`"))
+                })?;
+                Some(<[f64; 3]>::try_from(v).map_err(|_| ValidationError::new("home", format!("must be three numbers `x,y,z` in m, got `{s}`")))?)
+            }
+        };
+        let units = (self.length_unit.is_some() || self.angle_unit.is_some())
+            .then_some(SampleUnitsDto { length: self.length_unit, angle: self.angle_unit });
+        Ok(FitRequest {
+            samples: SamplesDto { csv: Some(csv), units, relative_to_home: self.relative_to_home, ..Default::default() },
+            omega: self.omega,
+            omega_range,
+            order: self.order.unwrap_or(1),
+            home,
+        })
+    }
+}
+
+/// The fitted harmonic, ready to paste as `trajectory.harmonic` of a cycle request.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FitResponse {
+    pub harmonic: HarmonicDto,
+    /// True when ω was estimated from the samples (bounded periodogram search + golden-section refinement).
+    pub omega_estimated: bool,
+    /// Root-mean-square residual per coordinate [x, y, z, α, β, γ] (m, m, m, rad, rad, rad).
+    pub residual_rms: [f64; 6],
+    /// Largest absolute residual per coordinate (m, m, m, rad, rad, rad).
+    pub residual_max_abs: [f64; 6],
+    /// Coefficient of determination R² = 1 − RSS/TSS per coordinate (dimensionless); 1 for a constant coordinate the fit reproduces.
+    pub r_squared: [f64; 6],
+    /// Number of samples fitted (count).
+    pub samples: usize,
+    /// True when the positions are displacements about home (relative samples, no `home` given): add home to `mean` before use.
+    pub relative_to_home: bool,
+    /// Request warnings (unknown fields, relative positions).
+    pub warnings: Vec<WarningDto>,
+}
+
+impl FitResponse {
+    pub fn new(fit: HarmonicFit, samples: usize, relative_to_home: bool) -> Self {
+        let h = &fit.harmonic;
+        let arr = |v: &Vec6| -> [f64; 6] { std::array::from_fn(|j| v[j]) };
+        let mut warnings = Vec::new();
+        if relative_to_home {
+            warnings.push(WarningDto {
+                code: "relative_to_home".to_string(),
+                message: "the samples are relative to home and no `home` was given: the mean positions are displacements; \
+                          add design.home to `mean[0..3]` before pasting into a cycle request"
+                    .to_string(),
+                leg: None,
+                count: 0,
+                first_time: None,
+                last_time: None,
+            });
+        }
+        Self {
+            harmonic: HarmonicDto {
+                omega: h.omega,
+                mean: arr(&h.mean),
+                cos: h.cos.iter().map(arr).collect(),
+                sin: h.sin.iter().map(arr).collect(),
+            },
+            omega_estimated: fit.omega_estimated,
+            residual_rms: arr(&fit.residual_rms),
+            residual_max_abs: arr(&fit.residual_max_abs),
+            r_squared: arr(&fit.r_squared),
+            samples,
+            relative_to_home,
+            warnings,
+        }
+    }
+}
+
+// ---------------------------------------------------------------- POST /v1/forward-kinematics
+
+/// Measured leg lengths: one set of six, or a time series of sets.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(untagged)]
+#[schema(as = LegLengths)]
+pub enum LegLengthsDto {
+    /// One set [l1 … l6] (m).
+    One([f64; 6]),
+    /// A series of sets, one row [l1 … l6] (m) per sample.
+    Series(Vec<[f64; 6]>),
+}
+
+/// Forward kinematics: the mantle pose(s) from measured leg lengths (Newton–Raphson on SO(3)).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ForwardKinematicsRequest {
+    pub design: DesignDto,
+    /// Leg lengths between the joint centres (m): `[l1, …, l6]` or `[[l1, …, l6], …]`.
+    pub lengths: LegLengthsDto,
+    /// Sample times (s), one per set of lengths; echoed in the response.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t: Option<Vec<f64>>,
+    /// Start pose [x, y, z, α, β, γ] (m, rad) of the first solve; default home with R = I. Later samples start from the previous solution.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_pose: Option<[f64; 6]>,
+    /// Convergence bound on the largest leg-length residual (m); default 1e-12.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+    /// Newton iterations per sample (count, 1 … 500); default 50.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_iterations: Option<usize>,
+    /// Solutions with cond(J_x) above this are refused as singular (dimensionless); default 1e4.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jacobian_condition: Option<f64>,
+}
+
+impl ForwardKinematicsRequest {
+    /// Validated parts: design, length rows, start pose, options.
+    #[allow(clippy::type_complexity)]
+    pub fn to_model(&self, max_samples: usize) -> Result<(Design, Vec<[f64; 6]>, Option<Vec6>, FkOptions), ValidationError> {
+        let design = self.design.to_model().map_err(|e| e.at("design"))?;
+        let rows = match &self.lengths {
+            LegLengthsDto::One(l) => vec![*l],
+            LegLengthsDto::Series(rows) => rows.clone(),
+        };
+        if rows.is_empty() || rows.len() > max_samples {
+            return Err(ValidationError::new("lengths", format!("give 1 … {max_samples} sets of six lengths, got {}", rows.len())));
+        }
+        for (k, row) in rows.iter().enumerate() {
+            let at = match self.lengths {
+                LegLengthsDto::One(_) => "lengths".to_string(),
+                LegLengthsDto::Series(_) => format!("lengths[{k}]"),
+            };
+            crate::model::forward_kinematics::check_lengths(row).map_err(|e| e.at(&at))?;
+        }
+        if let Some(t) = &self.t {
+            if t.len() != rows.len() {
+                return Err(ValidationError::new("t", format!("must have one time per set of lengths: {} times, {} sets", t.len(), rows.len())));
+            }
+            finite_slice("t", t)?;
+        }
+        let start = match &self.initial_pose {
+            Some(q) => {
+                finite_slice("initial_pose", q)?;
+                Some(Vec6::from_column_slice(q))
+            }
+            None => None,
+        };
+        let max_condition = match self.max_jacobian_condition {
+            Some(c) => positive("max_jacobian_condition", c)?,
+            None => DEFAULT_MAX_CONDITION,
+        };
+        let options = FkOptions::new(
+            self.tolerance.unwrap_or(DEFAULT_FK_TOLERANCE),
+            self.max_iterations.unwrap_or(DEFAULT_FK_ITERATIONS),
+            max_condition,
+        )?;
+        Ok((design, rows, start, options))
+    }
+}
+
+/// Poses found from the leg lengths, columnar (one value per set of lengths).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ForwardKinematicsResponse {
+    /// Sample times (s), when the request gave them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t: Option<Vec<f64>>,
+    pub pose: PoseSeriesDto,
+    /// Newton iterations used per sample (count).
+    pub iterations: Vec<usize>,
+    /// Largest |l_i(pose) − l_i| per sample at the solution (m).
+    pub residual: Vec<f64>,
+    /// cond(J_x) at each solution (dimensionless).
+    pub jacobian_condition: Vec<f64>,
+    /// Legs outside their stroke, and request warnings.
+    pub warnings: Vec<WarningDto>,
+}
+
+// ---------------------------------------------------------------- POST /v1/workspace
+
+/// One leg's length range over the cycle against its stroke.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = WorkspaceLeg)]
+pub struct WorkspaceLegDto {
+    /// Leg number 1–6.
+    pub leg: usize,
+    /// Shortest length over the cycle (m).
+    pub length_min: f64,
+    /// Longest length over the cycle (m).
+    pub length_max: f64,
+    /// Stroke minimum l_min of the actuator (m).
+    pub stroke_min: f64,
+    /// Stroke maximum l_max of the actuator (m).
+    pub stroke_max: f64,
+    /// Smallest distance to either stroke end (m); negative where the stroke is exceeded.
+    pub stroke_margin: f64,
+    /// Share of the stroke travelled, (max − min)/(l_max − l_min) (dimensionless).
+    pub stroke_used: f64,
+    /// True when the leg stays inside [l_min, l_max] over the whole cycle.
+    pub within_stroke: bool,
+}
+
+/// Workspace check of a cycle: leg ranges against the stroke, the worst Jacobian condition.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct WorkspaceResponse {
+    /// True when every leg stays inside its stroke and cond(J_x) stays below the bound at every sample.
+    pub feasible: bool,
+    /// Why the cycle is not feasible (empty when feasible): one sentence per violation, with times (s) and values (SI).
+    pub reasons: Vec<String>,
+    /// Six legs, leg 1 first.
+    pub legs: Vec<WorkspaceLegDto>,
+    /// Worst cond(J_x) over the cycle (dimensionless).
+    pub jacobian_condition_max: f64,
+    /// Time of the worst condition number (s).
+    pub jacobian_condition_max_time: f64,
+    /// Pose [x, y, z, α, β, γ] (m, rad) at the worst condition number.
+    pub jacobian_condition_max_pose: [f64; 6],
+    /// The bound on cond(J_x) used (dimensionless).
+    pub max_jacobian_condition: f64,
+    /// Number of samples checked (count).
+    pub samples: usize,
+    /// Stroke, singularity and request warnings (the structured form of `reasons`).
+    pub warnings: Vec<WarningDto>,
+}
+
+impl WorkspaceResponse {
+    /// Built from the kinematics summary (no second computation of the extremes).
+    pub fn new(series: &KinematicsSeries, design: &Design, max_condition: f64) -> Self {
+        let s = &series.summary;
+        let a = &design.actuator;
+        let worst = series.t.iter().position(|&t| t == s.jacobian_condition_max_time).unwrap_or(0);
+        let legs = (0..6)
+            .map(|i| WorkspaceLegDto {
+                leg: i + 1,
+                length_min: s.length_min[i],
+                length_max: s.length_max[i],
+                stroke_min: a.stroke_min,
+                stroke_max: a.stroke_max,
+                stroke_margin: s.stroke_margin[i],
+                stroke_used: s.stroke_used[i],
+                within_stroke: s.stroke_margin[i] >= 0.0,
+            })
+            .collect();
+        Self {
+            feasible: s.feasible,
+            reasons: s.warnings.iter().map(|w| w.message.clone()).collect(),
+            legs,
+            jacobian_condition_max: s.jacobian_condition_max,
+            jacobian_condition_max_time: s.jacobian_condition_max_time,
+            jacobian_condition_max_pose: std::array::from_fn(|j| series.pose[j].get(worst).copied().unwrap_or(0.0)),
+            max_jacobian_condition: max_condition,
+            samples: series.t.len(),
+            warnings: s.warnings.iter().map(WarningDto::from).collect(),
+        }
+    }
+}
