@@ -471,6 +471,14 @@ async fn unreachable_lengths_are_a_422_not_a_hang() {
     .await;
     assert_problem(&reply, 422, Some("lengths[0]"));
     assert!(reply.body["detail"].as_str().unwrap().contains("did not converge"));
+    // A solution above the condition bound is refused as singular (every cond(J_x) is ≥ 1).
+    let reply = post_json(
+        "/v1/forward-kinematics",
+        &json!({"design": design, "lengths": far, "max_jacobian_condition": 1.0}),
+    )
+    .await;
+    assert_problem(&reply, 422, Some("lengths"));
+    assert!(reply.body["detail"].as_str().unwrap().contains("singular"));
     let reply = post_json("/v1/forward-kinematics", &json!({"design": design, "lengths": [0.5, 0.5, -0.5, 0.5, 0.5, 0.5]})).await;
     assert_problem(&reply, 422, Some("lengths[2]"));
 }
