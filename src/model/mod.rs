@@ -7,9 +7,11 @@
 //! | [`pose`] | §1, §3 | pose state `q, q̇, q̈`, ω, ω̇ |
 //! | [`trajectory`] | §2 | trajectory sources and the sample grid |
 //! | [`kinematics`] | §3 | inverse kinematics and Jacobians |
+//! | [`comminution`] | §6–7 | size classes, selection, breakage, zone transfer, crushing energy |
 //! | [`validation`] | — | the one validation error type |
 
 pub mod chamber;
+pub mod comminution;
 pub mod design;
 pub mod kinematics;
 pub mod math;

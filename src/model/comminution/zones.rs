@@ -1,0 +1,208 @@
+//! Zone transfer over n crushing zones and their crushing energy (MODEL.md §6–7, seed eq. 47,
+//! 53): `c_k = A_k c_{k−1}`, `A_k = B_k S_k + (I − S_k)`, product `P = A_n ⋯ A_1 F` (the seed's
+//! eq. 47 writes a sum; the zones act in series, so it is a product), and
+//! `E1_k = A_k b_k ∫_0^{ε_k} p(ε, σ_k) dε` with σ_k the spread of the zone's feed.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::breakage::{Breakage, BreakageShape};
+use super::classes::{Distribution, SizeClasses};
+use super::selection::Selection;
+use crate::model::chamber::pressure::PressureLaw;
+use crate::model::validation::{finite, positive, ValidationError};
+
+/// Most zones one analysis may chain. A real chamber has 5–20; 1000 bounds the work
+/// (1000 × (N+1)² ≈ 4e7 multiply-adds at the sieve cap).
+pub const MAX_ZONES: usize = 1000;
+
+/// One crushing zone (one compression event per cycle).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Zone {
+    /// Compression ratio ε (dimensionless), `< 1`; ε ≤ 0 means not compressed.
+    pub compression_ratio: f64,
+    /// Closed gap g_c (m), the selection ramp's scale.
+    pub closed_gap: f64,
+    /// Bed height b_k = open gap (m).
+    pub bed_height: f64,
+    /// Liner area A_k of the zone (m²).
+    pub area: f64,
+}
+
+impl Zone {
+    /// `ε < 1`, `0 < g_c ≤ b`, `A > 0`. Field paths `compression_ratio`, `closed_gap`,
+    /// `bed_height`, `area`.
+    pub fn new(compression_ratio: f64, closed_gap: f64, bed_height: f64, area: f64) -> Result<Self, ValidationError> {
+        finite("compression_ratio", compression_ratio)?;
+        if compression_ratio >= 1.0 {
+            return Err(ValidationError::new(
+                "compression_ratio",
+                format!("the compression ratio must be < 1 (1 squeezes the bed to zero height), got {compression_ratio}"),
+            ));
+        }
+        positive("closed_gap", closed_gap)?;
+        positive("bed_height", bed_height)?;
+        positive("area", area)?;
+        if closed_gap > bed_height {
+            return Err(ValidationError::new(
+                "closed_gap",
+                format!("the closed gap {closed_gap} m cannot exceed the open gap (bed_height) {bed_height} m"),
+            ));
+        }
+        Ok(Self { compression_ratio, closed_gap, bed_height, area })
+    }
+
+    /// True when the zone compresses its bed (ε > 0).
+    pub fn compresses(&self) -> bool {
+        self.compression_ratio > 0.0
+    }
+}
+
+/// The transfer of one zone: `S_k` (diagonal) and `B_k`, applied without forming `A_k`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZoneTransfer {
+    /// Diagonal of S_k.
+    pub selection: DVector<f64>,
+    /// B_k; `None` for a zone that breaks nothing (ε ≤ 0), where `A_k = I`.
+    pub breakage: Option<DMatrix<f64>>,
+}
+
+impl ZoneTransfer {
+    /// `c_out = B S c + (I − S) c` (MODEL.md §6).
+    pub fn apply(&self, c: &DVector<f64>) -> DVector<f64> {
+        match &self.breakage {
+            None => c.clone(),
+            Some(b) => {
+                let broken = self.selection.component_mul(c);
+                b * &broken + (c - &broken)
+            }
+        }
+    }
+
+    /// The matrix `A_k = B_k S_k + (I − S_k)` (for checks; [`ZoneTransfer::apply`] is cheaper).
+    pub fn matrix(&self) -> DMatrix<f64> {
+        let n = self.selection.len();
+        match &self.breakage {
+            None => DMatrix::identity(n, n),
+            Some(b) => {
+                let s = DMatrix::from_diagonal(&self.selection);
+                b * &s + (DMatrix::identity(n, n) - s)
+            }
+        }
+    }
+}
+
+/// A validated size-reduction problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SizeReduction {
+    pub classes: SizeClasses,
+    pub feed: Distribution,
+    pub zones: Vec<Zone>,
+    pub selection: Selection,
+    pub breakage: Breakage,
+    pub pressure: PressureLaw,
+    /// Breakage shape per zone, `None` where ε ≤ 0.
+    shapes: Vec<Option<BreakageShape>>,
+}
+
+/// What one zone does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZoneOutcome {
+    /// The zone's output distribution c_k.
+    pub product: Distribution,
+    /// Spread σ_k of the zone's feed c_{k−1} (seed eq. 50), used in its pressure.
+    pub feed_spread: f64,
+    /// Crushing energy per cycle E1_k (J).
+    pub energy: f64,
+}
+
+/// The result of [`SizeReduction::run`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SizeReductionResult {
+    pub zones: Vec<ZoneOutcome>,
+    /// Output of the last zone (the feed when there are no zones).
+    pub product: Distribution,
+    /// Largest |Σ c_k − Σ F| over the zones (dimensionless): rounding only.
+    pub mass_balance_error: f64,
+    /// `E1 = Σ_k E1_k` (J per cycle).
+    pub energy_per_cycle: f64,
+}
+
+impl SizeReduction {
+    /// Validate the zones against the classes and the breakage law: at most [`MAX_ZONES`]
+    /// zones, and in every compressing zone m > 0 and κ ∈ [0, 1] (field `zones[k].compression_ratio`).
+    pub fn new(
+        classes: SizeClasses,
+        feed: Distribution,
+        zones: Vec<Zone>,
+        selection: Selection,
+        breakage: Breakage,
+        pressure: PressureLaw,
+    ) -> Result<Self, ValidationError> {
+        if zones.len() > MAX_ZONES {
+            return Err(ValidationError::new("zones", format!("at most {MAX_ZONES} zones, got {}", zones.len())));
+        }
+        if feed.retained().len() != classes.len() {
+            return Err(ValidationError::new("feed", "the feed distribution does not match the size classes"));
+        }
+        let shapes = zones
+            .iter()
+            .enumerate()
+            .map(|(k, z)| {
+                if z.compresses() {
+                    breakage.shape(z.compression_ratio).map(Some).map_err(|e| e.at(&format!("zones[{k}]")))
+                } else {
+                    Ok(None)
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { classes, feed, zones, selection, breakage, pressure, shapes })
+    }
+
+    /// The transfer of zone k (0-based); `None` when k is out of range.
+    pub fn transfer(&self, k: usize) -> Option<ZoneTransfer> {
+        let zone = self.zones.get(k)?;
+        let shape = self.shapes.get(k)?;
+        Some(ZoneTransfer {
+            selection: self.selection.diagonal(&self.classes, zone.closed_gap, zone.compression_ratio),
+            breakage: shape.map(|s| s.matrix(&self.classes)),
+        })
+    }
+
+    /// Chain the zones: `c_k = A_k c_{k−1}` from `c_0 = F`, with each zone's energy
+    /// `E1_k = A_k b_k ∫ p dε` at the spread of its feed (MODEL.md §7). An energy that is not
+    /// a finite number (absurd areas or pressure coefficients) is an error naming the zone.
+    pub fn run(&self) -> Result<SizeReductionResult, ValidationError> {
+        let feed_total = self.feed.total();
+        let mut current = self.feed.retained().clone();
+        let mut outcomes = Vec::with_capacity(self.zones.len());
+        let mut mass_balance_error: f64 = 0.0;
+        let mut energy_per_cycle = 0.0;
+        for (k, zone) in self.zones.iter().enumerate() {
+            let feed_spread = Distribution::from_vector(current.clone()).spread(&self.classes);
+            let energy = self.pressure.zone_energy(zone.area, zone.bed_height, zone.compression_ratio, feed_spread);
+            if !energy.is_finite() {
+                return Err(ValidationError::new(
+                    format!("zones[{k}]"),
+                    "the zone's crushing energy is not a finite number: area, bed_height or the pressure coefficients are out of range",
+                ));
+            }
+            let next = match self.transfer(k) {
+                Some(t) => t.apply(&current),
+                None => current.clone(),
+            };
+            mass_balance_error = mass_balance_error.max((next.sum() - feed_total).abs());
+            energy_per_cycle += energy;
+            current = next;
+            outcomes.push(ZoneOutcome { product: Distribution::from_vector(current.clone()), feed_spread, energy });
+        }
+        if !energy_per_cycle.is_finite() {
+            return Err(ValidationError::new("zones", "the total crushing energy is not a finite number"));
+        }
+        Ok(SizeReductionResult {
+            zones: outcomes,
+            product: Distribution::from_vector(current),
+            mass_balance_error,
+            energy_per_cycle,
+        })
+    }
+}
