@@ -27,6 +27,7 @@ pub fn app(limits: Limits) -> Router {
         .route("/readyz", get(routes::readyz))
         .route("/v1/examples/paper", get(routes::paper_example))
         .route("/v1/kinematics", post(routes::kinematics))
+        .route("/v1/size-reduction", post(routes::size_reduction))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)

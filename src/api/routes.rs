@@ -8,7 +8,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::analysis;
-use super::dto::{CycleRequest, KinematicsResponse};
+use super::dto::{CycleRequest, KinematicsResponse, SizeReductionRequest, SizeReductionResponse};
 use super::error::{ApiError, Problem};
 use super::extract::ApiJson;
 use super::state::AppState;
@@ -59,6 +59,25 @@ pub async fn kinematics(
 ) -> Result<Json<KinematicsResponse>, ApiError> {
     let limits = state.limits.clone();
     run_blocking(move || analysis::kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+}
+
+/// Size reduction over n crushing zones and the crushing energy (MODEL.md §6–7).
+#[utoipa::path(post, path = "/v1/size-reduction", tag = "analysis", request_body = SizeReductionRequest,
+    responses(
+        (status = 200, description = "Product and zone distributions, F80/P80, energy", body = SizeReductionResponse),
+        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid field: sieves, fractions, zones or law parameters", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn size_reduction(body: ApiJson<SizeReductionRequest>) -> Result<Json<SizeReductionResponse>, ApiError> {
+    run_blocking(move || {
+        let mut response = analysis::size_reduction(&body.value, None)?;
+        response.warnings.extend(analysis::ignored_field_warnings(&body.ignored_fields));
+        Ok(response)
+    })
+    .await
+    .map(Json)
 }
 
 /// Run CPU-bound work off the async executor, keeping the current tracing span.

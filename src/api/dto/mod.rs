@@ -6,6 +6,8 @@
 
 mod kinematics;
 mod request;
+mod size_reduction;
 
 pub use kinematics::*;
 pub use request::*;
+pub use size_reduction::*;

@@ -1,0 +1,423 @@
+//! `POST /v1/size-reduction`: feed size distribution, crushing zones and the parameters of the
+//! selection, breakage and pressure laws (MODEL.md §6–7). The request is reused as is as the
+//! optional `crushing` section of the cycle request.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::WarningDto;
+use crate::model::chamber::pressure::{PressureLaw, DEFAULT_K1, DEFAULT_K2, DEFAULT_K_SIGMA};
+use crate::model::comminution::breakage::{DEFAULT_A1, DEFAULT_A2, DEFAULT_A3, DEFAULT_A4};
+use crate::model::comminution::selection::{DEFAULT_ALPHA1, DEFAULT_ALPHA2, DEFAULT_K3};
+use crate::model::comminution::{
+    sqrt2_series, Breakage, Distribution, FractionUnit, Quantile, Selection, SizeClasses, SizeLaw, SizeReduction,
+    Zone, MAX_ZONES,
+};
+use crate::model::validation::{positive, ValidationError};
+
+/// A size-reduction analysis: the feed passes the zones in order (feed end first).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct SizeReductionRequest {
+    pub feed: FeedDto,
+    /// Crushing zones from the feed end to the discharge, 1 to 1000.
+    pub zones: Vec<ZoneDto>,
+    #[serde(default)]
+    pub selection: SelectionDto,
+    #[serde(default)]
+    pub breakage: BreakageDto,
+    #[serde(default)]
+    pub pressure: PressureDto,
+    /// Mass throughput (kg/s), > 0; with a cycle frequency gives the crushing power's specific energy (kWh/t).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub throughput: Option<f64>,
+    /// Cycle (gyration) frequency (Hz), > 0; gives the crushing power. Give this or `omega`, not both.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle_frequency: Option<f64>,
+    /// Cycle angular frequency ω (rad/s), > 0; the cycle frequency is ω/2π. Give this or `cycle_frequency`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<f64>,
+}
+
+/// Feed size distribution: a sieve series (`sieves` or `series`) and exactly one of
+/// `retained`, `passing`, `rosin_rammler`, `gates_gaudin_schuhmann`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
+#[schema(as = Feed)]
+pub struct FeedDto {
+    /// Sieve apertures x_1 > x_2 > … > x_N (m), strictly descending, 1 to 200 sieves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sieves: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub series: Option<SieveSeriesDto>,
+    /// Top size x_0 (m), the upper bound of the coarsest class; > x_1; default √2 x_1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub top_size: Option<f64>,
+    /// Mass retained on each sieve, then the pan (N+1 values, in `unit`); must sum to 1 (or 100 %) within 0.1 %, then renormalised.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub retained: Option<Vec<f64>>,
+    /// Cumulative mass passing each sieve (N values, in `unit`), non-increasing towards the finer sieves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub passing: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rosin_rammler: Option<RosinRammlerDto>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gates_gaudin_schuhmann: Option<GatesGaudinSchuhmannDto>,
+    /// Unit of `retained` and `passing`: `fraction` (mass fractions, sum 1; default) or `percent` (sum 100).
+    #[serde(default)]
+    pub unit: FractionUnitDto,
+}
+
+/// A √2 sieve series x_j = largest / √2^(j−1), down to no finer than `smallest`.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = SieveSeries)]
+pub struct SieveSeriesDto {
+    /// Coarsest sieve x_1 (m), > 0.
+    pub largest: f64,
+    /// Finest admissible sieve (m), 0 < smallest ≤ largest; at most 200 sieves.
+    pub smallest: f64,
+}
+
+/// Rosin–Rammler law: passing P(x) = 1 − exp(−(x/d63)^n).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = RosinRammler)]
+pub struct RosinRammlerDto {
+    /// Size through which 63.2 % passes (m), > 0.
+    pub d63: f64,
+    /// Uniformity exponent n (dimensionless), > 0.
+    pub exponent: f64,
+}
+
+/// Gates–Gaudin–Schuhmann law: passing P(x) = (x/top_size)^m below the top size.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = GatesGaudinSchuhmann)]
+pub struct GatesGaudinSchuhmannDto {
+    /// Top size of the law, where 100 % passes (m), > 0.
+    pub top_size: f64,
+    /// Distribution modulus m (dimensionless), > 0.
+    pub exponent: f64,
+}
+
+/// Unit of given mass fractions.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = FractionUnit)]
+pub enum FractionUnitDto {
+    /// Mass fractions, summing to 1.
+    #[default]
+    Fraction,
+    /// Mass percent, summing to 100.
+    Percent,
+}
+
+/// One crushing zone: one compression of the bed per cycle.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = CrushingZone)]
+pub struct ZoneDto {
+    /// Compression ratio ε (dimensionless), < 1; ε ≤ 0: not compressed (no breakage, no energy).
+    pub compression_ratio: f64,
+    /// Closed gap g_c (m), > 0, ≤ bed_height; scales the selection ramp.
+    pub closed_gap: f64,
+    /// Bed height b_k, the open gap (m), > 0.
+    pub bed_height: f64,
+    /// Liner area A_k of the zone (m²), > 0.
+    pub area: f64,
+}
+
+/// King/Whiten selection ramp on the closed gap (MODEL.md §6). Defaults: King (2001).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = SelectionFunction)]
+pub struct SelectionDto {
+    /// α1 (dimensionless), ≥ 0: particles below α1·g_c do not break. Default 0.6.
+    #[serde(default = "default_alpha1")]
+    pub alpha1: f64,
+    /// α2 (dimensionless), > α1: particles above α2·g_c always break. Default 2.0.
+    #[serde(default = "default_alpha2")]
+    pub alpha2: f64,
+    /// Ramp exponent K3 (dimensionless), > 0. Default 2.3.
+    #[serde(default = "default_k3")]
+    pub k3: f64,
+}
+
+/// Breakage law of seed eq. 49: m = a1 + a2 ε, κ = a3 + a4 ε (MODEL.md §6). Defaults are a
+/// t10 fit valid for ε ≈ 0.1–0.3 (placeholders to calibrate); with them ε above ≈ 0.30 gives κ < 0.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = BreakageFunction)]
+pub struct BreakageDto {
+    /// a1 (dimensionless). Default 5.74.
+    #[serde(default = "default_a1")]
+    pub a1: f64,
+    /// a2 (dimensionless). Default −14.35.
+    #[serde(default = "default_a2")]
+    pub a2: f64,
+    /// a3 (dimensionless). Default 0.152.
+    #[serde(default = "default_a3")]
+    pub a3: f64,
+    /// a4 (dimensionless). Default −0.505.
+    #[serde(default = "default_a4")]
+    pub a4: f64,
+}
+
+/// Bed pressure p(ε, σ) = (k1 ε + k2 ε²)(1 + kσ σ) (MODEL.md §7). Defaults are placeholders sized to a Bond-law energy.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = BedPressure)]
+pub struct PressureDto {
+    /// k1 (Pa), ≥ 0. Default 0.
+    #[serde(default = "default_k1")]
+    pub k1: f64,
+    /// k2 (Pa), ≥ 0. Default 2.5e8.
+    #[serde(default = "default_k2")]
+    pub k2: f64,
+    /// kσ (dimensionless), ≥ 0. Default 0.
+    #[serde(default = "default_k_sigma")]
+    pub k_sigma: f64,
+}
+
+fn default_alpha1() -> f64 {
+    DEFAULT_ALPHA1
+}
+fn default_alpha2() -> f64 {
+    DEFAULT_ALPHA2
+}
+fn default_k3() -> f64 {
+    DEFAULT_K3
+}
+fn default_a1() -> f64 {
+    DEFAULT_A1
+}
+fn default_a2() -> f64 {
+    DEFAULT_A2
+}
+fn default_a3() -> f64 {
+    DEFAULT_A3
+}
+fn default_a4() -> f64 {
+    DEFAULT_A4
+}
+fn default_k1() -> f64 {
+    DEFAULT_K1
+}
+fn default_k2() -> f64 {
+    DEFAULT_K2
+}
+fn default_k_sigma() -> f64 {
+    DEFAULT_K_SIGMA
+}
+
+impl Default for SelectionDto {
+    fn default() -> Self {
+        Self { alpha1: DEFAULT_ALPHA1, alpha2: DEFAULT_ALPHA2, k3: DEFAULT_K3 }
+    }
+}
+
+impl Default for BreakageDto {
+    fn default() -> Self {
+        Self { a1: DEFAULT_A1, a2: DEFAULT_A2, a3: DEFAULT_A3, a4: DEFAULT_A4 }
+    }
+}
+
+impl Default for PressureDto {
+    fn default() -> Self {
+        Self { k1: DEFAULT_K1, k2: DEFAULT_K2, k_sigma: DEFAULT_K_SIGMA }
+    }
+}
+
+impl FeedDto {
+    /// The size classes and the feed distribution; field paths relative to the feed.
+    pub fn to_model(&self) -> Result<(SizeClasses, Distribution), ValidationError> {
+        let sieves = match (&self.sieves, &self.series) {
+            (Some(s), None) => s.clone(),
+            (None, Some(series)) => sqrt2_series(series.largest, series.smallest).map_err(|e| e.at("series"))?,
+            (Some(_), Some(_)) => {
+                return Err(ValidationError::new("series", "give either `sieves` or `series`, not both"))
+            }
+            (None, None) => {
+                return Err(ValidationError::new("", "give the sieve apertures: `sieves` or a √2 `series`"))
+            }
+        };
+        // A generated series is valid by construction, so errors name `sieves` or `top_size`.
+        let classes = SizeClasses::new(&sieves, self.top_size)?;
+        let unit = match self.unit {
+            FractionUnitDto::Fraction => FractionUnit::Fraction,
+            FractionUnitDto::Percent => FractionUnit::Percent,
+        };
+        let given = [
+            self.retained.is_some(),
+            self.passing.is_some(),
+            self.rosin_rammler.is_some(),
+            self.gates_gaudin_schuhmann.is_some(),
+        ];
+        if given.iter().filter(|&&g| g).count() != 1 {
+            return Err(ValidationError::new(
+                "",
+                "give exactly one of `retained`, `passing`, `rosin_rammler`, `gates_gaudin_schuhmann`",
+            ));
+        }
+        let distribution = if let Some(r) = &self.retained {
+            Distribution::from_retained(&classes, r, unit)?
+        } else if let Some(p) = &self.passing {
+            Distribution::from_passing(&classes, p, unit)?
+        } else if let Some(rr) = &self.rosin_rammler {
+            SizeLaw::rosin_rammler(rr.d63, rr.exponent).map_err(|e| e.at("rosin_rammler"))?.sample(&classes)?
+        } else if let Some(g) = &self.gates_gaudin_schuhmann {
+            SizeLaw::gates_gaudin_schuhmann(g.top_size, g.exponent)
+                .map_err(|e| e.at("gates_gaudin_schuhmann"))?
+                .sample(&classes)?
+        } else {
+            return Err(ValidationError::new("", "no feed distribution given"));
+        };
+        Ok((classes, distribution))
+    }
+}
+
+impl SizeReductionRequest {
+    /// Validate and convert to the model; field paths relative to this request (the cycle
+    /// endpoint prefixes them with `crushing`).
+    pub fn to_model(&self) -> Result<SizeReduction, ValidationError> {
+        let (classes, feed) = self.feed.to_model().map_err(|e| e.at("feed"))?;
+        if self.zones.is_empty() || self.zones.len() > MAX_ZONES {
+            return Err(ValidationError::new(
+                "zones",
+                format!("give between 1 and {MAX_ZONES} zones, got {}", self.zones.len()),
+            ));
+        }
+        let zones = self
+            .zones
+            .iter()
+            .enumerate()
+            .map(|(k, z)| {
+                Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area).map_err(|e| e.at(&format!("zones[{k}]")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let s = &self.selection;
+        let selection = Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?;
+        let b = &self.breakage;
+        let breakage = Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?;
+        let p = &self.pressure;
+        let pressure = PressureLaw::new(p.k1, p.k2, p.k_sigma).map_err(|e| e.at("pressure"))?;
+        if let Some(t) = self.throughput {
+            positive("throughput", t)?;
+        }
+        self.request_frequency()?;
+        SizeReduction::new(classes, feed, zones, selection, breakage, pressure)
+    }
+
+    /// The cycle frequency the request gives (Hz), from `cycle_frequency` or `omega`.
+    pub fn request_frequency(&self) -> Result<Option<f64>, ValidationError> {
+        match (self.cycle_frequency, self.omega) {
+            (Some(_), Some(_)) => Err(ValidationError::new("omega", "give either `cycle_frequency` or `omega`, not both")),
+            (Some(f), None) => positive("cycle_frequency", f).map(Some),
+            (None, Some(w)) => positive("omega", w).map(|w| Some(w / std::f64::consts::TAU)),
+            (None, None) => Ok(None),
+        }
+    }
+}
+
+/// A size distribution over the sieve series of the response.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = SizeDistribution)]
+pub struct SizeDistributionDto {
+    /// Mass fraction retained on each sieve, then the pan (N+1 values, dimensionless, sum 1).
+    pub retained: Vec<f64>,
+    /// Cumulative mass fraction passing each sieve (N values, dimensionless).
+    pub passing: Vec<f64>,
+}
+
+impl From<&Distribution> for SizeDistributionDto {
+    fn from(d: &Distribution) -> Self {
+        Self { retained: d.retained().iter().copied().collect(), passing: d.passing() }
+    }
+}
+
+/// What one zone does to the material and how much energy it absorbs.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = ZoneOutcome)]
+pub struct ZoneOutcomeDto {
+    /// Mass fraction retained on each sieve, then the pan, leaving the zone (N+1 values, dimensionless).
+    pub retained: Vec<f64>,
+    /// Cumulative mass fraction passing each sieve leaving the zone (N values, dimensionless).
+    pub passing: Vec<f64>,
+    /// Crushing energy absorbed per cycle E1_k = A_k b_k ∫p dε (J).
+    pub energy: f64,
+    /// Spread σ of the zone's feed (dimensionless, seed eq. 50), used in its bed pressure.
+    pub feed_sigma: f64,
+    /// Size through which 80 % of the zone's output passes (m).
+    pub p80: f64,
+}
+
+/// Spread σ = √(Σ c_j (d_j − d̄)²)/d̄ (seed eq. 50).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = SizeSpread)]
+pub struct SpreadDto {
+    /// Spread of the feed (dimensionless).
+    pub feed: f64,
+    /// Spread of the product (dimensionless).
+    pub product: f64,
+}
+
+/// Crushing energy (MODEL.md §7, seed eq. 53).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = CrushingEnergy)]
+pub struct CrushingEnergyDto {
+    /// E1 = Σ_k E1_k, energy absorbed by the bed per cycle (J).
+    pub crushing_per_cycle: f64,
+    /// E1_k per zone, feed end first (J per cycle).
+    pub per_zone: Vec<f64>,
+}
+
+/// Result of a size-reduction analysis. Sizes in m, fractions dimensionless (0–1).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct SizeReductionResponse {
+    /// Sieve apertures x_1 … x_N (m), coarsest first.
+    pub sieves: Vec<f64>,
+    /// Top size x_0 (m), upper bound of the coarsest class.
+    pub top_size: f64,
+    /// Representative size of each class d_j = √(x_j x_{j−1}), pan x_N/2 (m), N+1 values.
+    pub class_sizes: Vec<f64>,
+    pub feed: SizeDistributionDto,
+    pub product: SizeDistributionDto,
+    /// Every zone's output, feed end first.
+    pub zones: Vec<ZoneOutcomeDto>,
+    /// Size through which 80 % of the feed passes (m).
+    pub f80: f64,
+    /// Size through which 50 % of the feed passes (m).
+    pub f50: f64,
+    /// Size through which 80 % of the product passes (m).
+    pub p80: f64,
+    /// Size through which 50 % of the product passes (m).
+    pub p50: f64,
+    /// Reduction ratio F80/P80 (dimensionless).
+    pub reduction_ratio: f64,
+    pub sigma: SpreadDto,
+    /// Largest |Σ c_k − Σ F| over the zones (dimensionless); rounding only, ~1e-15.
+    pub mass_balance_error: f64,
+    pub energy: CrushingEnergyDto,
+    /// Cycle frequency used for the power (Hz), when known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cycle_frequency: Option<f64>,
+    /// Crushing power E1 · f (W), when a cycle frequency is known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub power: Option<f64>,
+    /// Specific crushing energy E1 · f / throughput (kWh/t), when throughput and frequency are known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub specific_energy: Option<f64>,
+    /// Quantiles extrapolated into the pan, ignored fields, and other remarks.
+    pub warnings: Vec<WarningDto>,
+}
+
+/// A request-level warning.
+pub(crate) fn remark(code: &str, message: String) -> WarningDto {
+    WarningDto { code: code.to_string(), message, leg: None, count: 0, first_time: None, last_time: None }
+}
+
+/// `Quantile` → size, recording a warning when it lies below the finest sieve.
+pub(crate) fn quantile_size(q: Quantile, name: &str, finest: f64, warnings: &mut Vec<WarningDto>) -> f64 {
+    if q.in_pan {
+        warnings.push(remark(
+            "quantile_below_finest_sieve",
+            format!(
+                "{name} = {:.4e} m is below the finest sieve {finest} m: interpolated towards x_min = x_N/2 (zero passing); add finer sieves",
+                q.size
+            ),
+        ));
+    }
+    q.size
+}
