@@ -357,6 +357,20 @@ fn the_example_is_a_valid_request_and_the_cycle_frequency_overrides() {
     assert_eq!(r.energy.crushing_per_cycle, alone.energy.crushing_per_cycle);
 }
 
+/// The example states MODEL.md's default parameters explicitly; leaving them out must not
+/// change the answer.
+#[tokio::test]
+async fn omitted_parameters_take_the_model_md_defaults() {
+    let explicit = post_json("/v1/size-reduction", &example()).await;
+    let mut implicit = example();
+    for key in ["selection", "breakage", "pressure"] {
+        implicit.as_object_mut().unwrap().remove(key);
+    }
+    let implicit = post_json("/v1/size-reduction", &implicit).await;
+    assert_eq!(explicit.status, 200, "{}", explicit.body);
+    assert_eq!(explicit.body, implicit.body);
+}
+
 #[tokio::test]
 async fn percent_and_fraction_inputs_agree() {
     let sieves = json!([0.05, 0.025, 0.0125]);

@@ -6,9 +6,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::WarningDto;
-use crate::model::chamber::pressure::{PressureLaw, DEFAULT_K1, DEFAULT_K2, DEFAULT_K_SIGMA};
-use crate::model::comminution::breakage::{DEFAULT_A1, DEFAULT_A2, DEFAULT_A3, DEFAULT_A4};
-use crate::model::comminution::selection::{DEFAULT_ALPHA1, DEFAULT_ALPHA2, DEFAULT_K3};
+use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::{
     sqrt2_series, Breakage, Distribution, FractionUnit, Quantile, Selection, SizeClasses, SizeLaw, SizeReduction,
     Zone, MAX_ZONES,
@@ -125,15 +123,13 @@ pub struct ZoneDto {
 /// King/Whiten selection ramp on the closed gap (MODEL.md §6). Defaults: King (2001).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[schema(as = SelectionFunction)]
+#[serde(default)]
 pub struct SelectionDto {
     /// α1 (dimensionless), ≥ 0: particles below α1·g_c do not break. Default 0.6.
-    #[serde(default = "default_alpha1")]
     pub alpha1: f64,
     /// α2 (dimensionless), > α1: particles above α2·g_c always break. Default 2.0.
-    #[serde(default = "default_alpha2")]
     pub alpha2: f64,
     /// Ramp exponent K3 (dimensionless), > 0. Default 2.3.
-    #[serde(default = "default_k3")]
     pub k3: f64,
 }
 
@@ -141,82 +137,49 @@ pub struct SelectionDto {
 /// t10 fit valid for ε ≈ 0.1–0.3 (placeholders to calibrate); with them ε above ≈ 0.30 gives κ < 0.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[schema(as = BreakageFunction)]
+#[serde(default)]
 pub struct BreakageDto {
     /// a1 (dimensionless). Default 5.74.
-    #[serde(default = "default_a1")]
     pub a1: f64,
     /// a2 (dimensionless). Default −14.35.
-    #[serde(default = "default_a2")]
     pub a2: f64,
     /// a3 (dimensionless). Default 0.152.
-    #[serde(default = "default_a3")]
     pub a3: f64,
     /// a4 (dimensionless). Default −0.505.
-    #[serde(default = "default_a4")]
     pub a4: f64,
 }
 
 /// Bed pressure p(ε, σ) = (k1 ε + k2 ε²)(1 + kσ σ) (MODEL.md §7). Defaults are placeholders sized to a Bond-law energy.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[schema(as = BedPressure)]
+#[serde(default)]
 pub struct PressureDto {
     /// k1 (Pa), ≥ 0. Default 0.
-    #[serde(default = "default_k1")]
     pub k1: f64,
     /// k2 (Pa), ≥ 0. Default 2.5e8.
-    #[serde(default = "default_k2")]
     pub k2: f64,
     /// kσ (dimensionless), ≥ 0. Default 0.
-    #[serde(default = "default_k_sigma")]
     pub k_sigma: f64,
-}
-
-fn default_alpha1() -> f64 {
-    DEFAULT_ALPHA1
-}
-fn default_alpha2() -> f64 {
-    DEFAULT_ALPHA2
-}
-fn default_k3() -> f64 {
-    DEFAULT_K3
-}
-fn default_a1() -> f64 {
-    DEFAULT_A1
-}
-fn default_a2() -> f64 {
-    DEFAULT_A2
-}
-fn default_a3() -> f64 {
-    DEFAULT_A3
-}
-fn default_a4() -> f64 {
-    DEFAULT_A4
-}
-fn default_k1() -> f64 {
-    DEFAULT_K1
-}
-fn default_k2() -> f64 {
-    DEFAULT_K2
-}
-fn default_k_sigma() -> f64 {
-    DEFAULT_K_SIGMA
 }
 
 impl Default for SelectionDto {
     fn default() -> Self {
-        Self { alpha1: DEFAULT_ALPHA1, alpha2: DEFAULT_ALPHA2, k3: DEFAULT_K3 }
+        let Selection { alpha1, alpha2, k3 } = Selection::default();
+        Self { alpha1, alpha2, k3 }
     }
 }
 
 impl Default for BreakageDto {
     fn default() -> Self {
-        Self { a1: DEFAULT_A1, a2: DEFAULT_A2, a3: DEFAULT_A3, a4: DEFAULT_A4 }
+        let Breakage { a1, a2, a3, a4 } = Breakage::default();
+        Self { a1, a2, a3, a4 }
     }
 }
 
 impl Default for PressureDto {
     fn default() -> Self {
-        Self { k1: DEFAULT_K1, k2: DEFAULT_K2, k_sigma: DEFAULT_K_SIGMA }
+        let PressureLaw { k1, k2, k_sigma } = PressureLaw::default();
+        Self { k1, k2, k_sigma }
     }
 }
 
