@@ -30,6 +30,7 @@ pub fn app(limits: Limits) -> Router {
         .route("/v1/workspace", post(routes::workspace))
         .route("/v1/trajectory/fit", post(routes::trajectory_fit))
         .route("/v1/forward-kinematics", post(routes::forward_kinematics))
+        .route("/v1/size-reduction", post(routes::size_reduction))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)

@@ -9,9 +9,12 @@
 //! | [`kinematics`] | §3 | inverse kinematics and Jacobians |
 //! | [`forward_kinematics`] | §3 | pose from measured leg lengths (Newton–Raphson on SO(3)) |
 //! | [`csv`] | §2 | seed Table 2 (ADAMS export) parser for sampled trajectories |
+//! | [`comminution`] | §6–7 | size classes, selection, breakage, zone transfer, crushing energy |
+//! | [`chamber`] | §7 | liner geometry, gap, zones from geometry, crushing load, bed pressure |
 //! | [`validation`] | — | the one validation error type |
 
 pub mod chamber;
+pub mod comminution;
 pub mod csv;
 pub mod design;
 pub mod forward_kinematics;

@@ -6,8 +6,10 @@
 
 mod kinematics;
 mod request;
+mod size_reduction;
 mod trajectory;
 
 pub use kinematics::*;
 pub use request::*;
+pub use size_reduction::*;
 pub use trajectory::*;
