@@ -15,7 +15,7 @@ pub fn run_to_json(args: &RunArgs) -> Result<String, ApiError> {
         return Err(ApiError::PayloadTooLarge { limit: args.limits.max_body_bytes });
     }
     let body = parse_json::<CycleRequest>(&bytes)?;
-    let response = analysis::kinematics(&body.value, &body.ignored_fields, &args.limits)?;
+    let response = analysis::cycle(&body.value, &body.ignored_fields, &args.limits)?;
     let json = if args.pretty { serde_json::to_string_pretty(&response) } else { serde_json::to_string(&response) };
     json.map_err(|e| ApiError::Internal(format!("serialising the response: {e}")))
 }

@@ -27,6 +27,8 @@ pub fn app(limits: Limits) -> Router {
         .route("/readyz", get(routes::readyz))
         .route("/v1/examples/paper", get(routes::paper_example))
         .route("/v1/kinematics", post(routes::kinematics))
+        .route("/v1/dynamics", post(routes::dynamics))
+        .route("/v1/cycle", post(routes::cycle))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)

@@ -14,8 +14,8 @@ use super::routes;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
-    paths(routes::healthz, routes::readyz, routes::paper_example, routes::kinematics),
-    components(schemas(Problem, CycleRequest, KinematicsResponse, WarningDto)),
+    paths(routes::healthz, routes::readyz, routes::paper_example, routes::kinematics, routes::dynamics, routes::cycle),
+    components(schemas(Problem, CycleRequest, KinematicsResponse, WarningDto, DynamicsResponse, CycleResponse)),
     tags(
         (name = "analysis", description = "Cycle analyses"),
         (name = "examples", description = "Ready-made requests"),

@@ -8,7 +8,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::analysis;
-use super::dto::{CycleRequest, KinematicsResponse};
+use super::dto::{CycleRequest, CycleResponse, DynamicsResponse, KinematicsResponse};
 use super::error::{ApiError, Problem};
 use super::extract::ApiJson;
 use super::state::AppState;
@@ -59,6 +59,39 @@ pub async fn kinematics(
 ) -> Result<Json<KinematicsResponse>, ApiError> {
     let limits = state.limits.clone();
     run_blocking(move || analysis::kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+}
+
+/// Driving forces of the six actuators over the cycle (leg model per `leg_model`), per-leg and
+/// total power, no-load energy; includes every column of `/v1/kinematics`.
+#[utoipa::path(post, path = "/v1/dynamics", tag = "analysis", request_body = CycleRequest,
+    responses(
+        (status = 200, description = "Columnar time series, energy and summary", body = DynamicsResponse),
+        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn dynamics(
+    State(state): State<AppState>,
+    body: ApiJson<CycleRequest>,
+) -> Result<Json<DynamicsResponse>, ApiError> {
+    let limits = state.limits.clone();
+    run_blocking(move || analysis::dynamics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+}
+
+/// Everything about one cycle, for dashboards: today the kinematics, driving forces, power and
+/// no-load energy (size reduction and crushing energy will join). `crusher-cycle run` prints the same JSON.
+#[utoipa::path(post, path = "/v1/cycle", tag = "analysis", request_body = CycleRequest,
+    responses(
+        (status = 200, description = "Columnar time series, energy and summary", body = CycleResponse),
+        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Json<CycleResponse>, ApiError> {
+    let limits = state.limits.clone();
+    run_blocking(move || analysis::cycle(&body.value, &body.ignored_fields, &limits)).await.map(Json)
 }
 
 /// Run CPU-bound work off the async executor, keeping the current tracing span.

@@ -8,17 +8,17 @@ use crate::model::pose::{PoseState, POSE_COORDINATES};
 
 /// Tracks where a per-sample condition holds: count, first/last time and the worst value.
 #[derive(Debug, Clone, Copy, Default)]
-struct Occurrences {
-    count: usize,
-    first: f64,
-    last: f64,
-    worst: f64,
-    worst_time: f64,
+pub(super) struct Occurrences {
+    pub(super) count: usize,
+    pub(super) first: f64,
+    pub(super) last: f64,
+    pub(super) worst: f64,
+    pub(super) worst_time: f64,
 }
 
 impl Occurrences {
     /// `worse(a, b)`: `a` is worse than `b`.
-    fn record(&mut self, t: f64, value: f64, worse: fn(f64, f64) -> bool) {
+    pub(super) fn record(&mut self, t: f64, value: f64, worse: fn(f64, f64) -> bool) {
         if self.count == 0 {
             self.first = t;
             self.worst = value;

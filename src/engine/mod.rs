@@ -3,13 +3,16 @@
 //! Synchronous and pure; the HTTP layer calls it on a blocking thread and the CLI calls it
 //! directly, so both give the same numbers. One file per analysis.
 
+mod dynamics;
 mod kinematics;
 
+pub use dynamics::{run_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
 
 use std::fmt;
 
 use crate::model::design::Design;
+use crate::model::dynamics::LegModel;
 use crate::model::math::Vec3;
 use crate::model::trajectory::{TimeGrid, Trajectory};
 use crate::model::validation::ValidationError;
@@ -27,8 +30,12 @@ pub struct CycleInput {
     pub time: TimeGrid,
     /// Gravity vector (m/s²), base frame.
     pub gravity: Vec3,
-    /// `cond(J_x)` above this flags a near-singular pose.
+    /// `cond(J_x)` above this flags a near-singular pose (no forces are computed there).
     pub max_condition: f64,
+    /// Leg model of the dynamics (MODEL.md §4).
+    pub leg_model: LegModel,
+    /// Regeneration efficiency η ∈ [0, 1] of the no-load energy `E0` (MODEL.md §5).
+    pub regeneration_efficiency: f64,
 }
 
 /// An input that passed validation but cannot be analysed.
@@ -81,6 +88,10 @@ pub enum WarningCode {
     NearSingular,
     /// A request field was not recognised and was ignored.
     UnknownField,
+    /// An actuator force exceeds `design.actuator.max_force`.
+    ForceAboveMax,
+    /// Samples above the condition bound carry no forces (force and power 0, `force_valid` false).
+    ForcesOmitted,
 }
 
 impl WarningCode {
@@ -90,6 +101,8 @@ impl WarningCode {
             WarningCode::StrokeAboveMax => "stroke_above_max",
             WarningCode::NearSingular => "near_singular",
             WarningCode::UnknownField => "unknown_field",
+            WarningCode::ForceAboveMax => "force_above_max",
+            WarningCode::ForcesOmitted => "forces_omitted",
         }
     }
 }

@@ -7,10 +7,14 @@
 //! | [`pose`] | §1, §3 | pose state `q, q̇, q̈`, ω, ω̇ |
 //! | [`trajectory`] | §2 | trajectory sources and the sample grid |
 //! | [`kinematics`] | §3 | inverse kinematics and Jacobians |
+//! | [`dynamics`] | §4 | driving forces: `full`, `paper`, `massless` leg models |
+//! | [`energy`] | §5 | actuator power and no-load energy integrals |
 //! | [`validation`] | — | the one validation error type |
 
 pub mod chamber;
 pub mod design;
+pub mod dynamics;
+pub mod energy;
 pub mod kinematics;
 pub mod math;
 pub mod pose;

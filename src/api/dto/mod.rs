@@ -4,8 +4,10 @@
 //! `ValidationError`s carrying the JSON field path; response types are built `From` engine
 //! output. Every numeric field documents its SI unit in the schema.
 
+mod dynamics;
 mod kinematics;
 mod request;
 
+pub use dynamics::*;
 pub use kinematics::*;
 pub use request::*;

@@ -5,6 +5,8 @@ use utoipa::ToSchema;
 
 use crate::engine::{CycleInput, DEFAULT_MAX_CONDITION};
 use crate::model::design::{Actuator, Design, Mantle};
+use crate::model::dynamics::LegModel;
+use crate::model::energy::regeneration_efficiency;
 use crate::model::math::{Mat3, Vec3, Vec6};
 use crate::model::trajectory::{Harmonic, TimeGrid, Trajectory};
 use crate::model::validation::{finite_slice, positive, ValidationError};
@@ -26,6 +28,11 @@ pub struct CycleRequest {
     /// samples above it are reported as near-singular. Default 1e4.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_jacobian_condition: Option<f64>,
+    /// Regeneration efficiency η of the actuators, in [0, 1] (dimensionless): the share of the
+    /// power they absorb (P_i < 0) that is recovered in `energy.no_load`. Default 0 (hydraulic
+    /// actuators that cannot regenerate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regeneration_efficiency: Option<f64>,
 }
 
 fn default_gravity() -> [f64; 3] {
@@ -138,6 +145,16 @@ pub enum LegModelDto {
     Massless,
 }
 
+impl From<LegModelDto> for LegModel {
+    fn from(m: LegModelDto) -> Self {
+        match m {
+            LegModelDto::Full => LegModel::Full,
+            LegModelDto::Paper => LegModel::Paper,
+            LegModelDto::Massless => LegModel::Massless,
+        }
+    }
+}
+
 fn vec3(v: &[f64; 3]) -> Vec3 {
     Vec3::from_column_slice(v)
 }
@@ -200,6 +217,15 @@ impl CycleRequest {
             Some(c) => positive("max_jacobian_condition", c)?,
             None => DEFAULT_MAX_CONDITION,
         };
-        Ok(CycleInput { design, trajectory, time, gravity: vec3(&self.gravity), max_condition })
+        let regeneration_efficiency = regeneration_efficiency(self.regeneration_efficiency.unwrap_or(0.0))?;
+        Ok(CycleInput {
+            design,
+            trajectory,
+            time,
+            gravity: vec3(&self.gravity),
+            max_condition,
+            leg_model: self.leg_model.into(),
+            regeneration_efficiency,
+        })
     }
 }

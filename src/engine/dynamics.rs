@@ -1,0 +1,224 @@
+//! Driving forces, power and no-load energy of a whole cycle (MODEL.md §4–5), built on the
+//! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
+
+use super::kinematics::Occurrences;
+use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, Warning, WarningCode};
+use crate::model::design::{Design, LEG_COUNT};
+use crate::model::dynamics::{inverse_dynamics, LegModel, Wrench};
+use crate::model::energy::{no_load_energy, NoLoadEnergy};
+use crate::model::kinematics::{inverse_kinematics, Kinematics};
+use crate::model::math::Vec3;
+use crate::model::pose::PoseState;
+use crate::model::validation::ValidationError;
+
+/// Force and power extremes over the samples that carry forces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DynamicsSummary {
+    /// Smallest `f_i` per leg (N).
+    pub force_min: [f64; LEG_COUNT],
+    /// Largest `f_i` per leg (N).
+    pub force_max: [f64; LEG_COUNT],
+    /// Largest `|f_i|` over all legs (N), its leg (0-based) and time (s).
+    pub force_peak: f64,
+    pub force_peak_leg: usize,
+    pub force_peak_time: f64,
+    /// Largest total power `P = Σ P_i` (W) and its time (s).
+    pub power_peak: f64,
+    pub power_peak_time: f64,
+    /// Largest `P_i` per leg (W).
+    pub leg_power_max: [f64; LEG_COUNT],
+    /// No force exceeds `design.actuator.max_force` (true when no rating is given).
+    pub force_within_rating: bool,
+}
+
+/// Columnar dynamics of a cycle: the kinematics plus forces, power and energy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DynamicsSeries {
+    /// The kinematic columns; dynamics warnings are appended to `kinematics.summary.warnings`.
+    pub kinematics: KinematicsSeries,
+    /// `f_i` per leg (N), positive = pushing; 0 where `force_valid` is false.
+    pub force: [Vec<f64>; LEG_COUNT],
+    /// `P_i = f_i l̇_i` per leg (W).
+    pub leg_power: [Vec<f64>; LEG_COUNT],
+    /// `P = Σ P_i` (W).
+    pub power: Vec<f64>,
+    /// The sample is below the condition bound and its forces were computed.
+    pub force_valid: Vec<bool>,
+    pub energy: NoLoadEnergy,
+    pub summary: DynamicsSummary,
+}
+
+/// Accumulates forces and power sample by sample next to a [`KinematicsCollector`].
+pub struct DynamicsCollector<'d> {
+    kinematics: KinematicsCollector<'d>,
+    design: &'d Design,
+    model: LegModel,
+    gravity: Vec3,
+    max_condition: f64,
+    regeneration_efficiency: f64,
+    force: [Vec<f64>; LEG_COUNT],
+    leg_power: [Vec<f64>; LEG_COUNT],
+    power: Vec<f64>,
+    valid: Vec<bool>,
+    above_rating: [Occurrences; LEG_COUNT],
+    omitted: Occurrences,
+}
+
+impl<'d> DynamicsCollector<'d> {
+    pub fn new(input: &'d CycleInput) -> Self {
+        let capacity = input.time.count;
+        let column = || Vec::with_capacity(capacity);
+        Self {
+            kinematics: KinematicsCollector::new(&input.design, input.max_condition, capacity),
+            design: &input.design,
+            model: input.leg_model,
+            gravity: input.gravity,
+            max_condition: input.max_condition,
+            regeneration_efficiency: input.regeneration_efficiency,
+            force: std::array::from_fn(|_| column()),
+            leg_power: std::array::from_fn(|_| column()),
+            power: column(),
+            valid: Vec::with_capacity(capacity),
+            above_rating: Default::default(),
+            omitted: Occurrences::default(),
+        }
+    }
+
+    /// Record one sample under the external wrench `external` (zero for the no-load cycle).
+    /// Poses above the condition bound, or with a singular `J_x`, get no forces.
+    pub fn push(&mut self, t: f64, state: &PoseState, kin: &Kinematics, external: &Wrench) {
+        let condition = self.kinematics.push(t, state, kin);
+        let forces = if condition <= self.max_condition {
+            inverse_dynamics(self.model, self.design, state, kin, &self.gravity, external).ok()
+        } else {
+            None
+        };
+        let Some(forces) = forces else {
+            self.omitted.record(t, condition, |a, b| a > b);
+            for i in 0..LEG_COUNT {
+                self.force[i].push(0.0);
+                self.leg_power[i].push(0.0);
+            }
+            self.power.push(0.0);
+            self.valid.push(false);
+            return;
+        };
+        let leg_power = forces.power(kin);
+        for i in 0..LEG_COUNT {
+            let f = forces.force[i];
+            self.force[i].push(f);
+            self.leg_power[i].push(leg_power[i]);
+            if let Some(rating) = self.design.actuator.max_force {
+                if f.abs() > rating {
+                    self.above_rating[i].record(t, f.abs(), |a, b| a > b);
+                }
+            }
+        }
+        self.power.push(leg_power.sum());
+        self.valid.push(true);
+    }
+
+    pub fn finish(self) -> Result<DynamicsSeries, EngineError> {
+        let mut kinematics = self.kinematics.finish()?;
+        if !self.valid.iter().any(|v| *v) {
+            return Err(EngineError::Singular { max_condition: self.max_condition });
+        }
+        let t = &kinematics.t;
+        for i in 0..LEG_COUNT {
+            check_finite(&format!("legs[{i}].force"), &self.force[i], t)?;
+            check_finite(&format!("legs[{i}].power"), &self.leg_power[i], t)?;
+        }
+        check_finite("power", &self.power, t)?;
+        let energy = no_load_energy(t, &self.valid, &self.leg_power, self.regeneration_efficiency);
+        let last = t.last().copied().unwrap_or(0.0);
+        check_finite("energy", &[energy.net, energy.motoring, energy.braking, energy.no_load], &[last])?;
+
+        let valid = |k: &usize| self.valid[*k];
+        let samples = || (0..t.len()).filter(valid);
+        let force_min = std::array::from_fn(|i| samples().map(|k| self.force[i][k]).fold(f64::INFINITY, f64::min));
+        let force_max = std::array::from_fn(|i| samples().map(|k| self.force[i][k]).fold(f64::NEG_INFINITY, f64::max));
+        let leg_power_max =
+            std::array::from_fn(|i| samples().map(|k| self.leg_power[i][k]).fold(f64::NEG_INFINITY, f64::max));
+        // (value, leg, sample) of the largest |f|, then of the largest P.
+        let (force_peak, force_peak_leg, force_peak_sample) = samples()
+            .flat_map(|k| (0..LEG_COUNT).map(move |i| (k, i)))
+            .fold((f64::NEG_INFINITY, 0, 0), |best, (k, i)| {
+                let f = self.force[i][k].abs();
+                if f > best.0 { (f, i, k) } else { best }
+            });
+        let (power_peak, power_peak_sample) = samples()
+            .fold((f64::NEG_INFINITY, 0), |best, k| if self.power[k] > best.0 { (self.power[k], k) } else { best });
+
+        let warnings = &mut kinematics.summary.warnings;
+        let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
+        for (i, over) in self.above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
+            warnings.push(Warning {
+                code: WarningCode::ForceAboveMax,
+                message: format!(
+                    "leg {} force exceeds the actuator rating {rating} N at {} samples from t = {} s to t = {} s; largest |f| = {:.3} N at t = {} s",
+                    i + 1, over.count, over.first, over.last, over.worst, over.worst_time
+                ),
+                leg: Some(i),
+                count: over.count,
+                first_time: Some(over.first),
+                last_time: Some(over.last),
+            });
+        }
+        let omitted = &self.omitted;
+        if omitted.count > 0 {
+            warnings.push(Warning {
+                code: WarningCode::ForcesOmitted,
+                message: format!(
+                    "no forces at {} samples from t = {} s to t = {} s where cond(J_x) > {:e} (worst {:.3e} at t = {} s): force and power are 0 there (force_valid = false) and the energy integrals skip those intervals",
+                    omitted.count, omitted.first, omitted.last, self.max_condition, omitted.worst, omitted.worst_time
+                ),
+                leg: None,
+                count: omitted.count,
+                first_time: Some(omitted.first),
+                last_time: Some(omitted.last),
+            });
+        }
+        let summary = DynamicsSummary {
+            force_min,
+            force_max,
+            force_peak,
+            force_peak_leg,
+            force_peak_time: t[force_peak_sample],
+            power_peak,
+            power_peak_time: t[power_peak_sample],
+            leg_power_max,
+            force_within_rating: self.above_rating.iter().all(|o| o.count == 0),
+        };
+        Ok(DynamicsSeries {
+            kinematics,
+            force: self.force,
+            leg_power: self.leg_power,
+            power: self.power,
+            force_valid: self.valid,
+            energy,
+            summary,
+        })
+    }
+}
+
+/// Dynamics of the whole cycle on the request's grid. `external` is the wrench on the mantle
+/// per sample (one per time sample, e.g. the crushing load of MODEL.md §7); `None` = no load.
+pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<DynamicsSeries, EngineError> {
+    if let Some(w) = external {
+        if w.len() != input.time.count {
+            return Err(ValidationError::new(
+                "external_wrench",
+                format!("needs one wrench per sample ({}), got {}", input.time.count, w.len()),
+            )
+            .into());
+        }
+    }
+    let mut collector = DynamicsCollector::new(input);
+    for (k, t) in input.time.times().enumerate() {
+        let state = input.trajectory.state(t);
+        let kin = inverse_kinematics(&input.design, &state).map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
+        let wrench = external.and_then(|w| w.get(k)).unwrap_or(&Wrench::ZERO);
+        collector.push(t, &state, &kin, wrench);
+    }
+    collector.finish()
+}

@@ -1,0 +1,92 @@
+//! Actuator power and the no-load energy of a cycle (MODEL.md §5, seed eq. 52–53).
+//!
+//! Quadrature: the trapezoid rule on the sample grid. Only intervals whose two end samples
+//! both carry forces are integrated (samples above the Jacobian condition bound carry none);
+//! the caller reports the excluded time.
+
+use super::design::LEG_COUNT;
+use super::validation::{finite, ValidationError};
+
+/// Check a regeneration efficiency η ∈ [0, 1] (dimensionless): the share of the power an
+/// actuator absorbs (`P_i < 0`) that is recovered.
+pub fn regeneration_efficiency(eta: f64) -> Result<f64, ValidationError> {
+    finite("regeneration_efficiency", eta)?;
+    if (0.0..=1.0).contains(&eta) {
+        Ok(eta)
+    } else {
+        Err(ValidationError::new("regeneration_efficiency", format!("must be in [0, 1], got {eta}")))
+    }
+}
+
+/// No-load energy over the analysed interval (J), MODEL.md §5.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoLoadEnergy {
+    /// `E0_net = ∫ Σ P_i dt` (J): ≈ 0 over whole periods (the no-load system is conservative).
+    pub net: f64,
+    /// `E0_motoring = ∫ Σ max(P_i, 0) dt` (J): what actuators that cannot regenerate spend.
+    pub motoring: f64,
+    /// `∫ Σ max(−P_i, 0) dt` (J): what the actuators absorb; `net = motoring − braking`.
+    pub braking: f64,
+    /// `E0 = ∫ Σ (P_i⁺ − η P_i⁻) dt = motoring − η·braking` (J).
+    pub no_load: f64,
+    /// η used for `no_load` (dimensionless).
+    pub regeneration_efficiency: f64,
+    /// Time actually integrated (s): the span minus intervals touching a sample without forces.
+    pub integrated_time: f64,
+}
+
+/// Trapezoid rule of `y(k)` over the grid `t`, skipping intervals with an invalid end sample.
+pub fn trapezoid(t: &[f64], valid: &[bool], y: impl Fn(usize) -> f64) -> f64 {
+    let n = t.len().min(valid.len());
+    (1..n).filter(|&k| valid[k - 1] && valid[k]).map(|k| 0.5 * (t[k] - t[k - 1]) * (y(k - 1) + y(k))).sum()
+}
+
+/// No-load energies of the per-leg power columns `P_i(t_k)` (W) with efficiency η.
+pub fn no_load_energy(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], eta: f64) -> NoLoadEnergy {
+    let sum = |k: usize, f: fn(f64) -> f64| leg_power.iter().map(|p| p.get(k).copied().map_or(0.0, f)).sum::<f64>();
+    let net = trapezoid(t, valid, |k| sum(k, |p| p));
+    let motoring = trapezoid(t, valid, |k| sum(k, |p| p.max(0.0)));
+    let braking = trapezoid(t, valid, |k| sum(k, |p| (-p).max(0.0)));
+    let integrated_time = trapezoid(t, valid, |_| 1.0);
+    NoLoadEnergy { net, motoring, braking, no_load: motoring - eta * braking, regeneration_efficiency: eta, integrated_time }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn trapezoid_is_exact_for_linear_and_skips_invalid_intervals() {
+        let t: Vec<f64> = (0..11).map(|k| k as f64 * 0.1).collect();
+        let all = vec![true; t.len()];
+        assert_relative_eq!(trapezoid(&t, &all, |k| 3.0 * t[k] + 1.0), 2.5, epsilon = 1e-12);
+        let mut gap = all.clone();
+        gap[5] = false; // removes [0.4, 0.5] and [0.5, 0.6]
+        assert_relative_eq!(trapezoid(&t, &gap, |_| 1.0), 0.8, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn energies_split_into_motoring_and_braking() {
+        // P_1 = sin(2πt) over one period: net 0, motoring = braking = 1/π.
+        let n = 20_001;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / (n - 1) as f64).collect();
+        let mut p: [Vec<f64>; LEG_COUNT] = Default::default();
+        p[0] = t.iter().map(|x| (2.0 * std::f64::consts::PI * x).sin()).collect();
+        let valid = vec![true; n];
+        let e = no_load_energy(&t, &valid, &p, 0.25);
+        // Trapezoid error on a smooth periodic integrand of |sin| is O(h²) at the kinks.
+        const QUADRATURE_TOL: f64 = 1e-7;
+        assert!(e.net.abs() < QUADRATURE_TOL);
+        assert_relative_eq!(e.motoring, 1.0 / std::f64::consts::PI, epsilon = QUADRATURE_TOL);
+        assert_relative_eq!(e.net, e.motoring - e.braking, epsilon = 1e-12);
+        assert_relative_eq!(e.no_load, e.motoring - 0.25 * e.braking, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn efficiency_must_be_a_fraction() {
+        assert!(regeneration_efficiency(0.0).is_ok() && regeneration_efficiency(1.0).is_ok());
+        assert_eq!(regeneration_efficiency(1.5).unwrap_err().field, "regeneration_efficiency");
+        assert!(regeneration_efficiency(f64::NAN).is_err());
+    }
+}
