@@ -6,7 +6,7 @@ mod common;
 use std::f64::consts::PI;
 
 use crusher_cycle::api::dto::CycleRequest;
-use crusher_cycle::engine::{run_dynamics, CycleInput, DynamicsSeries};
+use crusher_cycle::engine::{run_dynamics, CycleInput};
 use crusher_cycle::model::design::{Actuator, Design, Mantle, LEG_COUNT};
 use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crusher_cycle::model::kinematics::inverse_kinematics;
@@ -16,7 +16,8 @@ use crusher_cycle::model::trajectory::{Harmonic, Trajectory};
 use nalgebra::{Matrix3x6, Rotation3};
 use proptest::prelude::*;
 
-use common::{column, paper_example, post_json};
+use common::{assert_problem, column, paper_example, post_json};
+use serde_json::{json, Value};
 
 const G: Vec3 = Vec3::new(0.0, 0.0, -9.80665);
 
@@ -518,4 +519,193 @@ fn massless_symmetric_hexapod_shares_the_weight_equally() {
         let f = forces(LegModel::Massless, &design, &s);
         assert!((f - Vec6::repeat(expected)).amax() < STATICS_TOL * expected, "δ = {delta}: {f} vs {expected}");
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// HTTP and CLI.
+// ---------------------------------------------------------------------------------------------
+
+/// Every field of `sub` is in `sup` with the same value (arrays element-wise, objects by key).
+fn assert_superset(sub: &Value, sup: &Value, path: &str) {
+    match (sub, sup) {
+        (Value::Object(a), Value::Object(b)) => {
+            for (k, v) in a {
+                let w = b.get(k).unwrap_or_else(|| panic!("{path}.{k} missing"));
+                assert_superset(v, w, &format!("{path}.{k}"));
+            }
+        }
+        (Value::Array(a), Value::Array(b)) if a.iter().any(|x| x.is_object()) => {
+            assert_eq!(a.len(), b.len(), "{path}");
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                assert_superset(x, y, &format!("{path}[{i}]"));
+            }
+        }
+        _ => assert_eq!(sub, sup, "{path}"),
+    }
+}
+
+fn with(mut request: Value, key: &str, value: Value) -> Value {
+    request[key] = value;
+    request
+}
+
+#[tokio::test]
+async fn dynamics_response_is_a_superset_of_kinematics_with_consistent_new_fields() {
+    let kin = post_json("/v1/kinematics", &paper_example()).await;
+    let dynamics = post_json("/v1/dynamics", &paper_example()).await;
+    assert_eq!(dynamics.status, 200, "{}", dynamics.body);
+    assert_superset(&kin.body, &dynamics.body, "");
+    let b = &dynamics.body;
+    let n = column(&b["t"]).len();
+    let total = column(&b["power"]);
+    assert_eq!(total.len(), n);
+    assert!(b["force_valid"].as_array().unwrap().iter().all(|v| v == &json!(true)));
+    let mut sum = vec![0.0; n];
+    let (mut peak, mut peak_leg, mut peak_time) = (0.0_f64, 0, 0.0);
+    let t = column(&b["t"]);
+    for i in 0..LEG_COUNT {
+        let leg = &b["legs"][i];
+        let (f, p, v) = (column(&leg["force"]), column(&leg["power"]), column(&leg["velocity"]));
+        assert_eq!((f.len(), p.len()), (n, n));
+        for k in 0..n {
+            assert!((p[k] - f[k] * v[k]).abs() <= 1e-12 * f[k].abs().max(1.0), "P = f l̇ at leg {i} sample {k}");
+            sum[k] += p[k];
+            if f[k].abs() > peak {
+                (peak, peak_leg, peak_time) = (f[k].abs(), i + 1, t[k]);
+            }
+        }
+        let s = &b["summary"];
+        assert_eq!(s["force_min"][i].as_f64().unwrap(), f.iter().copied().fold(f64::INFINITY, f64::min));
+        assert_eq!(s["force_max"][i].as_f64().unwrap(), f.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+        assert_eq!(s["leg_power_max"][i].as_f64().unwrap(), p.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+    }
+    for k in 0..n {
+        assert!((total[k] - sum[k]).abs() < 1e-12 * sum.iter().fold(1.0_f64, |m, x| m.max(x.abs())));
+    }
+    let s = &b["summary"];
+    assert_eq!(s["force_peak_abs"].as_f64().unwrap(), peak);
+    assert_eq!(s["force_peak_leg"], peak_leg);
+    assert_eq!(s["force_peak_time"].as_f64().unwrap(), peak_time);
+    assert_eq!(s["power_peak"].as_f64().unwrap(), total.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+    assert_eq!(s["force_within_rating"], true);
+    let e = &b["energy"];
+    for key in ["no_load_net", "no_load_motoring", "no_load_braking", "no_load", "regeneration_efficiency", "integrated_time"] {
+        assert!(e[key].is_number(), "energy.{key}");
+    }
+    assert_eq!(e["no_load"], e["no_load_motoring"], "η defaults to 0");
+    assert!((e["integrated_time"].as_f64().unwrap() - 20.0).abs() < 1e-9);
+}
+
+#[tokio::test]
+async fn cycle_returns_what_dynamics_returns() {
+    let dynamics = post_json("/v1/dynamics", &paper_example()).await;
+    let cycle = post_json("/v1/cycle", &paper_example()).await;
+    assert_eq!(cycle.status, 200);
+    assert_eq!(cycle.raw, dynamics.raw);
+}
+
+#[tokio::test]
+async fn leg_model_option_selects_the_model() {
+    let full = post_json("/v1/dynamics", &with(paper_example(), "leg_model", json!("full"))).await;
+    let paper = post_json("/v1/dynamics", &with(paper_example(), "leg_model", json!("paper"))).await;
+    let massless = post_json("/v1/dynamics", &with(paper_example(), "leg_model", json!("massless"))).await;
+    let gap = |a: &Value, b: &Value| {
+        (0..LEG_COUNT)
+            .flat_map(|i| column(&a["legs"][i]["force"]).into_iter().zip(column(&b["legs"][i]["force"])))
+            .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
+    };
+    assert!(gap(&full.body, &paper.body) < PAPER_AGREEMENT_N);
+    assert!(gap(&full.body, &paper.body) > 0.0, "the lumped leg is an approximation");
+    // Leg weights (6 × 2.22 kg) against a 182 kg mantle: a few newtons.
+    assert!(gap(&full.body, &massless.body) > 1.0);
+    let bad = post_json("/v1/dynamics", &with(paper_example(), "leg_model", json!("rigid"))).await;
+    assert_problem(&bad, 422, Some("leg_model"));
+}
+
+#[tokio::test]
+async fn regeneration_efficiency_weighs_the_braking_energy() {
+    for eta in [0.0, 0.35, 1.0] {
+        let r = post_json("/v1/cycle", &with(paper_example(), "regeneration_efficiency", json!(eta))).await;
+        assert_eq!(r.status, 200);
+        let e = &r.body["energy"];
+        let (mot, brk) = (e["no_load_motoring"].as_f64().unwrap(), e["no_load_braking"].as_f64().unwrap());
+        assert_eq!(e["regeneration_efficiency"].as_f64().unwrap(), eta);
+        assert!((e["no_load"].as_f64().unwrap() - (mot - eta * brk)).abs() < 1e-9 * mot);
+        assert!((e["no_load_net"].as_f64().unwrap() - (mot - brk)).abs() < 1e-9 * mot);
+    }
+    for bad in [json!(-0.1), json!(1.5)] {
+        let r = post_json("/v1/cycle", &with(paper_example(), "regeneration_efficiency", bad)).await;
+        assert_problem(&r, 422, Some("regeneration_efficiency"));
+    }
+}
+
+#[tokio::test]
+async fn exceeding_the_force_rating_is_a_warning_with_leg_and_times() {
+    let mut request = paper_example();
+    let rating = 400.0;
+    request["design"]["actuator"]["max_force"] = json!(rating);
+    let r = post_json("/v1/dynamics", &request).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    let t = column(&r.body["t"]);
+    let warnings = r.body["summary"]["warnings"].as_array().unwrap();
+    let mut warned = Vec::new();
+    for w in warnings.iter().filter(|w| w["code"] == "force_above_max") {
+        let leg = w["leg"].as_u64().unwrap() as usize;
+        let f = column(&r.body["legs"][leg - 1]["force"]);
+        let over: Vec<f64> = t.iter().zip(&f).filter(|(_, f)| f.abs() > rating).map(|(t, _)| *t).collect();
+        assert_eq!(w["count"], over.len());
+        assert_eq!(w["first_time"].as_f64().unwrap(), over[0]);
+        assert_eq!(w["last_time"].as_f64().unwrap(), *over.last().unwrap());
+        warned.push(leg);
+    }
+    // Exactly the legs whose |f| exceeds the rating somewhere are warned about.
+    let expected: Vec<usize> = (1..=LEG_COUNT)
+        .filter(|&leg| column(&r.body["legs"][leg - 1]["force"]).iter().any(|f| f.abs() > rating))
+        .collect();
+    assert!(!expected.is_empty(), "premise: the rating is exceeded");
+    assert_eq!(warned, expected);
+    assert_eq!(r.body["summary"]["force_within_rating"], false);
+}
+
+#[tokio::test]
+async fn near_singular_samples_carry_no_forces_and_all_singular_is_422() {
+    let kin = post_json("/v1/kinematics", &paper_example()).await;
+    let cond = column(&kin.body["jacobian_condition"]);
+    let mut sorted = cond.clone();
+    sorted.sort_by(f64::total_cmp);
+    let bound = sorted[sorted.len() / 2];
+    let r = post_json("/v1/cycle", &with(paper_example(), "max_jacobian_condition", json!(bound))).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    let valid: Vec<bool> = r.body["force_valid"].as_array().unwrap().iter().map(|v| v.as_bool().unwrap()).collect();
+    let omitted = valid.iter().filter(|v| !**v).count();
+    assert!(omitted > 0 && omitted < valid.len());
+    for (k, c) in cond.iter().enumerate() {
+        assert_eq!(valid[k], *c <= bound, "sample {k}");
+        if !valid[k] {
+            for i in 0..LEG_COUNT {
+                assert_eq!(r.body["legs"][i]["force"][k], 0.0);
+            }
+        }
+    }
+    let warnings = r.body["summary"]["warnings"].as_array().unwrap();
+    let w = warnings.iter().find(|w| w["code"] == "forces_omitted").expect("forces_omitted warning");
+    assert_eq!(w["count"], omitted);
+    assert!(r.body["energy"]["integrated_time"].as_f64().unwrap() < 20.0);
+    // Every sample above the bound: nothing to report.
+    let all = post_json("/v1/cycle", &with(paper_example(), "max_jacobian_condition", json!(1.0))).await;
+    assert_problem(&all, 422, None);
+}
+
+#[tokio::test]
+async fn cli_run_prints_the_cycle_response() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper_example.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_crusher-cycle"))
+        .args(["run", "--input", path])
+        .output()
+        .expect("binary runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let printed: Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    let cycle = post_json("/v1/cycle", &paper_example()).await;
+    assert_eq!(printed, cycle.body);
+    assert!(printed["energy"]["no_load_motoring"].is_number());
 }
