@@ -709,3 +709,15 @@ async fn cli_run_prints_the_cycle_response() {
     assert_eq!(printed, cycle.body);
     assert!(printed["energy"]["no_load_motoring"].is_number());
 }
+
+#[test]
+fn fast_condition_number_equals_the_svd_one_over_the_paper_cycle() {
+    use crusher_cycle::model::math::{condition_number, condition_number_svd};
+    let input = paper_input();
+    for t in input.time.times() {
+        let kin = inverse_kinematics(&input.design, &input.trajectory.state(t)).unwrap();
+        let (fast, svd) = (condition_number(&kin.twist_jacobian), condition_number_svd(&kin.twist_jacobian));
+        // Gram-matrix eigenvalues lose ~ε cond² ≈ 1e-14 at cond ≈ 7.
+        assert!((fast / svd - 1.0).abs() < 1e-10, "t = {t}: {fast} vs {svd}");
+    }
+}
