@@ -3,19 +3,39 @@
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion};
+use criterion::measurement::WallTime;
 use crusher_cycle::api::analysis;
 use crusher_cycle::api::dto::CycleRequest;
 use crusher_cycle::api::routes::PAPER_EXAMPLE;
 use crusher_cycle::config::Limits;
+use crusher_cycle::engine::CycleInput;
 use crusher_cycle::model::dynamics::{lagrange, massless, newton_euler, Wrench};
-use crusher_cycle::model::kinematics::inverse_kinematics;
+use crusher_cycle::model::kinematics::{inverse_kinematics, Kinematics};
 use crusher_cycle::model::math::{condition_number, condition_number_svd};
+use crusher_cycle::model::pose::PoseState;
+
+/// Run `work` over a few representative samples of the cycle, one per iteration.
+fn bench_samples<R>(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    name: &str,
+    input: &CycleInput,
+    samples: &[(PoseState, Kinematics)],
+    work: impl Fn(&CycleInput, &PoseState, &Kinematics) -> R,
+) {
+    group.bench_function(name, |b| {
+        let mut k = 0;
+        b.iter(|| {
+            k = (k + 1) % samples.len();
+            let (state, kin) = &samples[k];
+            work(black_box(input), black_box(state), black_box(kin))
+        })
+    });
+}
 
 fn per_sample(c: &mut Criterion) {
     let request: CycleRequest = serde_json::from_str(PAPER_EXAMPLE).expect("example parses");
     let input = request.to_model(1_000_000).expect("example is valid");
-    // A few representative samples along the cycle.
     let samples: Vec<_> = (0..16)
         .map(|k| {
             let state = input.trajectory.state(k as f64 * 0.27);
@@ -24,51 +44,22 @@ fn per_sample(c: &mut Criterion) {
         })
         .collect();
     let mut group = c.benchmark_group("per_sample");
-    group.bench_function("newton_euler_full", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % samples.len();
-            let (state, kin) = &samples[k];
-            newton_euler(black_box(&input.design), black_box(state), black_box(kin), &input.gravity, &Wrench::ZERO)
-        })
+    bench_samples(&mut group, "newton_euler_full", &input, &samples, |i, s, k| {
+        newton_euler(&i.design, s, k, &i.gravity, &Wrench::ZERO)
     });
-    group.bench_function("lagrange_paper", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % samples.len();
-            let (state, kin) = &samples[k];
-            lagrange(black_box(&input.design), black_box(state), black_box(kin), &input.gravity, &Wrench::ZERO)
-        })
+    bench_samples(&mut group, "lagrange_paper", &input, &samples, |i, s, k| {
+        lagrange(&i.design, s, k, &i.gravity, &Wrench::ZERO)
     });
-    group.bench_function("massless", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % samples.len();
-            let (state, kin) = &samples[k];
-            massless(black_box(&input.design), black_box(state), black_box(kin), &input.gravity, &Wrench::ZERO)
-        })
+    bench_samples(&mut group, "massless", &input, &samples, |i, s, k| {
+        massless(&i.design, s, k, &i.gravity, &Wrench::ZERO)
     });
-    group.bench_function("inverse_kinematics", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % samples.len();
-            inverse_kinematics(black_box(&input.design), black_box(&samples[k].0))
-        })
-    });
-    group.bench_function("condition_number_gram", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % samples.len();
-            condition_number(black_box(&samples[k].1.twist_jacobian))
-        })
+    bench_samples(&mut group, "inverse_kinematics", &input, &samples, |i, s, _| inverse_kinematics(&i.design, s));
+    bench_samples(&mut group, "condition_number_gram", &input, &samples, |_, _, k| {
+        condition_number(&k.twist_jacobian)
     });
     // Baseline in the same run: the SVD-based condition number used before.
-    group.bench_function("condition_number_svd", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % samples.len();
-            condition_number_svd(black_box(&samples[k].1.twist_jacobian))
-        })
+    bench_samples(&mut group, "condition_number_svd", &input, &samples, |_, _, k| {
+        condition_number_svd(&k.twist_jacobian)
     });
     group.finish();
 }

@@ -2,7 +2,7 @@
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
 use super::kinematics::Occurrences;
-use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, Warning, WarningCode};
+use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crate::model::energy::{no_load_energy, NoLoadEnergy};
@@ -152,31 +152,25 @@ impl<'d> DynamicsCollector<'d> {
         let warnings = &mut kinematics.summary.warnings;
         let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
         for (i, over) in self.above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
-            warnings.push(Warning {
-                code: WarningCode::ForceAboveMax,
-                message: format!(
+            warnings.push(over.warning(
+                WarningCode::ForceAboveMax,
+                Some(i),
+                format!(
                     "leg {} force exceeds the actuator rating {rating} N at {} samples from t = {} s to t = {} s; largest |f| = {:.3} N at t = {} s",
                     i + 1, over.count, over.first, over.last, over.worst, over.worst_time
                 ),
-                leg: Some(i),
-                count: over.count,
-                first_time: Some(over.first),
-                last_time: Some(over.last),
-            });
+            ));
         }
         let omitted = &self.omitted;
         if omitted.count > 0 {
-            warnings.push(Warning {
-                code: WarningCode::ForcesOmitted,
-                message: format!(
+            warnings.push(omitted.warning(
+                WarningCode::ForcesOmitted,
+                None,
+                format!(
                     "no forces at {} samples from t = {} s to t = {} s where cond(J_x) > {:e} (worst {:.3e} at t = {} s): force and power are 0 there (force_valid = false) and the energy integrals skip those intervals",
                     omitted.count, omitted.first, omitted.last, self.max_condition, omitted.worst, omitted.worst_time
                 ),
-                leg: None,
-                count: omitted.count,
-                first_time: Some(omitted.first),
-                last_time: Some(omitted.last),
-            });
+            ));
         }
         let summary = DynamicsSummary {
             force_min,

@@ -30,6 +30,11 @@ impl Occurrences {
         self.last = t;
         self.count += 1;
     }
+
+    /// The warning reporting these occurrences (count and first/last time).
+    pub(super) fn warning(&self, code: WarningCode, leg: Option<usize>, message: String) -> Warning {
+        Warning { code, message, leg, count: self.count, first_time: Some(self.first), last_time: Some(self.last) }
+    }
 }
 
 /// One leg's kinematic time series.
