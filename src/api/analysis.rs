@@ -4,10 +4,11 @@
 use super::dto::{
     CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse,
     LegLengthsDto, PoseSeriesDto, SizeReductionRequest, SizeReductionResponse, WarningDto, WorkspaceResponse,
+    CycleResponse, DynamicsResponse,
 };
 use super::error::ApiError;
 use crate::config::Limits;
-use crate::engine::{check_finite, run_kinematics};
+use crate::engine::{check_finite, run_dynamics, run_kinematics};
 use crate::model::forward_kinematics::forward_kinematics_series;
 use crate::model::math::Vec3;
 use crate::model::trajectory::{fit_harmonic, OmegaChoice};
@@ -119,6 +120,19 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
         }
     }
     out
+}
+
+/// `POST /v1/dynamics`: the kinematics plus driving forces, power and no-load energy.
+pub fn dynamics(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<DynamicsResponse, ApiError> {
+    let input = request.to_model(limits.max_samples)?;
+    let mut response = DynamicsResponse::from(run_dynamics(&input, None)?);
+    response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
+    Ok(response)
+}
+
+/// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle.
+pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<CycleResponse, ApiError> {
+    dynamics(request, ignored_fields, limits).map(CycleResponse::from)
 }
 
 /// One `unknown_field` warning per request field that was not recognised (likely a typo).

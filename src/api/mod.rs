@@ -31,6 +31,8 @@ pub fn app(limits: Limits) -> Router {
         .route("/v1/trajectory/fit", post(routes::trajectory_fit))
         .route("/v1/forward-kinematics", post(routes::forward_kinematics))
         .route("/v1/size-reduction", post(routes::size_reduction))
+        .route("/v1/dynamics", post(routes::dynamics))
+        .route("/v1/cycle", post(routes::cycle))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)

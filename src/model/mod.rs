@@ -11,12 +11,16 @@
 //! | [`csv`] | §2 | seed Table 2 (ADAMS export) parser for sampled trajectories |
 //! | [`comminution`] | §6–7 | size classes, selection, breakage, zone transfer, crushing energy |
 //! | [`chamber`] | §7 | liner geometry, gap, zones from geometry, crushing load, bed pressure |
+//! | [`dynamics`] | §4 | driving forces: `full`, `paper`, `massless` leg models |
+//! | [`energy`] | §5 | actuator power and no-load energy integrals |
 //! | [`validation`] | — | the one validation error type |
 
 pub mod chamber;
 pub mod comminution;
 pub mod csv;
 pub mod design;
+pub mod dynamics;
+pub mod energy;
 pub mod forward_kinematics;
 pub mod kinematics;
 pub mod math;

@@ -4,11 +4,13 @@
 //! `ValidationError`s carrying the JSON field path; response types are built `From` engine
 //! output. Every numeric field documents its SI unit in the schema.
 
+mod dynamics;
 mod kinematics;
 mod request;
 mod size_reduction;
 mod trajectory;
 
+pub use dynamics::*;
 pub use kinematics::*;
 pub use request::*;
 pub use size_reduction::*;
