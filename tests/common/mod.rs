@@ -82,4 +82,4 @@ pub fn column(v: &Value) -> Vec<f64> {
 }
 
 /// The endpoint whose JSON `crusher-cycle run` prints.
-pub const CLI_ENDPOINT: &str = "/v1/kinematics";
+pub const CLI_ENDPOINT: &str = "/v1/cycle";
