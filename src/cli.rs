@@ -6,6 +6,7 @@ use crate::api::analysis;
 use crate::api::dto::CycleRequest;
 use crate::api::error::ApiError;
 use crate::api::extract::parse_json;
+use crate::api::output::render;
 use crate::config::RunArgs;
 
 /// Read the request, analyse it and return the JSON the HTTP endpoint would answer.
@@ -16,8 +17,8 @@ pub fn run_to_json(args: &RunArgs) -> Result<String, ApiError> {
     }
     let body = parse_json::<CycleRequest>(&bytes)?;
     let response = analysis::cycle(&body.value, &body.ignored_fields, &args.limits)?;
-    let json = if args.pretty { serde_json::to_string_pretty(&response) } else { serde_json::to_string(&response) };
-    json.map_err(|e| ApiError::Internal(format!("serialising the response: {e}")))
+    let bytes = render(&response, body.value.output.as_ref(), args.pretty)?;
+    String::from_utf8(bytes).map_err(|e| ApiError::Internal(format!("serialising the response: {e}")))
 }
 
 fn read_input(args: &RunArgs) -> Result<Vec<u8>, ApiError> {

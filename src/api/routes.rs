@@ -3,7 +3,7 @@
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Query, State};
 use axum::http::{header, Method, Uri};
-use axum::response::IntoResponse;
+use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -15,6 +15,7 @@ use super::dto::{
 };
 use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, JsonOrCsv};
+use super::output::render;
 use super::state::AppState;
 
 /// The paper example request, embedded at build time (`data/paper_example.json`).
@@ -60,9 +61,14 @@ pub async fn paper_example() -> impl IntoResponse {
 pub async fn kinematics(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
-) -> Result<Json<KinematicsResponse>, ApiError> {
+) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || analysis::kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+    run_blocking(move || {
+        let response = analysis::kinematics(&body.value, &body.ignored_fields, &limits)?;
+        render(&response, body.value.output.as_ref(), false)
+    })
+    .await
+    .map(json_bytes)
 }
 
 /// Workspace check of a cycle: every leg's length range against its stroke, the worst
@@ -162,9 +168,14 @@ pub async fn size_reduction(body: ApiJson<SizeReductionRequest>) -> Result<Json<
 pub async fn dynamics(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
-) -> Result<Json<DynamicsResponse>, ApiError> {
+) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || analysis::dynamics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+    run_blocking(move || {
+        let response = analysis::dynamics(&body.value, &body.ignored_fields, &limits)?;
+        render(&response, body.value.output.as_ref(), false)
+    })
+    .await
+    .map(json_bytes)
 }
 
 /// Everything about one cycle, for dashboards: today the kinematics, driving forces, power and
@@ -177,9 +188,19 @@ pub async fn dynamics(
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Json<CycleResponse>, ApiError> {
+pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || analysis::cycle(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+    run_blocking(move || {
+        let response = analysis::cycle(&body.value, &body.ignored_fields, &limits)?;
+        render(&response, body.value.output.as_ref(), false)
+    })
+    .await
+    .map(json_bytes)
+}
+
+/// A JSON body already serialised (on the blocking thread, where the CPU work belongs).
+fn json_bytes(bytes: Vec<u8>) -> Response {
+    ([(header::CONTENT_TYPE, "application/json")], bytes).into_response()
 }
 
 /// Run CPU-bound work off the async executor, keeping the current tracing span.

@@ -35,6 +35,47 @@ pub struct CycleRequest {
     /// actuators that cannot regenerate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub regeneration_efficiency: Option<f64>,
+    /// What to return: decimated series and/or selected fields. Default: everything, every sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<OutputDto>,
+}
+
+/// Response shaping for large cycles. The analysis always uses every sample: summaries and
+/// energies are exact whatever is returned.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Output)]
+pub struct OutputDto {
+    /// Return every k-th sample of each time series, starting with the first (dimensionless, ≥ 1; default 1 = all).
+    #[serde(default = "one")]
+    pub every: usize,
+    /// Top-level response fields to return, e.g. `["summary", "energy"]` for a summary-only answer;
+    /// default: all. An unknown name is a 422 listing the valid ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fields: Option<Vec<String>>,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// Most field names an `output.fields` list may hold.
+pub const MAX_OUTPUT_FIELDS: usize = 64;
+
+impl OutputDto {
+    /// Nothing to shape: every sample, every field.
+    pub fn is_identity(&self) -> bool {
+        self.every == 1 && self.fields.is_none()
+    }
+
+    fn validate(&self) -> Result<(), ValidationError> {
+        if self.every == 0 {
+            return Err(ValidationError::new("every", "must be ≥ 1 (1 returns every sample)"));
+        }
+        if self.fields.as_ref().is_some_and(|f| f.len() > MAX_OUTPUT_FIELDS) {
+            return Err(ValidationError::new("fields", format!("at most {MAX_OUTPUT_FIELDS} names")));
+        }
+        Ok(())
+    }
 }
 
 fn default_gravity() -> [f64; 3] {
@@ -228,6 +269,9 @@ impl CycleRequest {
             .map_err(|e| e.at("time"))?;
         trajectory.check_covers(&time).map_err(|e| e.at("time"))?;
         finite_slice("gravity", &self.gravity)?;
+        if let Some(output) = &self.output {
+            output.validate().map_err(|e| e.at("output"))?;
+        }
         let max_condition = match self.max_jacobian_condition {
             Some(c) => positive("max_jacobian_condition", c)?,
             None => DEFAULT_MAX_CONDITION,
