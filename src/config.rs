@@ -3,8 +3,10 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
-use clap::{Args, Parser, Subcommand};
+use axum::http::HeaderValue;
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 /// crusher-cycle: cycle analysis of a 6-DOF robotic crusher (kinematics, dynamics, size
 /// reduction, energy) as an HTTP service or a command-line tool.
@@ -32,8 +34,106 @@ pub struct ServeArgs {
     /// Address to listen on.
     #[arg(long, env = "CRUSHER_ADDR", default_value = "0.0.0.0:8080")]
     pub addr: SocketAddr,
+    /// Log format on standard error: `text` (human) or `json` (one object per line).
+    /// The level comes from `RUST_LOG` (default `info`).
+    #[arg(long, env = "CRUSHER_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+    /// After SIGTERM/SIGINT, how long in-flight requests may take to finish (seconds) before
+    /// the process exits anyway. Keep it below the pod's `terminationGracePeriodSeconds`.
+    #[arg(long, env = "CRUSHER_DRAIN_TIMEOUT_S", default_value_t = DEFAULT_DRAIN_TIMEOUT_S)]
+    pub drain_timeout_s: u64,
+    /// Browser origins allowed to call the API cross-origin (CORS), comma-separated, e.g.
+    /// `https://dashboard.plant.example`; `*` allows any origin. Default: none.
+    #[arg(long = "cors-origins", env = "CRUSHER_CORS_ORIGINS", value_delimiter = ',', value_parser = parse_origin)]
+    pub cors_origins: Vec<CorsOrigin>,
     #[command(flatten)]
     pub limits: Limits,
+}
+
+impl ServeArgs {
+    /// The configuration of the router built from these options.
+    pub fn app_config(&self) -> AppConfig {
+        AppConfig { limits: self.limits.clone(), cors: Cors::from_origins(&self.cors_origins) }
+    }
+
+    pub fn drain_timeout(&self) -> Duration {
+        Duration::from_secs(self.drain_timeout_s)
+    }
+}
+
+/// Format of the log lines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+/// One `--cors-origins` entry: `*` or an origin `scheme://host[:port]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CorsOrigin {
+    Any,
+    Origin(HeaderValue),
+}
+
+/// Parse one CORS origin: `*`, or `http(s)://host[:port]` without path (browsers send exactly
+/// that in the `Origin` header, so anything else could never match).
+pub fn parse_origin(s: &str) -> Result<CorsOrigin, String> {
+    let s = s.trim();
+    if s == "*" {
+        return Ok(CorsOrigin::Any);
+    }
+    let rest = s
+        .strip_prefix("https://")
+        .or_else(|| s.strip_prefix("http://"))
+        .ok_or_else(|| format!("CORS origin `{s}` must be `*` or start with http:// or https://"))?;
+    let host_ok = !rest.is_empty()
+        && rest.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | ':' | '[' | ']'));
+    if !host_ok {
+        return Err(format!("CORS origin `{s}` must be scheme://host[:port] with no path or trailing slash"));
+    }
+    HeaderValue::from_str(s).map(CorsOrigin::Origin).map_err(|e| format!("CORS origin `{s}`: {e}"))
+}
+
+/// Which browser origins may call the API.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum Cors {
+    /// No cross-origin access (the default): preflights are answered without allow headers.
+    #[default]
+    None,
+    /// Any origin (`*`).
+    Any,
+    /// These exact origins.
+    List(Vec<HeaderValue>),
+}
+
+impl Cors {
+    /// `*` anywhere in the list wins; an empty list allows none.
+    pub fn from_origins(origins: &[CorsOrigin]) -> Self {
+        if origins.contains(&CorsOrigin::Any) {
+            return Cors::Any;
+        }
+        let list: Vec<HeaderValue> = origins
+            .iter()
+            .filter_map(|o| match o {
+                CorsOrigin::Origin(v) => Some(v.clone()),
+                CorsOrigin::Any => None,
+            })
+            .collect();
+        if list.is_empty() { Cors::None } else { Cors::List(list) }
+    }
+}
+
+/// Everything the router needs: `crate::api::app` takes this (or just [`Limits`]).
+#[derive(Debug, Clone, Default)]
+pub struct AppConfig {
+    pub limits: Limits,
+    pub cors: Cors,
+}
+
+impl From<Limits> for AppConfig {
+    fn from(limits: Limits) -> Self {
+        Self { limits, ..Self::default() }
+    }
 }
 
 /// Options of `run`.
@@ -58,6 +158,14 @@ pub struct Limits {
     /// Most time samples one request may ask for.
     #[arg(long, env = "CRUSHER_MAX_SAMPLES", default_value_t = DEFAULT_MAX_SAMPLES)]
     pub max_samples: usize,
+    /// Server: longest computation of one analysis request (milliseconds); beyond it the
+    /// request is answered 504 and the computation is cancelled.
+    #[arg(long, env = "CRUSHER_TIMEOUT_MS", default_value_t = DEFAULT_TIMEOUT_MS)]
+    pub timeout_ms: u64,
+    /// Server: most analysis requests computed at once; more are refused at once with 503 and
+    /// `Retry-After` (no queue). 0 refuses every analysis (maintenance).
+    #[arg(long, env = "CRUSHER_MAX_CONCURRENT", default_value_t = DEFAULT_MAX_CONCURRENT)]
+    pub max_concurrent: usize,
 }
 
 /// 16 MiB: room for a sampled trajectory of ~100 000 poses.
@@ -65,8 +173,28 @@ pub const DEFAULT_MAX_BODY_BYTES: usize = 16 * 1024 * 1024;
 /// One million samples (about 1 GB of response JSON if every series is returned).
 pub const DEFAULT_MAX_SAMPLES: usize = 1_000_000;
 
+/// 30 s: a full million-sample request finishes well within it on one core.
+pub const DEFAULT_TIMEOUT_MS: u64 = 30_000;
+/// Analyses are CPU-bound: a few per core keeps latency bounded; the rest get 503 and retry.
+pub const DEFAULT_MAX_CONCURRENT: usize = 8;
+/// Seconds a refused (503) client is told to wait (`Retry-After`).
+pub const RETRY_AFTER_S: u64 = 1;
+/// Below Kubernetes' default 30 s grace period, leaving time for the preStop pause.
+pub const DEFAULT_DRAIN_TIMEOUT_S: u64 = 20;
+
+impl Limits {
+    pub fn timeout(&self) -> Duration {
+        Duration::from_millis(self.timeout_ms)
+    }
+}
+
 impl Default for Limits {
     fn default() -> Self {
-        Self { max_body_bytes: DEFAULT_MAX_BODY_BYTES, max_samples: DEFAULT_MAX_SAMPLES }
+        Self {
+            max_body_bytes: DEFAULT_MAX_BODY_BYTES,
+            max_samples: DEFAULT_MAX_SAMPLES,
+            timeout_ms: DEFAULT_TIMEOUT_MS,
+            max_concurrent: DEFAULT_MAX_CONCURRENT,
+        }
     }
 }

@@ -12,3 +12,4 @@ pub mod config;
 pub mod engine;
 pub mod model;
 pub mod server;
+pub mod telemetry;

@@ -5,6 +5,8 @@ pub mod analysis;
 pub mod dto;
 pub mod error;
 pub mod extract;
+pub mod layers;
+pub mod metrics;
 pub mod openapi;
 pub mod routes;
 pub mod state;
@@ -15,21 +17,25 @@ use axum::Router;
 use utoipa::OpenApi;
 use utoipa_swagger_ui::SwaggerUi;
 
-use crate::config::Limits;
+use crate::config::AppConfig;
 pub use state::AppState;
 
-/// The application: every route, the docs, the body limit and the problem+json fallbacks.
-pub fn app(limits: Limits) -> Router {
-    let state = AppState::new(limits);
+/// The application: every route, the docs, the body limit, the problem+json fallbacks and the
+/// operational layers (request id, logs, metrics, CORS, gzip; see [`layers`]).
+/// Takes an [`AppConfig`] or just the [`crate::config::Limits`] (no CORS).
+pub fn app(config: impl Into<AppConfig>) -> Router {
+    let config = config.into();
+    let state = AppState::new(config.limits);
     let body_limit = state.limits.max_body_bytes;
-    Router::new()
+    let router = Router::new()
         .route("/healthz", get(routes::healthz))
         .route("/readyz", get(routes::readyz))
+        .route("/metrics", get(metrics::metrics))
         .route("/v1/examples/paper", get(routes::paper_example))
         .route("/v1/kinematics", post(routes::kinematics))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)
-        .layer(DefaultBodyLimit::max(body_limit))
-        .with_state(state)
+        .layer(DefaultBodyLimit::max(body_limit));
+    layers::operational(router, &state, &config.cors).with_state(state)
 }

@@ -14,12 +14,12 @@ use super::routes;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
-    paths(routes::healthz, routes::readyz, routes::paper_example, routes::kinematics),
+    paths(routes::healthz, routes::readyz, routes::paper_example, routes::kinematics, super::metrics::metrics),
     components(schemas(Problem, CycleRequest, KinematicsResponse, WarningDto)),
     tags(
         (name = "analysis", description = "Cycle analyses"),
         (name = "examples", description = "Ready-made requests"),
-        (name = "operations", description = "Health and readiness probes"),
+        (name = "operations", description = "Health and readiness probes, metrics"),
     )
 )]
 pub struct ApiDoc;

@@ -235,6 +235,7 @@ impl<'d> KinematicsCollector<'d> {
 pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
     let mut collector = KinematicsCollector::new(&input.design, input.max_condition, input.time.count);
     for t in input.time.times() {
+        super::progress::sample(t)?;
         let state = input.trajectory.state(t);
         let kin = inverse_kinematics(&input.design, &state)
             .map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;

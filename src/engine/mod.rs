@@ -4,6 +4,7 @@
 //! directly, so both give the same numbers. One file per analysis.
 
 mod kinematics;
+pub mod progress;
 
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
 
@@ -41,6 +42,8 @@ pub enum EngineError {
     Singular { max_condition: f64 },
     /// A computed quantity overflowed (inputs so extreme that the result is not a number).
     NonFinite { quantity: String, t: f64 },
+    /// The computation was cancelled at time `t` (request timed out or abandoned); see [`progress`].
+    Cancelled { t: f64 },
 }
 
 impl fmt::Display for EngineError {
@@ -58,6 +61,7 @@ impl fmt::Display for EngineError {
                 f,
                 "{quantity} is not a finite number at t = {t} s: the inputs are outside the range the model can represent"
             ),
+            EngineError::Cancelled { t } => write!(f, "the computation was cancelled at t = {t} s"),
         }
     }
 }

@@ -4,7 +4,7 @@
 use axum::body::Body;
 use axum::http::{header, HeaderMap, Request, StatusCode};
 use crusher_cycle::api::app;
-use crusher_cycle::config::Limits;
+use crusher_cycle::config::AppConfig;
 use http_body_util::BodyExt;
 use serde_json::Value;
 use tower::ServiceExt;
@@ -23,11 +23,17 @@ pub struct Reply {
 }
 
 pub async fn send(request: Request<Body>) -> Reply {
-    send_with(Limits::default(), request).await
+    send_with(AppConfig::default(), request).await
 }
 
-pub async fn send_with(limits: Limits, request: Request<Body>) -> Reply {
-    let response = app(limits).oneshot(request).await.expect("infallible service");
+/// Send through a fresh app built from `config` (an `AppConfig` or just `Limits`).
+pub async fn send_with(config: impl Into<AppConfig>, request: Request<Body>) -> Reply {
+    send_to(app(config), request).await
+}
+
+/// Send through `router` (a clone shares the state: metrics, permits).
+pub async fn send_to(router: axum::Router, request: Request<Body>) -> Reply {
+    let response = router.oneshot(request).await.expect("infallible service");
     let status = response.status();
     let headers = response.headers().clone();
     let raw = response.into_body().collect().await.expect("body").to_bytes().to_vec();
