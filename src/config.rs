@@ -68,9 +68,11 @@ pub enum LogFormat {
     Json,
 }
 
-/// One `--cors-origins` entry: `*` or an origin `scheme://host[:port]`.
+/// One `--cors-origins` entry: `*`, an origin `scheme://host[:port]`, or empty (ignored, so
+/// `CRUSHER_CORS_ORIGINS=` means none).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CorsOrigin {
+    Empty,
     Any,
     Origin(HeaderValue),
 }
@@ -79,8 +81,10 @@ pub enum CorsOrigin {
 /// that in the `Origin` header, so anything else could never match).
 pub fn parse_origin(s: &str) -> Result<CorsOrigin, String> {
     let s = s.trim();
-    if s == "*" {
-        return Ok(CorsOrigin::Any);
+    match s {
+        "" => return Ok(CorsOrigin::Empty),
+        "*" => return Ok(CorsOrigin::Any),
+        _ => {}
     }
     let rest = s
         .strip_prefix("https://")
@@ -116,7 +120,7 @@ impl Cors {
             .iter()
             .filter_map(|o| match o {
                 CorsOrigin::Origin(v) => Some(v.clone()),
-                CorsOrigin::Any => None,
+                CorsOrigin::Any | CorsOrigin::Empty => None,
             })
             .collect();
         if list.is_empty() { Cors::None } else { Cors::List(list) }

@@ -158,6 +158,7 @@ fn limits_and_options_are_flags_and_env_vars() {
     assert!(parse_origin("https://dash.example/").is_err(), "a path can never match an Origin header");
     assert!(parse_origin("dash.example").is_err());
     assert_eq!(parse_origin(" * "), Ok(CorsOrigin::Any));
+    assert_eq!(Cors::from_origins(&[parse_origin("").unwrap()]), Cors::None, "CRUSHER_CORS_ORIGINS= means none");
 }
 
 // ---------------------------------------------------------------- CORS

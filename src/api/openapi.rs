@@ -1,7 +1,8 @@
 //! The OpenAPI document, generated from the handlers and DTOs. Checked in at
 //! `openapi/openapi.json`; `tests/openapi_sync.rs` fails when the two differ.
 
-use utoipa::OpenApi;
+use utoipa::openapi::RefOr;
+use utoipa::{Modify, OpenApi};
 
 use super::dto::*;
 use super::error::Problem;
@@ -14,6 +15,7 @@ use super::routes;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
+    modifiers(&PaperExample),
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::kinematics, super::metrics::metrics),
     components(schemas(Problem, CycleRequest, KinematicsResponse, WarningDto)),
     tags(
@@ -23,6 +25,31 @@ use super::routes;
     )
 )]
 pub struct ApiDoc;
+
+/// Every `CycleRequest` request body carries the paper example as its example: Swagger UI's
+/// "Try it out" starts from a valid request, and contract fuzzers (scripts/fuzz.sh) send it,
+/// so the 200 response schema of every cycle endpoint is checked, not only the errors.
+struct PaperExample;
+
+impl Modify for PaperExample {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let Ok(example) = serde_json::from_str::<serde_json::Value>(routes::PAPER_EXAMPLE) else { return };
+        for item in openapi.paths.paths.values_mut() {
+            let bodies = [&mut item.post, &mut item.put].into_iter().flatten().filter_map(|op| match op.request_body.as_mut() {
+                Some(RefOr::T(body)) => Some(body),
+                _ => None,
+            });
+            for content in bodies.flat_map(|body| body.content.values_mut()) {
+                if let RefOr::T(content) = content {
+                    let is_cycle = matches!(&content.schema, Some(RefOr::Ref(r)) if r.ref_location.ends_with("/CycleRequest"));
+                    if is_cycle {
+                        content.example = Some(example.clone());
+                    }
+                }
+            }
+        }
+    }
+}
 
 /// The document as pretty JSON with a trailing newline (the checked-in form).
 pub fn openapi_json() -> String {
