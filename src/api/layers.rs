@@ -10,6 +10,7 @@ use axum::response::IntoResponse;
 use axum::Router;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::compression::CompressionLayer;
+use tower_http::CompressionLevel;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
@@ -30,7 +31,9 @@ const PREFLIGHT_MAX_AGE: Duration = Duration::from_secs(600);
 /// Wrap `router` in the operational layers (see the module doc for the order).
 pub fn operational(router: Router<AppState>, state: &AppState, cors: &Cors) -> Router<AppState> {
     router
-        .layer(CompressionLayer::new())
+        // Fastest level: on the ~1 MB columnar JSON of a 2001-sample cycle it gives 45 % of the
+        // size (level 6: 42 %) for a quarter of the CPU; gzip costs more CPU than the analysis.
+        .layer(CompressionLayer::new().quality(CompressionLevel::Fastest))
         .layer(CatchPanicLayer::custom(|_panic: Box<dyn std::any::Any + Send>| {
             ApiError::Internal("a handler panicked".to_string()).into_response()
         }))
