@@ -64,7 +64,7 @@ pub fn sample(t: f64) -> Result<(), EngineError> {
         s.set(n);
         n
     });
-    if n % CHECK_EVERY == 0 && FLAG.with(|f| f.borrow().as_ref().is_some_and(CancelFlag::is_cancelled)) {
+    if n.is_multiple_of(CHECK_EVERY) && FLAG.with(|f| f.borrow().as_ref().is_some_and(CancelFlag::is_cancelled)) {
         return Err(EngineError::Cancelled { t });
     }
     Ok(())
