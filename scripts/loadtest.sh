@@ -6,7 +6,7 @@
 #   scripts/loadtest.sh                                  # /v1/kinematics, 20 s
 #   DURATION=300 scripts/loadtest.sh                     # five minutes per endpoint
 #   scripts/loadtest.sh /v1/kinematics /v1/dynamics /v1/cycle
-# Env: DURATION (s, default 20), RSS_EVERY (s between RSS samples, default 5), CONNECTIONS (default 8), THREADS (wrk threads, default 1),
+X, THREADS (wrk threads, default 1),
 #      BIN (default target/release/crusher-cycle, built when missing), SERVER_FLAGS,
 #      ACCEPT_ENCODING (e.g. gzip: measure compressed responses).
 # Needs wrk (Debian: apt-get install -y wrk). Traffic goes to 127.0.0.1 only.
@@ -15,7 +15,7 @@ cd "$(dirname "$0")/.."
 . scripts/lib.sh
 
 DURATION=${DURATION:-20}
-CONNECTIONS=${CONNECTIONS:-8}
+CONNECTIONS=${CONNECTIONS:-4}
 THREADS=${THREADS:-1}
 BIN=${BIN:-target/release/crusher-cycle}
 ENDPOINTS=("$@")

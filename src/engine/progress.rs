@@ -14,7 +14,7 @@ use std::sync::Arc;
 use super::EngineError;
 
 /// The flag is read once per this many samples: an atomic load per 256 samples is free next
-/// to 256 inverse kinematics, and cancellation still lands within microseconds.
+/// to 256 inverse kinematics, and cancellation still lands within about a millisecond.
 pub const CHECK_EVERY: u64 = 256;
 
 /// Raised by the owner of a computation to stop it at the next check.
