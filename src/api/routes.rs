@@ -17,6 +17,9 @@ use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, JsonOrCsv};
 use super::output::render;
 use super::state::AppState;
+use crate::config::RETRY_AFTER_S;
+use crate::engine::progress::{self, CancelFlag};
+use crate::engine::EngineError;
 
 /// The paper example request, embedded at build time (`data/paper_example.json`).
 pub const PAPER_EXAMPLE: &str = include_str!("../../data/paper_example.json");
@@ -57,13 +60,16 @@ pub async fn paper_example() -> impl IntoResponse {
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn kinematics(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
 ) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || {
+    run_blocking(&state, move || {
         let response = analysis::kinematics(&body.value, &body.ignored_fields, &limits)?;
         render(&response, body.value.output.as_ref(), false)
     })
@@ -80,13 +86,16 @@ pub async fn kinematics(
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn workspace(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
 ) -> Result<Json<WorkspaceResponse>, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || analysis::workspace(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+    run_blocking(&state, move || analysis::workspace(&body.value, &body.ignored_fields, &limits)).await.map(Json)
 }
 
 /// Least-squares harmonic fit (seed eq. 51 form) of sampled poses; ω given or estimated.
@@ -102,6 +111,9 @@ pub async fn workspace(
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Neither JSON nor CSV", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid samples, option or query parameter; ω not determined", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn trajectory_fit(
     State(state): State<AppState>,
@@ -116,7 +128,7 @@ pub async fn trajectory_fit(
             (query.into_request(csv)?, Vec::new())
         }
     };
-    run_blocking(move || analysis::trajectory_fit(&request, &ignored, &limits)).await.map(Json)
+    run_blocking(&state, move || analysis::trajectory_fit(&request, &ignored, &limits)).await.map(Json)
 }
 
 /// Forward kinematics: mantle pose(s) from measured leg lengths (Newton–Raphson on SO(3)).
@@ -127,13 +139,16 @@ pub async fn trajectory_fit(
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field, lengths not reachable (no convergence) or singular pose", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn forward_kinematics(
     State(state): State<AppState>,
     body: ApiJson<ForwardKinematicsRequest>,
 ) -> Result<Json<ForwardKinematicsResponse>, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+    run_blocking(&state, move || analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
 }
 
 /// Size reduction over n crushing zones and the crushing energy (MODEL.md §6–7).
@@ -144,9 +159,15 @@ pub async fn forward_kinematics(
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field: sieves, fractions, zones or law parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn size_reduction(body: ApiJson<SizeReductionRequest>) -> Result<Json<SizeReductionResponse>, ApiError> {
-    run_blocking(move || {
+pub async fn size_reduction(
+    State(state): State<AppState>,
+    body: ApiJson<SizeReductionRequest>,
+) -> Result<Json<SizeReductionResponse>, ApiError> {
+    run_blocking(&state, move || {
         let mut response = analysis::size_reduction(&body.value, None)?;
         response.warnings.extend(analysis::ignored_field_warnings(&body.ignored_fields));
         Ok(response)
@@ -164,13 +185,16 @@ pub async fn size_reduction(body: ApiJson<SizeReductionRequest>) -> Result<Json<
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn dynamics(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
 ) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || {
+    run_blocking(&state, move || {
         let response = analysis::dynamics(&body.value, &body.ignored_fields, &limits)?;
         render(&response, body.value.output.as_ref(), false)
     })
@@ -187,10 +211,13 @@ pub async fn dynamics(
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
+        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(move || {
+    run_blocking(&state, move || {
         let response = analysis::cycle(&body.value, &body.ignored_fields, &limits)?;
         render(&response, body.value.output.as_ref(), false)
     })
@@ -203,16 +230,49 @@ fn json_bytes(bytes: Vec<u8>) -> Response {
     ([(header::CONTENT_TYPE, "application/json")], bytes).into_response()
 }
 
-/// Run CPU-bound work off the async executor, keeping the current tracing span.
-pub async fn run_blocking<T, F>(work: F) -> Result<T, ApiError>
+/// Run one analysis off the async executor, keeping the current tracing span, under the
+/// service's limits. Every analysis handler goes through here, so each gets:
+/// - the concurrency bound: no free permit → 503 `Overloaded` with `Retry-After` at once (no
+///   queue); the permit is held by the computing thread until it really stops;
+/// - the compute timeout: past `Limits::timeout_ms` → 504, and the engine loop is cancelled at
+///   its next check (`engine::progress`); it is also cancelled when the client goes away;
+/// - the `crusher_samples_computed_total` count.
+pub async fn run_blocking<T, F>(state: &AppState, work: F) -> Result<T, ApiError>
 where
     F: FnOnce() -> Result<T, ApiError> + Send + 'static,
     T: Send + 'static,
 {
+    let overloaded = ApiError::Overloaded { retry_after_s: RETRY_AFTER_S };
+    let Ok(permit) = state.heavy.clone().try_acquire_owned() else {
+        state.metrics.heavy_rejected();
+        return Err(overloaded);
+    };
+    /// Raises the flag when this future ends for any reason (done, timed out, dropped).
+    struct CancelOnDrop(CancelFlag);
+    impl Drop for CancelOnDrop {
+        fn drop(&mut self) {
+            self.0.cancel();
+        }
+    }
+    let flag = CancelFlag::new();
+    let _cancel_on_drop = CancelOnDrop(flag.clone());
     let span = tracing::Span::current();
-    tokio::task::spawn_blocking(move || span.in_scope(work))
-        .await
-        .map_err(|e| ApiError::Internal(format!("analysis task failed: {e}")))?
+    let metrics = state.metrics.clone();
+    let task = tokio::task::spawn_blocking(move || {
+        let (result, samples) = progress::track(flag, || span.in_scope(work));
+        metrics.add_samples(samples);
+        drop(permit);
+        result
+    });
+    let limit_ms = state.limits.timeout_ms;
+    match tokio::time::timeout(state.limits.timeout(), task).await {
+        Ok(Ok(Err(ApiError::Unanalysable(EngineError::Cancelled { .. })))) | Err(_) => {
+            state.metrics.heavy_timed_out();
+            Err(ApiError::Timeout { limit_ms })
+        }
+        Ok(Ok(result)) => result,
+        Ok(Err(e)) => Err(ApiError::Internal(format!("analysis task failed: {e}"))),
+    }
 }
 
 /// Unknown route: 404 problem+json.

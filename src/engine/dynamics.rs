@@ -209,6 +209,7 @@ pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<D
     }
     let mut collector = DynamicsCollector::new(input);
     for (k, t) in input.time.times().enumerate() {
+        super::progress::sample(t)?;
         let state = input.trajectory.state(t);
         let kin = inverse_kinematics(&input.design, &state).map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
         let wrench = external.and_then(|w| w.get(k)).unwrap_or(&Wrench::ZERO);
