@@ -4,11 +4,12 @@
 use super::dto::{
     CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse,
     LegLengthsDto, PoseSeriesDto, SizeReductionRequest, SizeReductionResponse, WarningDto, WorkspaceResponse,
-    CycleResponse, DynamicsResponse,
+    CycleResponse, DynamicsResponse, chamber_zones, ChamberReportDto,
 };
 use super::error::ApiError;
 use crate::config::Limits;
-use crate::engine::{check_finite, run_dynamics, run_kinematics};
+use crate::engine::{check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError};
+use crate::model::chamber::Capacity;
 use crate::model::forward_kinematics::forward_kinematics_series;
 use crate::model::math::Vec3;
 use crate::model::trajectory::{fit_harmonic, OmegaChoice};
@@ -130,9 +131,91 @@ pub fn dynamics(request: &CycleRequest, ignored_fields: &[String], limits: &Limi
     Ok(response)
 }
 
-/// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle.
+/// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle. With a `crushing`
+/// section: the size reduction, and with `crushing.chamber` the zones from the geometry, the
+/// crushing wrench and the loaded forces (engine/cycle.rs); errors inside the section name
+/// `crushing.<field>`.
 pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<CycleResponse, ApiError> {
-    dynamics(request, ignored_fields, limits).map(CycleResponse::from)
+    let input = request.to_model(limits.max_samples)?;
+    let period = crate::engine::period(&input);
+    let Some(crushing) = &request.crushing else {
+        let mut response = CycleResponse::new(DynamicsResponse::from(run_dynamics(&input, None)?), None, period);
+        response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
+        return Ok(response);
+    };
+    let Some(period) = period else {
+        return Err(ValidationError::new(
+            "crushing",
+            "crushing energy is per cycle: the trajectory must be periodic (harmonic with ω > 0, gyration with ω ≠ 0, \
+             or a periodic sample table)",
+        )
+        .into());
+    };
+    let frequency = 1.0 / period;
+    let mut remarks = Vec::new();
+    let response = match (&crushing.zones, &crushing.chamber) {
+        (Some(_), Some(_)) => {
+            return Err(ValidationError::new(
+                "crushing",
+                "give the zones by hand (`zones`) or a crushing chamber (`chamber`), not both",
+            )
+            .into())
+        }
+        (None, None) => {
+            return Err(ValidationError::new("crushing.zones", "give the zones (`zones`) or a crushing chamber (`chamber`)").into())
+        }
+        (Some(zones), None) => {
+            let sr = size_reduction(&crushing.size_reduction_request(zones.clone()), Some(frequency))
+                .map_err(|e| prefix(e, "crushing"))?;
+            let mut response = CycleResponse::new(DynamicsResponse::from(run_dynamics(&input, None)?), None, period.into());
+            response.set_crushing_energy(sr.energy.crushing_per_cycle, crushing.throughput);
+            response.size_reduction = Some(sr);
+            response
+        }
+        (None, Some(dto)) => {
+            let at_chamber = |e: ValidationError| e.at("crushing.chamber");
+            let chamber = dto.to_model().map_err(at_chamber)?;
+            let chamber_period = ChamberPeriod::new(&input, &chamber, period, dto.gravity, dto.profile_levels).map_err(at_chamber)?;
+            let zones = chamber_zones(&chamber_period, &mut remarks);
+            let mut sr = size_reduction(&crushing.size_reduction_request(zones), Some(frequency)).map_err(|e| match e {
+                // Errors of a geometry-derived zone name the chamber (there is no `zones` field).
+                ApiError::Invalid(v) if v.field.starts_with("zones") => ApiError::Invalid(ValidationError::new(
+                    "crushing.chamber",
+                    format!("geometry-derived {}: {}", v.field, v.reason),
+                )),
+                other => prefix(other, "crushing"),
+            })?;
+            sr.warnings.append(&mut remarks);
+            let law = crate::model::chamber::PressureLaw::new(crushing.pressure.k1, crushing.pressure.k2, crushing.pressure.k_sigma)
+                .map_err(|e| e.at("crushing.pressure"))?;
+            let spreads: Vec<f64> = sr.zones.iter().map(|z| z.feed_sigma).collect();
+            let load = chamber_period.load(&input, &chamber, &law, &spreads).map_err(|e| match e {
+                LoadError::Chamber(v) => v.at("crushing.chamber"),
+                LoadError::Grid(v) => v.at("time"),
+            })?;
+            let (loaded, no_load) = run_loaded_dynamics(&input, &wrenches(&load))?;
+            let capacity = Capacity::new(&chamber, &chamber_period.cycle, period, dto.bulk_density, load.energy)
+                .map_err(at_chamber)?;
+            let mut response = CycleResponse::new(DynamicsResponse::from(loaded), Some(no_load), period.into());
+            response.set_crushing_energy(load.energy, crushing.throughput);
+            response.set_wrench(&load);
+            response.chamber = Some(ChamberReportDto::new(&chamber, &chamber_period, &load, &capacity, dto.bulk_density));
+            response.size_reduction = Some(sr);
+            response
+        }
+    };
+    check_finite("crushing results", &response.added_numbers(), &[])?;
+    let mut response = response;
+    response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
+    Ok(response)
+}
+
+/// Prefix the field of a validation error (other errors unchanged).
+fn prefix(e: ApiError, parent: &str) -> ApiError {
+    match e {
+        ApiError::Invalid(v) => ApiError::Invalid(v.at(parent)),
+        other => other,
+    }
 }
 
 /// One `unknown_field` warning per request field that was not recognised (likely a typo).

@@ -3,9 +3,11 @@
 //! Synchronous and pure; the HTTP layer calls it on a blocking thread and the CLI calls it
 //! directly, so both give the same numbers. One file per analysis.
 
+mod cycle;
 mod dynamics;
 mod kinematics;
 
+pub use cycle::{period, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
 pub use dynamics::{run_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
 

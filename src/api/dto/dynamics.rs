@@ -1,5 +1,6 @@
-//! Responses of `POST /v1/dynamics` and `POST /v1/cycle`: the kinematics response's columns
-//! (same names, built by the same conversion) plus forces, power and energy (MODEL.md §4–5).
+//! Response of `POST /v1/dynamics` (and the parts `POST /v1/cycle` shares, see `cycle.rs`): the
+//! kinematics response's columns (same names, built by the same conversion) plus forces, power
+//! and energy (MODEL.md §4–5).
 
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -92,23 +93,6 @@ pub struct DynamicsResponse {
     pub summary: DynamicsSummaryDto,
 }
 
-/// Energy of a cycle. Today the no-load part; crushing and total energy join it here.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-#[schema(as = CycleEnergy)]
-pub struct CycleEnergyDto {
-    #[serde(flatten)]
-    pub no_load: NoLoadEnergyDto,
-}
-
-/// Everything about one cycle (the dashboard endpoint). Today: what `/v1/dynamics` returns.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct CycleResponse {
-    #[serde(flatten)]
-    pub series: DynamicsSeriesDto,
-    pub energy: CycleEnergyDto,
-    pub summary: DynamicsSummaryDto,
-}
-
 impl From<NoLoadEnergy> for NoLoadEnergyDto {
     fn from(e: NoLoadEnergy) -> Self {
         Self {
@@ -161,11 +145,5 @@ impl From<DynamicsSeries> for DynamicsResponse {
             energy: d.energy.into(),
             summary: DynamicsSummaryDto::new(k.summary, d.summary),
         }
-    }
-}
-
-impl From<DynamicsResponse> for CycleResponse {
-    fn from(d: DynamicsResponse) -> Self {
-        Self { series: d.series, energy: CycleEnergyDto { no_load: d.energy }, summary: d.summary }
     }
 }

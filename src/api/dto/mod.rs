@@ -4,12 +4,14 @@
 //! `ValidationError`s carrying the JSON field path; response types are built `From` engine
 //! output. Every numeric field documents its SI unit in the schema.
 
+mod cycle;
 mod dynamics;
 mod kinematics;
 mod request;
 mod size_reduction;
 mod trajectory;
 
+pub use cycle::*;
 pub use dynamics::*;
 pub use kinematics::*;
 pub use request::*;

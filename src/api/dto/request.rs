@@ -11,6 +11,7 @@ use crate::model::math::{Mat3, Vec3, Vec6};
 use crate::model::trajectory::{Harmonic, TimeGrid, Trajectory};
 use crate::model::validation::{finite_slice, positive, ValidationError};
 
+use super::cycle::CrushingDto;
 use super::trajectory::{GyrationDto, SamplesDto};
 
 /// A cycle analysis request. The example `GET /v1/examples/paper` is a complete one.
@@ -35,6 +36,10 @@ pub struct CycleRequest {
     /// actuators that cannot regenerate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub regeneration_efficiency: Option<f64>,
+    /// Crushing (used by `POST /v1/cycle`; the other endpoints ignore it): size reduction over
+    /// zones given by hand or from a crushing chamber, the crushing load and energy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crushing: Option<CrushingDto>,
 }
 
 fn default_gravity() -> [f64; 3] {

@@ -1,0 +1,526 @@
+//! `POST /v1/cycle`: the optional `crushing` section of the cycle request (size reduction, and
+//! the crushing chamber of MODEL.md §7) and the cycle response (kinematics, loaded and no-load
+//! driving forces, energy, size reduction, chamber report).
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::dynamics::{DynamicsResponse, DynamicsSummaryDto, NoLoadEnergyDto};
+use super::kinematics::{LegKinematicsDto, PoseSeriesDto, WarningDto};
+use super::size_reduction::{
+    remark, BreakageDto, FeedDto, PressureDto, SelectionDto, SizeReductionRequest, SizeReductionResponse, ZoneDto,
+};
+use crate::engine::{ChamberPeriod, DynamicsSeries};
+use crate::model::chamber::gap::{DEFAULT_BANDS_PER_ZONE, DEFAULT_PROFILE_LEVELS, DEFAULT_SECTORS};
+use crate::model::chamber::{
+    Capacity, Chamber, ChamberWarning, CrushingLoad, LinerProfile, DEFAULT_BULK_DENSITY, STANDARD_GRAVITY,
+};
+use crate::model::validation::ValidationError;
+
+// ---------------------------------------------------------------- request
+
+/// Crushing in the cycle: the fields of a `SizeReductionRequest` (its cycle frequency is the
+/// trajectory's ω/2π) with the zones given by hand (`zones`) or derived from the liner
+/// geometry and the mantle motion (`chamber`) — exactly one of the two. The trajectory must be
+/// periodic (harmonic with ω > 0, gyration, periodic table): E1 is per cycle.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Crushing)]
+pub struct CrushingDto {
+    pub feed: FeedDto,
+    /// Crushing zones by hand, feed end first, 1 to 1000. Give `zones` or `chamber`, not both.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zones: Option<Vec<ZoneDto>>,
+    #[serde(default)]
+    pub selection: SelectionDto,
+    #[serde(default)]
+    pub breakage: BreakageDto,
+    #[serde(default)]
+    pub pressure: PressureDto,
+    /// Mass throughput (kg/s), > 0; gives the specific crushing energy (kWh/t).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub throughput: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chamber: Option<ChamberDto>,
+}
+
+/// The crushing chamber (MODEL.md §7): two axisymmetric liners. The zones follow from the
+/// mantle motion over one period (free-fall stacking from the feed level), the bed pressure
+/// loads the mantle (the crushing wrench) and its work per cycle is E1.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Chamber)]
+pub struct ChamberDto {
+    /// Concave liner in the base frame: [z, r] points (m, m), z strictly increasing, r > 0, 2 to 1024 points.
+    pub concave: Vec<[f64; 2]>,
+    /// Mantle liner in the mantle frame (origin O1): [ζ, r] points (m, m), ζ strictly increasing, r > 0, 2 to 1024 points.
+    pub mantle: Vec<[f64; 2]>,
+    /// Height of the feed (top of the first zone) in the base frame (m); inside the liners.
+    pub feed_level: f64,
+    /// Equal azimuth sectors (1 to 720, default 36 = 10° each), each evaluated at its middle.
+    #[serde(default = "default_sectors")]
+    pub sectors: usize,
+    /// Height bands per zone of the load quadrature (midpoint rule), 1 to 64, default 8.
+    #[serde(default = "default_bands")]
+    pub bands_per_zone: usize,
+    /// Bulk density of the material in the chamber (kg/m³), > 0, default 1600; used by the capacity estimate.
+    #[serde(default = "default_bulk_density")]
+    pub bulk_density: f64,
+    /// Fall acceleration of the free-fall zone stacking (m/s²), > 0, default 9.80665 (independent of the request's `gravity` vector).
+    #[serde(default = "default_fall")]
+    pub gravity: f64,
+    /// Heights of the reported gap profile, from the discharge to the feed level (2 to 501, default 21).
+    #[serde(default = "default_levels")]
+    pub profile_levels: usize,
+}
+
+fn default_sectors() -> usize {
+    DEFAULT_SECTORS
+}
+fn default_bands() -> usize {
+    DEFAULT_BANDS_PER_ZONE
+}
+fn default_bulk_density() -> f64 {
+    DEFAULT_BULK_DENSITY
+}
+fn default_fall() -> f64 {
+    STANDARD_GRAVITY
+}
+fn default_levels() -> usize {
+    DEFAULT_PROFILE_LEVELS
+}
+
+impl ChamberDto {
+    /// Field paths relative to the chamber (`concave[1].z`, `feed_level`, `sectors`, …).
+    pub fn to_model(&self) -> Result<Chamber, ValidationError> {
+        let points = |p: &[[f64; 2]]| p.iter().map(|q| (q[0], q[1])).collect::<Vec<_>>();
+        let concave = LinerProfile::new(&points(&self.concave)).map_err(|e| e.at("concave"))?;
+        let mantle = LinerProfile::new(&points(&self.mantle)).map_err(|e| e.at("mantle"))?;
+        crate::model::validation::positive("bulk_density", self.bulk_density)?;
+        Chamber::new(concave, mantle, self.feed_level, self.sectors, self.bands_per_zone)
+    }
+}
+
+impl CrushingDto {
+    /// The size-reduction request of this section with the given zones; its cycle frequency
+    /// comes from the trajectory, so `cycle_frequency` and `omega` stay unset.
+    pub fn size_reduction_request(&self, zones: Vec<ZoneDto>) -> SizeReductionRequest {
+        SizeReductionRequest {
+            feed: self.feed.clone(),
+            zones,
+            selection: self.selection.clone(),
+            breakage: self.breakage.clone(),
+            pressure: self.pressure.clone(),
+            throughput: self.throughput,
+            cycle_frequency: None,
+            omega: None,
+        }
+    }
+}
+
+// ---------------------------------------------------------------- response
+
+/// One leg's columns: the kinematics plus the actuator force and power. With a `crushing`
+/// section `force` and `power` are the loaded ones (crushing wrench applied) and the no-load
+/// ones follow as `force_no_load`, `power_no_load`; without it they are the no-load ones.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = CycleLeg)]
+pub struct CycleLegDto {
+    #[serde(flatten)]
+    pub kinematics: LegKinematicsDto,
+    /// Actuator force f_i (N), positive = pushing; loaded when crushing is given; 0 where `force_valid` is false.
+    pub force: Vec<f64>,
+    /// Actuator power P_i = f_i l̇_i (W), positive = the actuator delivers work; loaded when crushing is given.
+    pub power: Vec<f64>,
+    /// Actuator force without the crushing load (N); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub force_no_load: Option<Vec<f64>>,
+    /// Actuator power without the crushing load (W); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub power_no_load: Option<Vec<f64>>,
+}
+
+/// The crushing wrench on the mantle per sample: the force of the bed on the mantle and its
+/// moment about O1, base frame (the external wrench of MODEL.md §4).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = WrenchSeries)]
+pub struct WrenchSeriesDto {
+    /// Force x (N).
+    pub fx: Vec<f64>,
+    /// Force y (N).
+    pub fy: Vec<f64>,
+    /// Force z (N).
+    pub fz: Vec<f64>,
+    /// Moment about O1, x (N·m).
+    pub nx: Vec<f64>,
+    /// Moment about O1, y (N·m).
+    pub ny: Vec<f64>,
+    /// Moment about O1, z (N·m).
+    pub nz: Vec<f64>,
+}
+
+/// The time series of a cycle; every array has one value per sample of `t`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = CycleSeries)]
+pub struct CycleSeriesDto {
+    /// Sample times (s).
+    pub t: Vec<f64>,
+    pub pose: PoseSeriesDto,
+    /// Six legs, leg 1 first.
+    pub legs: Vec<CycleLegDto>,
+    /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
+    pub jacobian_condition: Vec<f64>,
+    /// True where forces were computed; false where cond(J_x) exceeds `max_jacobian_condition`.
+    pub force_valid: Vec<bool>,
+    /// Total actuator power P = Σ P_i (W); loaded when crushing is given.
+    pub power: Vec<f64>,
+    /// Total actuator power without the crushing load (W); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub power_no_load: Option<Vec<f64>>,
+    /// Crushing wrench per sample; present with a `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crushing_wrench: Option<WrenchSeriesDto>,
+}
+
+/// Energy of a cycle (MODEL.md §5, §7; seed eq. 53 E = E1 + E0). The `no_load_*` fields are
+/// integrals over the analysed interval of the no-load forces; `no_load_per_cycle`, `crushing`
+/// and `total` are per cycle (one period T = 2π/ω).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = CycleEnergy)]
+pub struct CycleEnergyDto {
+    #[serde(flatten)]
+    pub no_load: NoLoadEnergyDto,
+    /// Period T = 2π/ω of the trajectory (s); absent when it is not periodic.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period: Option<f64>,
+    /// E0 per cycle (J): `no_load × period / integrated_time`; absent when the trajectory is not periodic or nothing was integrated.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub no_load_per_cycle: Option<f64>,
+    /// Crushing energy E1 per cycle (J): from the chamber's pressure integral with a `crushing.chamber`, else `size_reduction.energy.crushing_per_cycle`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crushing: Option<f64>,
+    /// Total energy per cycle E = E1 + E0 (J) = `crushing + no_load_per_cycle` (seed eq. 53).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub total: Option<f64>,
+    /// Crushing power E1/T (W).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crushing_power: Option<f64>,
+    /// Total power E/T (W).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub total_power: Option<f64>,
+    /// Specific crushing energy E1/T / `crushing.throughput` (kWh/t); with a throughput.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub specific_energy: Option<f64>,
+    /// Net work of the actuators with the crushing load over the analysed interval, ∫ Σ P_i dt (J); with a crushing section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_net: Option<f64>,
+    /// Loaded work of actuators that cannot regenerate, ∫ Σ max(P_i, 0) dt (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_motoring: Option<f64>,
+    /// Loaded work the actuators absorb, ∫ Σ max(−P_i, 0) dt (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_braking: Option<f64>,
+    /// Loaded energy ∫ Σ (P_i⁺ − η P_i⁻) dt over the analysed interval (J), η = `regeneration_efficiency`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded: Option<f64>,
+}
+
+/// Geometry-derived zones, columnar (one value per zone, feed end first).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = ChamberZones)]
+pub struct ChamberZonesDto {
+    /// Upper edge of the zone, base frame (m).
+    pub top: Vec<f64>,
+    /// Lower edge, the compression height (m); the last zone ends at the discharge level.
+    pub bottom: Vec<f64>,
+    /// Opening time at the upper edge, the free fall that set the zone's height (s).
+    pub fall_time: Vec<f64>,
+    /// Volumetric bed compression ε_k = 1 − ΣV_c/ΣV_o (dimensionless).
+    pub epsilon: Vec<f64>,
+    /// Sector-mean horizontal closed gap at the compression height (m).
+    pub closed_gap: Vec<f64>,
+    /// Sector-mean horizontal open gap at the compression height (m).
+    pub open_gap: Vec<f64>,
+    /// Mantle liner area in the zone A_k (m²), cycle mean.
+    pub area: Vec<f64>,
+    /// Bed height b_k = open bed volume / A_k (m), the mean bed thickness normal to the liner.
+    pub bed_height: Vec<f64>,
+    /// E1_k per cycle from the sector beds' pressure integral (J).
+    pub energy: Vec<f64>,
+}
+
+/// Sector-mean gaps over the chamber height (discharge first).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = GapProfile)]
+pub struct GapProfileDto {
+    /// Heights, base frame (m).
+    pub z: Vec<f64>,
+    /// Sector-mean open gap (m).
+    pub open_gap: Vec<f64>,
+    /// Sector-mean closed gap (m).
+    pub closed_gap: Vec<f64>,
+}
+
+/// Free-fall capacity estimate: per sector, once per cycle the bed above the discharge falls
+/// ½ g t_open² (at most the chamber height) through the open annulus; Q = ρ_bulk Σ V / T. An
+/// upper bound set by the discharge opening; calibrate with plant data.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = ChamberCapacity)]
+pub struct CapacityDto {
+    /// Bulk density used (kg/m³).
+    pub bulk_density: f64,
+    /// Bulk volume discharged per cycle (m³).
+    pub volume_per_cycle: f64,
+    /// Mass throughput (kg/s).
+    pub mass_flow: f64,
+    /// Mass throughput (t/h).
+    pub throughput_t_per_h: f64,
+    /// Crushing energy per mass discharged, E1 / (ρ_bulk V per cycle) (kWh/t).
+    pub specific_energy_kwh_per_t: f64,
+}
+
+/// The chamber over one period of the trajectory. Gaps are horizontal (base radial direction).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = ChamberReport)]
+pub struct ChamberReportDto {
+    /// Discharge level: where both liners exist at every pose (m, base frame).
+    pub discharge_level: f64,
+    /// Top of the liners over the cycle (m).
+    pub top_level: f64,
+    /// Feed level (m).
+    pub feed_level: f64,
+    /// Closed side setting: smallest closed gap at the discharge (m).
+    pub css: f64,
+    /// Open side setting: largest open gap at the discharge (m).
+    pub oss: f64,
+    /// Samples of the one-period grid the zones were built on.
+    pub period_samples: usize,
+    /// Azimuth sectors used.
+    pub sectors: usize,
+    pub zones: ChamberZonesDto,
+    pub profile: GapProfileDto,
+    pub capacity: CapacityDto,
+    /// E.g. `chamber_falls_through`: the first free fall passes the discharge (one zone).
+    pub warnings: Vec<WarningDto>,
+}
+
+impl ChamberReportDto {
+    pub fn new(chamber: &Chamber, period: &ChamberPeriod, load: &CrushingLoad, capacity: &Capacity, bulk_density: f64) -> Self {
+        let c = &period.cycle;
+        let col = |f: &dyn Fn(&crate::model::chamber::Zone) -> f64| c.zones.iter().map(f).collect::<Vec<f64>>();
+        let warnings = c
+            .warnings
+            .iter()
+            .map(|w| match w {
+                ChamberWarning::FallsThrough { fall, chamber_height } => remark(
+                    "chamber_falls_through",
+                    format!(
+                        "the material falls {fall:.3e} m while the gap opens, more than the chamber height {chamber_height:.3} m: \
+                         it passes the chamber in one opening and the whole chamber is one zone (gyration too slow for a crusher)"
+                    ),
+                ),
+            })
+            .collect();
+        Self {
+            discharge_level: c.range.discharge,
+            top_level: c.range.top,
+            feed_level: chamber.feed_level,
+            css: c.profile.css,
+            oss: c.profile.oss,
+            period_samples: period.motion.len(),
+            sectors: chamber.sectors,
+            zones: ChamberZonesDto {
+                top: col(&|z| z.top),
+                bottom: col(&|z| z.bottom),
+                fall_time: col(&|z| z.fall_time),
+                epsilon: col(&|z| z.epsilon),
+                closed_gap: col(&|z| z.closed_gap),
+                open_gap: col(&|z| z.open_gap),
+                area: col(&|z| z.area),
+                bed_height: col(&|z| z.bed_height),
+                energy: load.zone_energy.clone(),
+            },
+            profile: GapProfileDto {
+                z: c.profile.levels.iter().map(|l| l.z).collect(),
+                open_gap: c.profile.levels.iter().map(|l| l.mean_open()).collect(),
+                closed_gap: c.profile.levels.iter().map(|l| l.mean_closed()).collect(),
+            },
+            capacity: CapacityDto {
+                bulk_density,
+                volume_per_cycle: capacity.volume_per_cycle,
+                mass_flow: capacity.mass_flow,
+                throughput_t_per_h: capacity.mass_flow * 3.6,
+                specific_energy_kwh_per_t: capacity.specific_energy_kwh_per_t(),
+            },
+            warnings,
+        }
+    }
+
+    /// Every number, for the finiteness check.
+    pub fn numbers(&self) -> Vec<f64> {
+        let z = &self.zones;
+        let p = &self.profile;
+        let k = &self.capacity;
+        let mut out = vec![self.discharge_level, self.top_level, self.css, self.oss];
+        out.extend([k.volume_per_cycle, k.mass_flow, k.specific_energy_kwh_per_t]);
+        for c in [&z.top, &z.bottom, &z.fall_time, &z.epsilon, &z.closed_gap, &z.open_gap, &z.area, &z.bed_height, &z.energy, &p.open_gap, &p.closed_gap] {
+            out.extend_from_slice(c);
+        }
+        out
+    }
+}
+
+/// Everything about one cycle (the dashboard endpoint): what `/v1/dynamics` returns, with the
+/// forces loaded by the crushing section when one is given, plus the size reduction, the
+/// chamber and the energy per cycle.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CycleResponse {
+    #[serde(flatten)]
+    pub series: CycleSeriesDto,
+    pub energy: CycleEnergyDto,
+    /// Extremes and warnings of the (loaded, with a crushing section) forces.
+    pub summary: DynamicsSummaryDto,
+    /// The size reduction of the `crushing` section (zones by hand or from the chamber).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub size_reduction: Option<SizeReductionResponse>,
+    /// The chamber report of `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chamber: Option<ChamberReportDto>,
+}
+
+impl CycleResponse {
+    /// From the dynamics response of the forces reported as `force` (loaded when `no_load` is
+    /// given) and, with a crushing section, the no-load run. `period` is T (s) when periodic.
+    pub fn new(main: DynamicsResponse, no_load: Option<DynamicsSeries>, period: Option<f64>) -> Self {
+        let s = main.series;
+        let (mut legs_no_load, mut power_no_load, mut loaded_energy, mut energy) = (None, None, None, main.energy);
+        if let Some(n) = no_load {
+            legs_no_load = Some(n.force.into_iter().zip(n.leg_power).collect::<Vec<_>>());
+            power_no_load = Some(n.power);
+            // The no-load fields report the no-load run; the loaded ones the main run.
+            loaded_energy = Some(energy);
+            energy = NoLoadEnergyDto::from(n.energy);
+        }
+        let mut extra = legs_no_load.map(|v| v.into_iter());
+        let legs = s
+            .legs
+            .into_iter()
+            .map(|l| {
+                let (force_no_load, power_no_load) = match extra.as_mut().and_then(|it| it.next()) {
+                    Some((f, p)) => (Some(f), Some(p)),
+                    None => (None, None),
+                };
+                CycleLegDto { kinematics: l.kinematics, force: l.force, power: l.power, force_no_load, power_no_load }
+            })
+            .collect();
+        let no_load_per_cycle =
+            period.filter(|_| energy.integrated_time > 0.0).map(|t| energy.no_load * t / energy.integrated_time);
+        Self {
+            series: CycleSeriesDto {
+                t: s.t,
+                pose: s.pose,
+                legs,
+                jacobian_condition: s.jacobian_condition,
+                force_valid: s.force_valid,
+                power: s.power,
+                power_no_load,
+                crushing_wrench: None,
+            },
+            energy: CycleEnergyDto {
+                period,
+                no_load_per_cycle,
+                crushing: None,
+                total: None,
+                crushing_power: None,
+                total_power: None,
+                specific_energy: None,
+                loaded_net: loaded_energy.as_ref().map(|e| e.no_load_net),
+                loaded_motoring: loaded_energy.as_ref().map(|e| e.no_load_motoring),
+                loaded_braking: loaded_energy.as_ref().map(|e| e.no_load_braking),
+                loaded: loaded_energy.as_ref().map(|e| e.no_load),
+                no_load: energy,
+            },
+            summary: main.summary,
+            size_reduction: None,
+            chamber: None,
+        }
+    }
+
+    /// Add the crushing energy E1 per cycle (J) and what follows from it: total, powers and,
+    /// with a throughput (kg/s), the specific energy.
+    pub fn set_crushing_energy(&mut self, e1: f64, throughput: Option<f64>) {
+        let e = &mut self.energy;
+        e.crushing = Some(e1);
+        e.total = e.no_load_per_cycle.map(|e0| e1 + e0);
+        if let Some(t) = e.period {
+            e.crushing_power = Some(e1 / t);
+            e.total_power = e.total.map(|total| total / t);
+            // J/kg / 3600 = kWh/t.
+            e.specific_energy = throughput.map(|q| e1 / t / q / 3600.0);
+        }
+    }
+
+    /// The crushing wrench series.
+    pub fn set_wrench(&mut self, load: &CrushingLoad) {
+        let c = |f: &dyn Fn(usize) -> f64| (0..load.force.len()).map(f).collect::<Vec<f64>>();
+        self.series.crushing_wrench = Some(WrenchSeriesDto {
+            fx: c(&|k| load.force[k].x),
+            fy: c(&|k| load.force[k].y),
+            fz: c(&|k| load.force[k].z),
+            nx: c(&|k| load.moment[k].x),
+            ny: c(&|k| load.moment[k].y),
+            nz: c(&|k| load.moment[k].z),
+        });
+    }
+
+    /// Every number this module adds (energy, wrench, chamber), for the finiteness check.
+    pub fn added_numbers(&self) -> Vec<f64> {
+        let e = &self.energy;
+        let mut out: Vec<f64> = [
+            e.period, e.no_load_per_cycle, e.crushing, e.total, e.crushing_power, e.total_power, e.specific_energy,
+            e.loaded_net, e.loaded_motoring, e.loaded_braking, e.loaded,
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        if let Some(w) = &self.series.crushing_wrench {
+            for c in [&w.fx, &w.fy, &w.fz, &w.nx, &w.ny, &w.nz] {
+                out.extend_from_slice(c);
+            }
+        }
+        if let Some(c) = &self.chamber {
+            out.extend(c.numbers());
+        }
+        out
+    }
+}
+
+/// The zones of a chamber as size-reduction zones (MODEL.md §7 → §6): ε_k, the horizontal
+/// closed gap at the compression height (the selection scale), b_k and A_k. A closed gap above
+/// b_k (a nearly still gap on a flat liner: b_k is a thickness normal to the liner) is limited
+/// to b_k, with a warning.
+pub fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<WarningDto>) -> Vec<ZoneDto> {
+    period
+        .cycle
+        .zones
+        .iter()
+        .enumerate()
+        .map(|(k, z)| {
+            if z.closed_gap > z.bed_height {
+                warnings.push(remark(
+                    "closed_gap_limited",
+                    format!(
+                        "zone {}: the horizontal closed gap {:.4e} m exceeds the bed height {:.4e} m; the selection uses the bed height",
+                        k + 1,
+                        z.closed_gap,
+                        z.bed_height
+                    ),
+                ));
+            }
+            ZoneDto {
+                compression_ratio: z.epsilon,
+                closed_gap: z.closed_gap.min(z.bed_height),
+                bed_height: z.bed_height,
+                area: z.area,
+            }
+        })
+        .collect()
+}
