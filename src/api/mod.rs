@@ -26,6 +26,7 @@ pub fn app(limits: Limits) -> Router {
         .route("/healthz", get(routes::healthz))
         .route("/readyz", get(routes::readyz))
         .route("/v1/examples/paper", get(routes::paper_example))
+        .route("/v1/examples/loaded", get(routes::loaded_example))
         .route("/v1/kinematics", post(routes::kinematics))
         .route("/v1/workspace", post(routes::workspace))
         .route("/v1/trajectory/fit", post(routes::trajectory_fit))

@@ -14,7 +14,7 @@ use super::routes;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
-    paths(routes::healthz, routes::readyz, routes::paper_example, routes::kinematics, routes::dynamics, routes::cycle,
+    paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics, routes::cycle,
         routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction),
     components(schemas(Problem, CycleRequest, KinematicsResponse, DynamicsResponse, CycleResponse, WarningDto,
         WorkspaceResponse, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse,

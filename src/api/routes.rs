@@ -20,6 +20,10 @@ use super::state::AppState;
 /// The paper example request, embedded at build time (`data/paper_example.json`).
 pub const PAPER_EXAMPLE: &str = include_str!("../../data/paper_example.json");
 
+/// The loaded example request (`data/loaded_example.json`): the reference design gyrating at
+/// 30 rad/s in a small crushing chamber.
+pub const LOADED_EXAMPLE: &str = include_str!("../../data/loaded_example.json");
+
 /// Liveness and readiness answer.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct Health {
@@ -46,6 +50,14 @@ pub async fn readyz() -> Json<Health> {
     responses((status = 200, description = "A complete cycle request, ready to POST", body = CycleRequest)))]
 pub async fn paper_example() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], PAPER_EXAMPLE)
+}
+
+/// A loaded cycle: the reference design gyrating at ω = 30 rad/s (286 rpm) with a small
+/// crushing chamber (`crushing.chamber`), so `/v1/cycle` returns loaded forces in the kN range.
+#[utoipa::path(get, path = "/v1/examples/loaded", tag = "examples",
+    responses((status = 200, description = "A complete cycle request with a crushing chamber, ready to POST", body = CycleRequest)))]
+pub async fn loaded_example() -> impl IntoResponse {
+    ([(header::CONTENT_TYPE, "application/json")], LOADED_EXAMPLE)
 }
 
 /// Inverse kinematics over the cycle: leg lengths, velocities, accelerations, cond(J_x).
@@ -167,15 +179,18 @@ pub async fn dynamics(
     run_blocking(move || analysis::dynamics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
 }
 
-/// Everything about one cycle, for dashboards: today the kinematics, driving forces, power and
-/// no-load energy (size reduction and crushing energy will join). `crusher-cycle run` prints the same JSON.
+/// Everything about one cycle, for dashboards: the kinematics, driving forces, power and
+/// no-load energy; with a `crushing` section also the size reduction and the energy per cycle
+/// (E1, E0 per cycle, total), and with `crushing.chamber` the zones from the liner geometry,
+/// the crushing wrench and the loaded forces next to the no-load ones. `crusher-cycle run`
+/// prints the same JSON.
 #[utoipa::path(post, path = "/v1/cycle", tag = "analysis", request_body = CycleRequest,
     responses(
         (status = 200, description = "Columnar time series, energy and summary", body = CycleResponse),
         (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid field (inside the crushing section: `crushing.<field>`; liners that touch or cross, empty chamber, non-periodic trajectory with crushing), or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Json<CycleResponse>, ApiError> {
     let limits = state.limits.clone();
