@@ -601,7 +601,18 @@ async fn cycle_returns_what_dynamics_returns() {
     let dynamics = post_json("/v1/dynamics", &paper_example()).await;
     let cycle = post_json("/v1/cycle", &paper_example()).await;
     assert_eq!(cycle.status, 200);
-    assert_eq!(cycle.raw, dynamics.raw);
+    // /v1/cycle returns every field of /v1/dynamics with the same value, and adds its own (the
+    // paper example's crushing section gives zones by hand: the forces stay unloaded).
+    for (key, value) in dynamics.body.as_object().unwrap() {
+        if key == "energy" {
+            for (k, v) in value.as_object().unwrap() {
+                assert_eq!(&cycle.body["energy"][k], v, "energy.{k}");
+            }
+        } else {
+            assert_eq!(&cycle.body[key], value, "{key}");
+        }
+    }
+    assert!(cycle.body["size_reduction"].is_object() && cycle.body["energy"]["total"].is_number());
 }
 
 #[tokio::test]
