@@ -33,6 +33,7 @@ pub fn app(config: impl Into<AppConfig>) -> Router {
         .route("/readyz", get(routes::readyz))
         .route("/metrics", get(metrics::metrics))
         .route("/v1/examples/paper", get(routes::paper_example))
+        .route("/v1/examples/loaded", get(routes::loaded_example))
         .route("/v1/kinematics", post(routes::kinematics))
         .route("/v1/workspace", post(routes::workspace))
         .route("/v1/trajectory/fit", post(routes::trajectory_fit))

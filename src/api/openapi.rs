@@ -16,8 +16,9 @@ use super::routes;
         license(name = "MIT OR Apache-2.0")
     ),
     modifiers(&PaperExample),
-    paths(routes::healthz, routes::readyz, routes::paper_example, routes::kinematics, routes::dynamics, routes::cycle,
-        routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction, super::metrics::metrics),
+    paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
+        routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
+        super::metrics::metrics),
     components(schemas(Problem, CycleRequest, KinematicsResponse, DynamicsResponse, CycleResponse, WarningDto,
         WorkspaceResponse, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse,
         SizeReductionRequest, SizeReductionResponse)),
