@@ -50,7 +50,7 @@ pub enum EngineError {
     /// Every sample is singular (cond(J_x) at the numerical cap): nothing meaningful to return.
     Singular { max_condition: f64 },
     /// A computed quantity overflowed (inputs so extreme that the result is not a number).
-    NonFinite { quantity: String, t: f64 },
+    NonFinite { quantity: String, t: Option<f64> },
     /// The computation was cancelled at time `t` (request timed out or abandoned); see [`progress`].
     Cancelled { t: f64 },
 }
@@ -66,10 +66,13 @@ impl fmt::Display for EngineError {
                 f,
                 "every sample is a singular pose (cond(J_x) ≥ {max_condition:e}): the platform cannot hold the mantle"
             ),
-            EngineError::NonFinite { quantity, t } => write!(
-                f,
-                "{quantity} is not a finite number at t = {t} s: the inputs are outside the range the model can represent"
-            ),
+            EngineError::NonFinite { quantity, t } => {
+                write!(f, "{quantity} is not a finite number")?;
+                if let Some(t) = t {
+                    write!(f, " at t = {t} s")?;
+                }
+                write!(f, ": the inputs are outside the range the model can represent")
+            }
             EngineError::Cancelled { t } => write!(f, "the computation was cancelled at t = {t} s"),
         }
     }
@@ -128,11 +131,12 @@ pub struct Warning {
 }
 
 
-/// Every value of `column` finite, else [`EngineError::NonFinite`] naming the quantity and time.
+/// Every value of `column` finite, else [`EngineError::NonFinite`] naming the quantity and, when
+/// `t` holds the sample times of the column, the time.
 /// Run on every output column so the JSON never carries `null` for a number.
 pub fn check_finite(quantity: &str, column: &[f64], t: &[f64]) -> Result<(), EngineError> {
     match column.iter().position(|x| !x.is_finite()) {
-        Some(k) => Err(EngineError::NonFinite { quantity: quantity.to_string(), t: t.get(k).copied().unwrap_or(f64::NAN) }),
+        Some(k) => Err(EngineError::NonFinite { quantity: quantity.to_string(), t: t.get(k).copied() }),
         None => Ok(()),
     }
 }
