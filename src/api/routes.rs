@@ -68,13 +68,8 @@ pub async fn loaded_example() -> impl IntoResponse {
 #[utoipa::path(post, path = "/v1/kinematics", tag = "analysis", request_body = CycleRequest,
     responses(
         (status = 200, description = "Columnar time series and summary", body = KinematicsResponse),
-        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
-            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
-        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
     ))]
 pub async fn kinematics(
     State(state): State<AppState>,
@@ -94,13 +89,8 @@ pub async fn kinematics(
 #[utoipa::path(post, path = "/v1/workspace", tag = "analysis", request_body = CycleRequest,
     responses(
         (status = 200, description = "Leg ranges, worst condition number, feasibility", body = WorkspaceResponse),
-        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
-            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
-        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
     ))]
 pub async fn workspace(
     State(state): State<AppState>,
@@ -119,13 +109,8 @@ pub async fn workspace(
     params(FitQuery),
     responses(
         (status = 200, description = "Harmonic coefficients (paste as trajectory.harmonic), residuals, R²", body = FitResponse),
-        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Neither JSON nor CSV", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid samples, option or query parameter; ω not determined", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
-            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
-        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
     ))]
 pub async fn trajectory_fit(
     State(state): State<AppState>,
@@ -147,13 +132,8 @@ pub async fn trajectory_fit(
 #[utoipa::path(post, path = "/v1/forward-kinematics", tag = "analysis", request_body = ForwardKinematicsRequest,
     responses(
         (status = 200, description = "Poses, iterations and residuals per set of lengths", body = ForwardKinematicsResponse),
-        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field, lengths not reachable (no convergence) or singular pose", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
-            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
-        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
     ))]
 pub async fn forward_kinematics(
     State(state): State<AppState>,
@@ -167,13 +147,8 @@ pub async fn forward_kinematics(
 #[utoipa::path(post, path = "/v1/size-reduction", tag = "analysis", request_body = SizeReductionRequest,
     responses(
         (status = 200, description = "Product and zone distributions, F80/P80, energy", body = SizeReductionResponse),
-        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field: sieves, fractions, zones or law parameters", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
-            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
-        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
     ))]
 pub async fn size_reduction(
     State(state): State<AppState>,
@@ -193,13 +168,8 @@ pub async fn size_reduction(
 #[utoipa::path(post, path = "/v1/dynamics", tag = "analysis", request_body = CycleRequest,
     responses(
         (status = 200, description = "Columnar time series, energy and summary", body = DynamicsResponse),
-        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
-            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
-        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
     ))]
 pub async fn dynamics(
     State(state): State<AppState>,
@@ -222,13 +192,8 @@ pub async fn dynamics(
 #[utoipa::path(post, path = "/v1/cycle", tag = "analysis", request_body = CycleRequest,
     responses(
         (status = 200, description = "Columnar time series, energy and summary", body = CycleResponse),
-        (status = 400, description = "Body is not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field (inside the crushing section: `crushing.<field>`; liners that touch or cross, empty chamber, non-periodic trajectory with crushing), or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json",
-            headers(("Retry-After" = u64, description = "Seconds to wait before retrying"))),
-        (status = 504, description = "The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
     ))]
 pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
@@ -238,6 +203,29 @@ pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -
     })
     .await
     .map(json_bytes)
+}
+
+/// The error answers every analysis endpoint shares (each path adds its own 422 reasons).
+/// Documentation only: the responses themselves are built by [`ApiError`].
+#[derive(utoipa::IntoResponses)]
+#[allow(dead_code)]
+pub enum AnalysisErrors {
+    /// Body is not JSON
+    #[response(status = 400, content_type = "application/problem+json")]
+    MalformedJson(Problem),
+    /// Body over the size limit (--max-body-bytes)
+    #[response(status = 413, content_type = "application/problem+json")]
+    PayloadTooLarge(Problem),
+    /// Not a JSON body (where CSV is not accepted either)
+    #[response(status = 415, content_type = "application/problem+json")]
+    UnsupportedMediaType(Problem),
+    /// Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds
+    #[response(status = 503, content_type = "application/problem+json",
+        headers(("Retry-After" = u64, description = "Seconds to wait before retrying")))]
+    Overloaded(Problem),
+    /// The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples
+    #[response(status = 504, content_type = "application/problem+json")]
+    Timeout(Problem),
 }
 
 /// A JSON body already serialised (on the blocking thread, where the CPU work belongs).
