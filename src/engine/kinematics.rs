@@ -171,48 +171,25 @@ impl<'d> KinematicsCollector<'d> {
 
         let mut warnings = Vec::new();
         for i in 0..LEG_COUNT {
-            let below = &self.below_min[i];
-            if below.count > 0 {
-                warnings.push(Warning {
-                    code: WarningCode::StrokeBelowMin,
-                    message: format!(
-                        "leg {} is shorter than the stroke minimum {} m at {} samples from t = {} s to t = {} s; shortest {:.6} m at t = {} s",
-                        i + 1, actuator.stroke_min, below.count, below.first, below.last, below.worst, below.worst_time
-                    ),
-                    leg: Some(i),
-                    count: below.count,
-                    first_time: Some(below.first),
-                    last_time: Some(below.last),
-                });
-            }
-            let above = &self.above_max[i];
-            if above.count > 0 {
-                warnings.push(Warning {
-                    code: WarningCode::StrokeAboveMax,
-                    message: format!(
-                        "leg {} is longer than the stroke maximum {} m at {} samples from t = {} s to t = {} s; longest {:.6} m at t = {} s",
-                        i + 1, actuator.stroke_max, above.count, above.first, above.last, above.worst, above.worst_time
-                    ),
-                    leg: Some(i),
-                    count: above.count,
-                    first_time: Some(above.first),
-                    last_time: Some(above.last),
-                });
+            let sides = [
+                (&self.below_min[i], WarningCode::StrokeBelowMin, "shorter than the stroke minimum", actuator.stroke_min, "shortest"),
+                (&self.above_max[i], WarningCode::StrokeAboveMax, "longer than the stroke maximum", actuator.stroke_max, "longest"),
+            ];
+            for (seen, code, what, bound, extreme) in sides.into_iter().filter(|side| side.0.count > 0) {
+                let message = format!(
+                    "leg {} is {what} {bound} m at {} samples from t = {} s to t = {} s; {extreme} {:.6} m at t = {} s",
+                    i + 1, seen.count, seen.first, seen.last, seen.worst, seen.worst_time
+                );
+                warnings.push(seen.warning(code, Some(i), message));
             }
         }
         let ns = &self.near_singular;
         if ns.count > 0 {
-            warnings.push(Warning {
-                code: WarningCode::NearSingular,
-                message: format!(
-                    "near-singular pose (cond(J_x) > {:e}) at {} samples from t = {} s to t = {} s; worst {:.3e} at t = {} s: forces there are unreliable",
-                    self.max_condition, ns.count, ns.first, ns.last, ns.worst, ns.worst_time
-                ),
-                leg: None,
-                count: ns.count,
-                first_time: Some(ns.first),
-                last_time: Some(ns.last),
-            });
+            let message = format!(
+                "near-singular pose (cond(J_x) > {:e}) at {} samples from t = {} s to t = {} s; worst {:.3e} at t = {} s: forces there are unreliable",
+                self.max_condition, ns.count, ns.first, ns.last, ns.worst, ns.worst_time
+            );
+            warnings.push(ns.warning(WarningCode::NearSingular, None, message));
         }
         let feasible = warnings.is_empty();
         Ok(KinematicsSeries {
