@@ -6,9 +6,10 @@
 #   scripts/loadtest.sh                                  # /v1/kinematics, 20 s
 #   DURATION=300 scripts/loadtest.sh                     # five minutes per endpoint
 #   scripts/loadtest.sh /v1/kinematics /v1/dynamics /v1/cycle
-X, THREADS (wrk threads, default 1),
+# Env: DURATION (s per endpoint, default 20), CONNECTIONS (default 4), THREADS (wrk threads, default 1),
 #      BIN (default target/release/crusher-cycle, built when missing), SERVER_FLAGS,
-#      ACCEPT_ENCODING (e.g. gzip: measure compressed responses).
+#      ACCEPT_ENCODING (e.g. gzip: measure compressed responses),
+#      BODY (request file; default the paper example from GET /v1/examples/paper).
 # Needs wrk (Debian: apt-get install -y wrk). Traffic goes to 127.0.0.1 only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,7 +27,11 @@ command -v wrk >/dev/null || { echo "wrk not found: apt-get install -y wrk" >&2;
 # shellcheck disable=SC2086
 start_server "$BIN" ${SERVER_FLAGS:-}
 work=$(mktemp -d)
-curl -fsS "$BASE_URL/v1/examples/paper" -o "$work/body.json"
+if [ -n "${BODY:-}" ]; then
+    cp "$BODY" "$work/body.json"
+else
+    curl -fsS "$BASE_URL/v1/examples/paper" -o "$work/body.json"
+fi
 cat >"$work/post.lua" <<LUA
 wrk.method = "POST"
 wrk.headers["Content-Type"] = "application/json"
