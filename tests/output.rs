@@ -58,3 +58,19 @@ async fn bad_output_options_name_the_field() {
     request["output"] = json!({"every": -2});
     assert_problem(&post_json("/v1/kinematics", &request).await, 422, Some("output.every"));
 }
+
+#[tokio::test]
+async fn an_empty_field_list_is_refused_and_selected_fields_are_optional_in_the_schema() {
+    let mut request = paper_example();
+    request["output"] = json!({"fields": []});
+    assert_problem(&post_json("/v1/cycle", &request).await, 422, Some("output.fields"));
+    // A shaped response leaves fields out, so the response schemas require none of them.
+    let doc: serde_json::Value = serde_json::from_str(&crusher_cycle::api::openapi::openapi_json()).unwrap();
+    let schemas = &doc["components"]["schemas"];
+    assert!(schemas["KinematicsResponse"]["required"].as_array().is_none_or(|r| r.is_empty()));
+    for name in ["DynamicsResponse", "CycleResponse"] {
+        for part in schemas[name]["allOf"].as_array().unwrap() {
+            assert!(part["required"].as_array().is_none_or(|r| r.is_empty()), "{name}");
+        }
+    }
+}

@@ -53,9 +53,10 @@ pub struct OutputDto {
     /// Return every k-th sample of each time series, starting with the first (dimensionless, ≥ 1; default 1 = all).
     #[serde(default = "one")]
     pub every: usize,
-    /// Top-level response fields to return, e.g. `["summary", "energy"]` for a summary-only answer;
-    /// default: all. An unknown name is a 422 listing the valid ones.
+    /// Top-level response fields to return, e.g. `["summary", "energy"]` for a summary-only answer
+    /// (1–64 names); default: all. An unknown name is a 422 listing the valid ones.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(min_items = 1)]
     pub fields: Option<Vec<String>>,
 }
 
@@ -75,6 +76,9 @@ impl OutputDto {
     fn validate(&self) -> Result<(), ValidationError> {
         if self.every == 0 {
             return Err(ValidationError::new("every", "must be ≥ 1 (1 returns every sample)"));
+        }
+        if self.fields.as_ref().is_some_and(|f| f.is_empty()) {
+            return Err(ValidationError::new("fields", "name at least one field, or leave `fields` out to get them all"));
         }
         if self.fields.as_ref().is_some_and(|f| f.len() > MAX_OUTPUT_FIELDS) {
             return Err(ValidationError::new("fields", format!("at most {MAX_OUTPUT_FIELDS} names")));
