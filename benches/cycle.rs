@@ -6,13 +6,14 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion};
 use criterion::measurement::WallTime;
 use crusher_cycle::api::analysis;
-use crusher_cycle::api::dto::CycleRequest;
+use crusher_cycle::api::dto::{CycleRequest, OutputDto};
+use crusher_cycle::api::output::render;
 use crusher_cycle::api::routes::PAPER_EXAMPLE;
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::CycleInput;
 use crusher_cycle::model::dynamics::{lagrange, massless, newton_euler, Wrench};
 use crusher_cycle::model::kinematics::{inverse_kinematics, Kinematics};
-use crusher_cycle::model::math::{condition_number, condition_number_svd};
+use crusher_cycle::model::math::{condition_number, condition_number_svd, ConditionTracker};
 use crusher_cycle::model::pose::PoseState;
 
 /// Run `work` over a few representative samples of the cycle, one per iteration.
@@ -61,6 +62,21 @@ fn per_sample(c: &mut Criterion) {
     bench_samples(&mut group, "condition_number_svd", &input, &samples, |_, _, k| {
         condition_number_svd(&k.twist_jacobian)
     });
+    // What the cycle collector does: consecutive samples of the 2001-sample grid, warm-started
+    // (the grid is one period, so wrapping around stays continuous).
+    let jacobians: Vec<_> = input
+        .time
+        .times()
+        .map(|t| inverse_kinematics(&input.design, &input.trajectory.state(t)).expect("regular").twist_jacobian)
+        .collect();
+    group.bench_function("condition_tracker_warm", |b| {
+        let mut tracker = ConditionTracker::new();
+        let mut k = 0;
+        b.iter(|| {
+            k = (k + 1) % jacobians.len();
+            tracker.condition(black_box(&jacobians[k]))
+        })
+    });
     group.finish();
 }
 
@@ -77,6 +93,33 @@ fn whole_cycle(c: &mut Criterion) {
     });
     group.bench_function("paper_example_2001_samples_engine_only", |b| {
         b.iter(|| analysis::cycle(black_box(&request), &[], &limits).expect("analysable"))
+    });
+    let response = analysis::cycle(&request, &[], &limits).expect("analysable");
+    let size = serde_json::to_vec(&response).expect("serialises").len();
+    group.bench_function("paper_example_json_only_to_vec", |b| b.iter(|| serde_json::to_vec(black_box(&response))));
+    group.bench_function("paper_example_json_only_presized", |b| {
+        b.iter(|| {
+            let mut bytes = Vec::with_capacity(size);
+            serde_json::to_writer(&mut bytes, black_box(&response)).map(|_| bytes)
+        })
+    });
+    let summary: OutputDto = serde_json::from_str(r#"{"fields": ["summary"]}"#).expect("parses");
+    group.bench_function("summary_only_render", |b| b.iter(|| render(black_box(&response), Some(&summary), false)));
+    // Baseline in the same run: the whole response as a Value, then filtered (the method before).
+    group.bench_function("summary_only_via_full_value", |b| {
+        b.iter(|| {
+            let serde_json::Value::Object(map) = serde_json::to_value(black_box(&response)).expect("serialises") else {
+                unreachable!("an object")
+            };
+            let kept: serde_json::Map<_, _> = map.into_iter().filter(|(k, _)| k == "summary").collect();
+            serde_json::to_vec(&serde_json::Value::Object(kept))
+        })
+    });
+    group.bench_function("paper_example_summary_only_with_engine", |b| {
+        b.iter(|| {
+            let response = analysis::cycle(black_box(&request), &[], &limits).expect("analysable");
+            render(&response, Some(&summary), false).expect("serialises")
+        })
     });
     group.finish();
 }

@@ -3,7 +3,7 @@
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::kinematics::{inverse_kinematics, Kinematics};
-use crate::model::math::CONDITION_CAP;
+use crate::model::math::{ConditionTracker, CONDITION_CAP};
 use crate::model::pose::{PoseState, POSE_COORDINATES};
 
 /// Tracks where a per-sample condition holds: count, first/last time and the worst value.
@@ -85,6 +85,8 @@ pub struct KinematicsCollector<'d> {
     pose: [Vec<f64>; 6],
     legs: [LegSeries; LEG_COUNT],
     condition: Vec<f64>,
+    /// Warm start of cond(J_x) from the previous sample (cold on the first).
+    condition_tracker: ConditionTracker,
     below_min: [Occurrences; LEG_COUNT],
     above_max: [Occurrences; LEG_COUNT],
     near_singular: Occurrences,
@@ -102,6 +104,7 @@ impl<'d> KinematicsCollector<'d> {
             pose: std::array::from_fn(|_| column()),
             legs: std::array::from_fn(|_| leg()),
             condition: column(),
+            condition_tracker: ConditionTracker::new(),
             below_min: Default::default(),
             above_max: Default::default(),
             near_singular: Occurrences::default(),
@@ -127,7 +130,8 @@ impl<'d> KinematicsCollector<'d> {
                 self.above_max[i].record(t, leg.length, |a, b| a > b);
             }
         }
-        let condition = kin.condition();
+        // Same value as `kin.condition()` (exact σ_max/σ_min), warm-started from the previous sample.
+        let condition = self.condition_tracker.condition(&kin.twist_jacobian);
         self.condition.push(condition);
         if condition > self.max_condition {
             self.near_singular.record(t, condition, |a, b| a > b);

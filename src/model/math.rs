@@ -99,16 +99,164 @@ pub const GRAM_CONDITION_LIMIT: f64 = 1e4;
 /// `σ_max / σ_min` from the singular value decomposition (accurate up to the cap, slower).
 pub fn condition_number_svd(m: &Mat6) -> f64 {
     let sv = m.singular_values();
-    let max = sv.max();
-    let min = sv.min();
+    condition_from_extremes(sv.max(), sv.min())
+}
+
+/// Condition numbers are clamped here: beyond 1/ε the value carries no information.
+pub const CONDITION_CAP: f64 = 1.0 / f64::EPSILON;
+
+/// `σ_max / σ_min` from singular values, with the clamping of [`condition_number_svd`].
+fn condition_from_extremes(max: f64, min: f64) -> f64 {
     if !(max.is_finite() && min.is_finite()) || min <= max * f64::EPSILON {
         return CONDITION_CAP;
     }
     (max / min).min(CONDITION_CAP)
 }
 
-/// Condition numbers are clamped here: beyond 1/ε the value carries no information.
-pub const CONDITION_CAP: f64 = 1.0 / f64::EPSILON;
+/// Relative width of the bracket [`ConditionTracker`] certifies around each extreme eigenvalue of
+/// `JᵀJ`: cond is then exact to ~δ/2 plus the ~ε cond² rounding of forming `JᵀJ`.
+pub const TRACKER_BRACKET: f64 = 1e-12;
+
+/// [`ConditionTracker`] answers from `JᵀJ` up to this cond (error ≲ 10 ε cond² ≤ 2e-9 there,
+/// ~2e-14 at the paper's cond ≈ 10); beyond it the SVD decides.
+pub const TRACKER_CONDITION_LIMIT: f64 = 1e3;
+
+/// Rayleigh-quotient steps per extreme eigenvalue before the cold path (cubic convergence: 1 suffices when warm).
+const RQI_MAX_STEPS: usize = 3;
+
+/// Exact `cond = σ_max/σ_min` along a sequence of nearby matrices (a sampled trajectory),
+/// warm-started from the previous sample.
+///
+/// `σ² ` are the eigenvalues of `A = JᵀJ`; only the extreme two matter. From the previous
+/// sample's extreme eigenvectors, Rayleigh-quotient iteration gives Rayleigh quotients
+/// `ρ_max ≤ λ_max` and `ρ_min ≥ λ_min`; then two Cholesky-type factorisations *certify* them:
+/// `ρ_max(1+δ) I − A` and `A − ρ_min(1−δ) I` positive definite prove that every eigenvalue lies in
+/// `(ρ_min(1−δ), ρ_max(1+δ))`, δ = [`TRACKER_BRACKET`]. If the warm start does not certify (first
+/// sample, a jump, a crossing of eigenvalues) a full symmetric eigendecomposition decides and
+/// re-seeds the vectors; beyond [`TRACKER_CONDITION_LIMIT`] the SVD. Same clamping at
+/// [`CONDITION_CAP`] as [`condition_number`]; never `NaN` or `inf`.
+#[derive(Debug, Clone, Default)]
+pub struct ConditionTracker {
+    /// Unit eigenvectors of `JᵀJ` for λ_max and λ_min at the previous sample; `None` = cold.
+    vectors: Option<(Vec6, Vec6)>,
+    warm: bool,
+}
+
+impl ConditionTracker {
+    /// A tracker whose first call starts cold.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether the last call was answered (and certified) from the warm start.
+    pub fn warm_started(&self) -> bool {
+        self.warm
+    }
+
+    /// `cond(m)`, warm-started from the previous call.
+    pub fn condition(&mut self, m: &Mat6) -> f64 {
+        self.warm = false;
+        // cond is scale-invariant: scale the largest entry to 1 (no over- or underflow in JᵀJ).
+        let scale = m.amax();
+        if !m.iter().all(|x| x.is_finite()) || scale == 0.0 {
+            self.vectors = None;
+            return CONDITION_CAP;
+        }
+        let j = m / scale;
+        let a = j.tr_mul(&j);
+        if let Some((mut top, mut bottom)) = self.vectors {
+            // One Rayleigh-quotient step per extreme, then try to certify; cubic convergence makes
+            // one step enough along a smooth trajectory.
+            for _ in 0..RQI_MAX_STEPS {
+                let max;
+                let min;
+                (max, top) = rayleigh_quotient_step(&a, &top);
+                (min, bottom) = rayleigh_quotient_step(&a, &bottom);
+                let moderate = min > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max;
+                if !moderate {
+                    break;
+                }
+                if positive_definite(&(Mat6::from_diagonal_element(max * (1.0 + TRACKER_BRACKET)) - a))
+                    && positive_definite(&(a - Mat6::from_diagonal_element(min * (1.0 - TRACKER_BRACKET))))
+                {
+                    self.vectors = Some((top, bottom));
+                    self.warm = true;
+                    return (max / min).sqrt();
+                }
+            }
+        }
+        let eigen = a.symmetric_eigen();
+        let (imax, max) = eigen.eigenvalues.argmax();
+        let (imin, min) = eigen.eigenvalues.argmin();
+        if max > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max {
+            self.vectors = Some((eigen.eigenvectors.column(imax).into_owned(), eigen.eigenvectors.column(imin).into_owned()));
+            return (max / min).sqrt();
+        }
+        self.vectors = None;
+        condition_number_svd(m)
+    }
+}
+
+/// One Rayleigh-quotient iteration step from `x`: the refined unit vector and its quotient
+/// `ρ = xᵀAx`, a lower bound of λ_max and an upper bound of λ_min.
+fn rayleigh_quotient_step(a: &Mat6, x: &Vec6) -> (f64, Vec6) {
+    let x = x.normalize();
+    let rho = x.dot(&(a * x));
+    // A singular shift means x is already an eigenvector to working precision.
+    let y = solve_shifted(a, rho, &x).map(|y| (y.norm(), y));
+    match y {
+        Some((norm, y)) if norm.is_finite() && norm > 0.0 => {
+            let y = y / norm;
+            (y.dot(&(a * y)), y)
+        }
+        _ => (rho, x),
+    }
+}
+
+/// `(A − ρI) y = x` by Gaussian elimination with partial pivoting; `None` on a zero pivot.
+fn solve_shifted(a: &Mat6, rho: f64, x: &Vec6) -> Option<Vec6> {
+    let mut m = a - Mat6::from_diagonal_element(rho);
+    let mut y = *x;
+    for k in 0..6 {
+        let (p, pivot) = (k..6).map(|i| (i, m[(i, k)])).fold((k, 0.0_f64), |best, (i, v)| if v.abs() > best.1.abs() { (i, v) } else { best });
+        if pivot == 0.0 {
+            return None;
+        }
+        m.swap_rows(k, p);
+        y.swap_rows(k, p);
+        for i in k + 1..6 {
+            let f = m[(i, k)] / pivot;
+            for c in k + 1..6 {
+                m[(i, c)] -= f * m[(k, c)];
+            }
+            y[i] -= f * y[k];
+        }
+    }
+    for k in (0..6).rev() {
+        let s: f64 = (k + 1..6).map(|c| m[(k, c)] * y[c]).sum();
+        y[k] = (y[k] - s) / m[(k, k)];
+    }
+    Some(y)
+}
+
+/// Whether the symmetric `m` is positive definite: every pivot of its `LDLᵀ` (Cholesky without
+/// square roots, backward stable on definite matrices) is positive.
+fn positive_definite(m: &Mat6) -> bool {
+    let mut l = *m;
+    for k in 0..6 {
+        let d = l[(k, k)];
+        if !(d > 0.0) {
+            return false;
+        }
+        for i in k + 1..6 {
+            let f = l[(i, k)] / d;
+            for c in k + 1..=i {
+                l[(i, c)] -= f * l[(c, k)];
+            }
+        }
+    }
+    true
+}
 
 #[cfg(test)]
 mod tests {
@@ -184,5 +332,115 @@ mod tests {
         let mut nan = Mat6::identity();
         nan[(2, 2)] = f64::NAN;
         assert_eq!(condition_number(&nan), CONDITION_CAP);
+    }
+
+    /// An orthogonal matrix from 36 entries (Q of their QR factorisation).
+    fn orthogonal(entries: &[f64]) -> Mat6 {
+        let q = Mat6::from_column_slice(entries).qr().q();
+        assert_relative_eq!(q.transpose() * q, Mat6::identity(), epsilon = 1e-13);
+        q
+    }
+
+    /// Forming `U Σ Vᵀ` in floating point perturbs it by ~ε σ_max, so σ_min — and any method's
+    /// cond — is defined to ~ε cond only (64 ε cond covers 36-term rounding); forming `JᵀJ` adds
+    /// ~ε cond² (16 ε cond²), and the certified bracket δ/2 (plus a floor).
+    fn exactness_tolerance(cond: f64) -> f64 {
+        1e-13 + TRACKER_BRACKET + 64.0 * f64::EPSILON * cond + 16.0 * f64::EPSILON * cond * cond
+    }
+
+    /// The agreement asked of cond where it is moderate (≤ 100; the paper's is ≈ 10): 1e-10 relative.
+    const MODERATE_CONDITION: f64 = 1e2;
+    const MODERATE_TOLERANCE: f64 = 1e-10;
+
+    fn assert_condition_agrees(tracker: &mut ConditionTracker, m: &Mat6) {
+        let svd = condition_number_svd(m);
+        let ours = tracker.condition(m);
+        // Beyond the tracker's limit the SVD answers: then only the SVD's own rounding.
+        let tol = if svd <= MODERATE_CONDITION {
+            MODERATE_TOLERANCE.min(exactness_tolerance(svd))
+        } else if svd <= 1.01 * TRACKER_CONDITION_LIMIT {
+            exactness_tolerance(svd)
+        } else {
+            0.0
+        };
+        assert!(ours.is_finite() && ours >= 1.0, "cond {ours}");
+        assert!((ours - svd).abs() <= tol * svd, "tracker {ours} vs SVD {svd}: relative {:e} > {tol:e}", (ours - svd).abs() / svd);
+    }
+
+    /// Singular values from log-uniform draws in [0, 1] scaled to span `10^decades`, optionally in
+    /// equal pairs (σ₁ = σ₂, σ₃ = σ₄, σ₅ = σ₆: what symmetric designs give).
+    fn singular_values(draws: &[f64], decades: f64, pairs: bool) -> Vec6 {
+        let mut sv = Vec6::from_fn(|i, _| 10f64.powf(-decades * draws[if pairs { i / 2 * 2 } else { i }]));
+        sv[0] = 1.0;
+        if pairs {
+            sv[1] = 1.0;
+        }
+        sv
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn jacobi_condition_agrees_with_the_svd_on_random_matrices(
+            u in proptest::collection::vec(-1.0..1.0_f64, 36),
+            v in proptest::collection::vec(-1.0..1.0_f64, 36),
+            draws in proptest::collection::vec(0.0..1.0_f64, 6),
+            decades in 0.0..12.0_f64,
+            pairs in proptest::bool::ANY,
+        ) {
+            let m = orthogonal(&u) * Mat6::from_diagonal(&singular_values(&draws, decades, pairs)) * orthogonal(&v).transpose();
+            assert_condition_agrees(&mut ConditionTracker::new(), &m);
+            // Warm start from an unrelated matrix (a discontinuity) converges to the same value.
+            let mut tracker = ConditionTracker::new();
+            tracker.condition(&orthogonal(&v));
+            assert_condition_agrees(&mut tracker, &m);
+        }
+
+        #[test]
+        fn jacobi_condition_agrees_with_the_svd_along_random_trajectories(
+            u in proptest::collection::vec(-1.0..1.0_f64, 36),
+            v in proptest::collection::vec(-1.0..1.0_f64, 36),
+            rates in proptest::collection::vec(-1.0..1.0_f64, 36),
+            draws in proptest::collection::vec(0.0..1.0_f64, 6),
+            decades in 0.0..8.0_f64,
+            pairs in proptest::bool::ANY,
+            jump_at in 0usize..200,
+        ) {
+            // M(t) = U Σ Vᵀ + t Ṁ, sampled at 200 steps of 1e-3, with a jump to −M(t)ᵀ halfway
+            // (same singular values, unrelated singular vectors: the warm start is then wrong).
+            let m0 = orthogonal(&u) * Mat6::from_diagonal(&singular_values(&draws, decades, pairs)) * orthogonal(&v).transpose();
+            let rate = Mat6::from_column_slice(&rates);
+            let mut tracker = ConditionTracker::new();
+            for k in 0..200 {
+                let m = m0 + rate * (k as f64 * 1e-3);
+                let m = if k >= jump_at && k < jump_at + 3 { -m.transpose() } else { m };
+                assert_condition_agrees(&mut tracker, &m);
+            }
+        }
+    }
+
+    #[test]
+    fn jacobi_condition_of_repeated_and_singular_matrices() {
+        let mut tracker = ConditionTracker::new();
+        assert_relative_eq!(tracker.condition(&Mat6::identity()), 1.0, epsilon = 1e-15);
+        // Exactly repeated singular values, in a rotated basis.
+        let q = *Rotation3::from_euler_angles(0.3, -0.7, 1.9).matrix();
+        let mut r = Mat6::zeros();
+        r.fixed_view_mut::<3, 3>(0, 0).copy_from(&q);
+        r.fixed_view_mut::<3, 3>(3, 3).copy_from(&q.transpose());
+        let m = r * Mat6::from_diagonal(&Vec6::new(2.0, 2.0, 2.0, 0.5, 0.5, 0.5)) * r.transpose();
+        assert_relative_eq!(tracker.condition(&m), 4.0, max_relative = 1e-14);
+        assert_eq!(tracker.condition(&Mat6::zeros()), CONDITION_CAP);
+        let mut rank_five = m;
+        rank_five.set_column(4, &m.column(1).clone_owned());
+        assert_eq!(tracker.condition(&rank_five), CONDITION_CAP);
+        let mut nan = m;
+        nan[(2, 2)] = f64::NAN;
+        assert_eq!(tracker.condition(&nan), CONDITION_CAP);
+        assert_eq!(tracker.condition(&(m * f64::INFINITY)), CONDITION_CAP);
+        // After the non-finite matrices, a cold start: still exact.
+        assert_relative_eq!(tracker.condition(&m), 4.0, max_relative = 1e-14);
+        // Scale invariance at extreme magnitudes (no over- or underflow of the squared norms).
+        assert_relative_eq!(tracker.condition(&(m * 1e200)), 4.0, max_relative = 1e-14);
+        assert_relative_eq!(tracker.condition(&(m * 1e-200)), 4.0, max_relative = 1e-14);
     }
 }

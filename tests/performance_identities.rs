@@ -1,0 +1,77 @@
+//! The speed-ups change no result: the warm-started cond(J_x) of the cycle collector equals the
+//! SVD's, and shaped output (`output.fields`, `output.every`) equals the full response filtered.
+
+use crusher_cycle::api::analysis;
+use crusher_cycle::api::dto::{CycleRequest, OutputDto};
+use crusher_cycle::api::output::render;
+use crusher_cycle::api::routes::PAPER_EXAMPLE;
+use crusher_cycle::config::Limits;
+use crusher_cycle::engine::run_kinematics;
+use crusher_cycle::model::kinematics::inverse_kinematics;
+use crusher_cycle::model::math::{condition_number_svd, ConditionTracker};
+use serde_json::{json, Map, Value};
+
+/// cond(J_x) of the paper cycle is moderate (≈ 10), where ~1e-10 relative is asked; the SVD is
+/// itself accurate to a few ε·cond there.
+const CONDITION_TOLERANCE: f64 = 1e-10;
+
+
+fn paper_request() -> CycleRequest {
+    serde_json::from_str(PAPER_EXAMPLE).expect("example parses")
+}
+
+#[test]
+fn collector_condition_equals_the_svd_over_the_paper_cycle() {
+    let input = paper_request().to_model(1_000_000).expect("example is valid");
+    let series = run_kinematics(&input).expect("analysable");
+    let mut tracker = ConditionTracker::new();
+    for (k, (t, cond)) in input.time.times().zip(&series.jacobian_condition).enumerate() {
+        let kin = inverse_kinematics(&input.design, &input.trajectory.state(t)).expect("regular");
+        let svd = condition_number_svd(&kin.twist_jacobian);
+        assert!((cond - svd).abs() <= CONDITION_TOLERANCE * svd, "t = {t}: collector {cond} vs SVD {svd}");
+        assert_eq!(tracker.condition(&kin.twist_jacobian), *cond, "the collector uses the same warm start");
+        // Cold on the first sample; along the smooth paper trajectory every later one is certified
+        // from the warm start (the fast path is the one in use).
+        assert_eq!(tracker.warm_started(), k > 0, "t = {t}");
+    }
+}
+
+/// The old shaping, computed independently: the whole response as a `Value`, decimated, filtered.
+fn shaped_reference(full: &Value, every: usize, fields: Option<&[&str]>) -> Value {
+    let Value::Object(map) = full else { panic!("an object") };
+    let samples = map["t"].as_array().expect("t").len();
+    fn decimate(v: &Value, samples: usize, every: usize) -> Value {
+        match v {
+            Value::Array(items) if items.len() == samples => Value::Array(items.iter().step_by(every).cloned().collect()),
+            Value::Array(items) => Value::Array(items.iter().map(|x| decimate(x, samples, every)).collect()),
+            Value::Object(m) => Value::Object(m.iter().map(|(k, x)| (k.clone(), decimate(x, samples, every))).collect()),
+            other => other.clone(),
+        }
+    }
+    let not_series = ["summary", "energy", "size_reduction", "chamber", "warnings"];
+    let shaped: Map<String, Value> = map
+        .iter()
+        .filter(|(k, _)| fields.is_none_or(|f| f.contains(&k.as_str())))
+        .map(|(k, v)| (k.clone(), if not_series.contains(&k.as_str()) { v.clone() } else { decimate(v, samples, every) }))
+        .collect();
+    Value::Object(shaped)
+}
+
+#[test]
+fn shaped_output_equals_the_filtered_full_response() {
+    let response = analysis::cycle(&paper_request(), &[], &Limits::default()).expect("analysable");
+    let full: Value = serde_json::from_slice(&render(&response, None, false).expect("renders")).expect("JSON");
+    let cases: [(usize, Option<&[&str]>); 5] = [
+        (1, Some(&["summary"])),
+        (1, Some(&["energy", "summary", "legs"])),
+        (7, None),
+        (7, Some(&["summary", "power"])),
+        (10, Some(&["t", "legs"])),
+    ];
+    for (every, fields) in cases {
+        let output: OutputDto = serde_json::from_value(json!({"every": every, "fields": fields})).expect("valid output");
+        let bytes = render(&response, Some(&output), false).expect("renders");
+        let shaped: Value = serde_json::from_slice(&bytes).expect("JSON");
+        assert_eq!(shaped, shaped_reference(&full, every, fields), "every {every}, fields {fields:?}");
+    }
+}
