@@ -127,7 +127,7 @@ const RQI_MAX_STEPS: usize = 3;
 /// Exact `cond = σ_max/σ_min` along a sequence of nearby matrices (a sampled trajectory),
 /// warm-started from the previous sample.
 ///
-/// `σ² ` are the eigenvalues of `A = JᵀJ`; only the extreme two matter. From the previous
+/// `σ²` are the eigenvalues of `A = JᵀJ`; only the extreme two matter. From the previous
 /// sample's extreme eigenvectors, Rayleigh-quotient iteration gives Rayleigh quotients
 /// `ρ_max ≤ λ_max` and `ρ_min ≥ λ_min`; then two Cholesky-type factorisations *certify* them:
 /// `ρ_max(1+δ) I − A` and `A − ρ_min(1−δ) I` positive definite prove that every eigenvalue lies in
