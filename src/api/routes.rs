@@ -75,13 +75,7 @@ pub async fn kinematics(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
 ) -> Result<Response, ApiError> {
-    let limits = state.limits.clone();
-    run_blocking(&state, move || {
-        let response = analysis::kinematics(&body.value, &body.ignored_fields, &limits)?;
-        render(&response, body.value.output.as_ref(), false)
-    })
-    .await
-    .map(json_bytes)
+    shaped_analysis(state, body, analysis::kinematics).await
 }
 
 /// Workspace check of a cycle: every leg's length range against its stroke, the worst
@@ -175,13 +169,7 @@ pub async fn dynamics(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
 ) -> Result<Response, ApiError> {
-    let limits = state.limits.clone();
-    run_blocking(&state, move || {
-        let response = analysis::dynamics(&body.value, &body.ignored_fields, &limits)?;
-        render(&response, body.value.output.as_ref(), false)
-    })
-    .await
-    .map(json_bytes)
+    shaped_analysis(state, body, analysis::dynamics).await
 }
 
 /// Everything about one cycle, for dashboards: the kinematics, driving forces, power and
@@ -196,13 +184,7 @@ pub async fn dynamics(
         AnalysisErrors,
     ))]
 pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
-    let limits = state.limits.clone();
-    run_blocking(&state, move || {
-        let response = analysis::cycle(&body.value, &body.ignored_fields, &limits)?;
-        render(&response, body.value.output.as_ref(), false)
-    })
-    .await
-    .map(json_bytes)
+    shaped_analysis(state, body, analysis::cycle).await
 }
 
 /// The error answers every analysis endpoint shares (each path adds its own 422 reasons).
@@ -226,6 +208,22 @@ pub enum AnalysisErrors {
     /// The analysis exceeded the compute timeout (--timeout-ms); ask for fewer samples
     #[response(status = 504, content_type = "application/problem+json")]
     Timeout(Problem),
+}
+
+/// The cycle analyses (`/v1/kinematics`, `/v1/dynamics`, `/v1/cycle`): run `analysis` under the
+/// limits on the blocking pool and serialise its response there, shaped by the request's `output`.
+async fn shaped_analysis<T: serde::Serialize + 'static>(
+    state: AppState,
+    body: ApiJson<CycleRequest>,
+    analysis: fn(&CycleRequest, &[String], &crate::config::Limits) -> Result<T, ApiError>,
+) -> Result<Response, ApiError> {
+    let limits = state.limits.clone();
+    run_blocking(&state, move || {
+        let response = analysis(&body.value, &body.ignored_fields, &limits)?;
+        render(&response, body.value.output.as_ref(), false)
+    })
+    .await
+    .map(json_bytes)
 }
 
 /// A JSON body already serialised (on the blocking thread, where the CPU work belongs).
