@@ -186,8 +186,7 @@ pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits)
                 other => prefix(other, "crushing"),
             })?;
             sr.warnings.append(&mut remarks);
-            let law = crate::model::chamber::PressureLaw::new(crushing.pressure.k1, crushing.pressure.k2, crushing.pressure.k_sigma)
-                .map_err(|e| e.at("crushing.pressure"))?;
+            let law = crushing.pressure.to_model().map_err(|e| e.at("crushing.pressure"))?;
             let spreads: Vec<f64> = sr.zones.iter().map(|z| z.feed_sigma).collect();
             let load = chamber_period.load(&input, &chamber, &law, &spreads).map_err(|e| match e {
                 LoadError::Chamber(v) => v.at("crushing.chamber"),

@@ -117,8 +117,9 @@ pub fn wrenches(load: &CrushingLoad) -> Vec<Wrench> {
     load.force.iter().zip(&load.moment).map(|(f, n)| Wrench { force: *f, moment: *n }).collect()
 }
 
-/// Loaded and no-load dynamics of the cycle: the same kinematics, forces with and without the
-/// crushing wrench (one per analysis sample).
+/// Loaded and no-load dynamics of the cycle: two runs on the same grid, forces with and without
+/// the crushing wrench (one per analysis sample). Each run evaluates the kinematics again; the
+/// response takes the kinematic columns from the loaded run only.
 pub fn run_loaded_dynamics(input: &CycleInput, load: &[Wrench]) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
     Ok((run_dynamics(input, Some(load))?, run_dynamics(input, None)?))
 }

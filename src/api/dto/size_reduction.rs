@@ -162,6 +162,13 @@ pub struct PressureDto {
     pub k_sigma: f64,
 }
 
+impl PressureDto {
+    /// The validated bed pressure law; field paths relative to this object.
+    pub fn to_model(&self) -> Result<PressureLaw, ValidationError> {
+        PressureLaw::new(self.k1, self.k2, self.k_sigma)
+    }
+}
+
 impl Default for SelectionDto {
     fn default() -> Self {
         let Selection { alpha1, alpha2, k3 } = Selection::default();
@@ -254,8 +261,7 @@ impl SizeReductionRequest {
         let selection = Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?;
         let b = &self.breakage;
         let breakage = Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?;
-        let p = &self.pressure;
-        let pressure = PressureLaw::new(p.k1, p.k2, p.k_sigma).map_err(|e| e.at("pressure"))?;
+        let pressure = self.pressure.to_model().map_err(|e| e.at("pressure"))?;
         if let Some(t) = self.throughput {
             positive("throughput", t)?;
         }
