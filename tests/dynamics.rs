@@ -276,7 +276,7 @@ proptest! {
                 let s = PoseState { q, q_dot: qd, q_ddot };
                 let kin = inverse_kinematics(&design, &s).expect("legs have length");
                 let f = inverse_dynamics(model, &design, &s, &kin, &G, &Wrench::ZERO).expect("regular pose");
-                kin.euler_rate_jacobian.transpose() * f.force
+                kin.euler_rate_jacobian().transpose() * f.force
             };
             let kinetic = |v: Vec6| {
                 let s = PoseState { q, q_dot: v, q_ddot: Vec6::zeros() };
@@ -488,7 +488,7 @@ fn statics_with_leg_weights_full_equals_paper_and_balances() {
             q[j] = x;
             paper_potential(&design, &q, &G)
         }, s.q[j], 1e-5));
-        let tau = kin.euler_rate_jacobian.transpose() * f;
+        let tau = kin.euler_rate_jacobian().transpose() * f;
         assert!((tau - grad).amax() < 1e-6 * grad.amax(), "{tau} vs {grad}");
     }
 }

@@ -126,7 +126,7 @@ proptest! {
         let l_dot = Vec6::from_fn(|i, _| kin.legs[i].velocity);
         let twist = Vec6::new(state.q_dot[0], state.q_dot[1], state.q_dot[2],
             kin.angular_velocity.x, kin.angular_velocity.y, kin.angular_velocity.z);
-        prop_assert!((kin.euler_rate_jacobian * state.q_dot - l_dot).norm() < 1e-12);
+        prop_assert!((kin.euler_rate_jacobian() * state.q_dot - l_dot).norm() < 1e-12);
         prop_assert!((kin.twist_jacobian * twist - l_dot).norm() < 1e-12);
         let direct = independent_lengths(&design, &state.q);
         for i in 0..6 {

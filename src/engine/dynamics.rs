@@ -6,7 +6,7 @@ use super::{check_finite, CycleInput, EngineError, KinematicsCollector, Kinemati
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crate::model::energy::{no_load_energy, NoLoadEnergy};
-use crate::model::kinematics::{inverse_kinematics, Kinematics};
+use crate::model::kinematics::{inverse_kinematics_into, Kinematics};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 use crate::model::validation::ValidationError;
@@ -208,10 +208,11 @@ pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<D
         }
     }
     let mut collector = DynamicsCollector::new(input);
+    let mut kin = Kinematics::default();
     for (k, t) in input.time.times().enumerate() {
         super::progress::sample(t)?;
         let state = input.trajectory.state(t);
-        let kin = inverse_kinematics(&input.design, &state).map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
+        inverse_kinematics_into(&input.design, &state, &mut kin).map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
         let wrench = external.and_then(|w| w.get(k)).unwrap_or(&Wrench::ZERO);
         collector.push(t, &state, &kin, wrench);
     }

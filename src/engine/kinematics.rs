@@ -2,7 +2,7 @@
 
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
-use crate::model::kinematics::{inverse_kinematics, Kinematics};
+use crate::model::kinematics::{inverse_kinematics_into, Kinematics};
 use crate::model::math::{ConditionTracker, CONDITION_CAP};
 use crate::model::pose::{PoseState, POSE_COORDINATES};
 
@@ -220,10 +220,11 @@ impl<'d> KinematicsCollector<'d> {
 /// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid.
 pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
     let mut collector = KinematicsCollector::new(&input.design, input.max_condition, input.time.count);
+    let mut kin = Kinematics::default();
     for t in input.time.times() {
         super::progress::sample(t)?;
         let state = input.trajectory.state(t);
-        let kin = inverse_kinematics(&input.design, &state)
+        inverse_kinematics_into(&input.design, &state, &mut kin)
             .map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
         collector.push(t, &state, &kin);
     }

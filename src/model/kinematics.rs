@@ -1,7 +1,8 @@
 //! Inverse kinematics of the Stewart platform (MODEL.md §3, seed §2.2, eq. 3–19).
 //!
-//! One free function, [`inverse_kinematics`], maps a design and a pose state to a fresh
-//! [`Kinematics`] value: leg vectors, lengths, unit vectors, rates, and the two Jacobians.
+//! [`inverse_kinematics_into`] maps a design and a pose state into a [`Kinematics`] workspace
+//! (leg vectors, lengths, unit vectors, rates, the twist Jacobian), overwritten sample after
+//! sample along a cycle; [`inverse_kinematics`] returns a fresh one.
 
 use super::design::{Design, LEG_COUNT};
 use super::math::{condition_number, Mat3, Mat6, Vec3};
@@ -11,7 +12,7 @@ use super::pose::PoseState;
 pub const MIN_LEG_LENGTH: f64 = 1e-9;
 
 /// Kinematic state of one leg at one instant (base frame, SI).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct LegKinematics {
     /// `L_i = p + R a_i − b_i` (m), from the base joint to the top joint.
     pub vector: Vec3,
@@ -32,7 +33,7 @@ pub struct LegKinematics {
 }
 
 /// Everything the kinematics gives at one instant.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Kinematics {
     /// `R = Rz(γ) Ry(β) Rx(α)`.
     pub rotation: Mat3,
@@ -45,11 +46,17 @@ pub struct Kinematics {
     pub legs: [LegKinematics; LEG_COUNT],
     /// Twist Jacobian `J_x`, row i = `[u_iᵀ, (R a_i × u_i)ᵀ]`: `l̇ = J_x [ṗ; ω]`.
     pub twist_jacobian: Mat6,
-    /// Euler-rate Jacobian `J_q = J_x · blockdiag(I₃, E)`: `l̇ = J_q q̇` (seed eq. 13–14).
-    pub euler_rate_jacobian: Mat6,
 }
 
 impl Kinematics {
+    /// Euler-rate Jacobian `J_q = J_x · blockdiag(I₃, E)`: `l̇ = J_q q̇` (seed eq. 13–14).
+    pub fn euler_rate_jacobian(&self) -> Mat6 {
+        let mut j_q = self.twist_jacobian;
+        let angular_part = self.twist_jacobian.fixed_view::<6, 3>(0, 3) * self.euler_rate_matrix;
+        j_q.fixed_view_mut::<6, 3>(0, 3).copy_from(&angular_part);
+        j_q
+    }
+
     /// `cond(J_x) = σ_max/σ_min` in SI units, clamped at [`crate::model::math::CONDITION_CAP`].
     pub fn condition(&self) -> f64 {
         condition_number(&self.twist_jacobian)
@@ -64,60 +71,47 @@ pub struct DegenerateLeg {
     pub length: f64,
 }
 
-/// Inverse kinematics of one sample (MODEL.md §3).
+/// Inverse kinematics of one sample (MODEL.md §3), into a fresh [`Kinematics`].
 pub fn inverse_kinematics(design: &Design, state: &PoseState) -> Result<Kinematics, DegenerateLeg> {
-    let rotation = state.rotation();
-    let euler_rate_matrix = state.euler_rate_matrix();
-    let omega = state.angular_velocity();
-    let omega_dot = state.angular_acceleration();
+    let mut kin = Kinematics::default();
+    inverse_kinematics_into(design, state, &mut kin)?;
+    Ok(kin)
+}
+
+/// Inverse kinematics of one sample (MODEL.md §3), overwriting the workspace `kin` (a cycle
+/// reuses one: no per-sample allocation or copy). On error `kin` holds a partial sample.
+pub fn inverse_kinematics_into(design: &Design, state: &PoseState, kin: &mut Kinematics) -> Result<(), DegenerateLeg> {
+    let trig = state.euler_trig();
+    let rotation = trig.rotation();
+    let (omega, omega_dot) = state.angular_rates(&trig);
     let p = state.position();
     let p_dot = state.velocity();
     let p_ddot = state.acceleration();
 
-    let mut legs = [LegKinematics {
-        vector: Vec3::zeros(),
-        length: 0.0,
-        unit: Vec3::zeros(),
-        arm: Vec3::zeros(),
-        joint_velocity: Vec3::zeros(),
-        joint_acceleration: Vec3::zeros(),
-        velocity: 0.0,
-        acceleration: 0.0,
-    }; LEG_COUNT];
-    let mut twist_jacobian = Mat6::zeros();
-
-    for (i, leg) in legs.iter_mut().enumerate() {
+    for (i, leg) in kin.legs.iter_mut().enumerate() {
         let arm = rotation * design.platform_joints[i];
         let vector = p + arm - design.base_joints[i]; // §3, seed eq. 3
         let length = vector.norm();
         if !(length >= MIN_LEG_LENGTH) {
             return Err(DegenerateLeg { leg: i, length });
         }
-        let unit = vector / length;
+        let inv_length = 1.0 / length;
+        let unit = vector * inv_length;
         let joint_velocity = p_dot + omega.cross(&arm);
         let joint_acceleration = p_ddot + omega_dot.cross(&arm) + omega.cross(&omega.cross(&arm));
         let velocity = unit.dot(&joint_velocity);
         let acceleration =
-            unit.dot(&joint_acceleration) + (joint_velocity.norm_squared() - velocity * velocity) / length;
+            unit.dot(&joint_acceleration) + (joint_velocity.norm_squared() - velocity * velocity) * inv_length;
         let moment_arm = arm.cross(&unit);
         for c in 0..3 {
-            twist_jacobian[(i, c)] = unit[c];
-            twist_jacobian[(i, c + 3)] = moment_arm[c];
+            kin.twist_jacobian[(i, c)] = unit[c];
+            kin.twist_jacobian[(i, c + 3)] = moment_arm[c];
         }
         *leg = LegKinematics { vector, length, unit, arm, joint_velocity, joint_acceleration, velocity, acceleration };
     }
-
-    let mut euler_rate_jacobian = twist_jacobian;
-    let angular_part = twist_jacobian.fixed_view::<6, 3>(0, 3) * euler_rate_matrix;
-    euler_rate_jacobian.fixed_view_mut::<6, 3>(0, 3).copy_from(&angular_part);
-
-    Ok(Kinematics {
-        rotation,
-        euler_rate_matrix,
-        angular_velocity: omega,
-        angular_acceleration: omega_dot,
-        legs,
-        twist_jacobian,
-        euler_rate_jacobian,
-    })
+    kin.rotation = rotation;
+    kin.euler_rate_matrix = trig.rate_matrix();
+    kin.angular_velocity = omega;
+    kin.angular_acceleration = omega_dot;
+    Ok(())
 }

@@ -13,24 +13,86 @@ pub type Vec6 = Vector6<f64>;
 /// A 6×6 matrix: Jacobians, mass matrices.
 pub type Mat6 = Matrix6<f64>;
 
-/// Rotation `R = Rz(γ) Ry(β) Rx(α)` (MODEL.md §1, seed eq. 1–2).
+/// `body` six times, with `$k` the constant 0, 1, …, 5.
+macro_rules! unroll_six {
+    ($k:ident => $body:block) => {{
+        { let $k: usize = 0; $body }
+        { let $k: usize = 1; $body }
+        { let $k: usize = 2; $body }
+        { let $k: usize = 3; $body }
+        { let $k: usize = 4; $body }
+        { let $k: usize = 5; $body }
+    }};
+}
+
+/// Sines and cosines of the Euler angles `[α, β, γ]`: the rotation and the Euler-rate maps all
+/// derive from these six numbers, computed once per sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerTrig {
+    pub sa: f64,
+    pub ca: f64,
+    pub sb: f64,
+    pub cb: f64,
+    pub sg: f64,
+    pub cg: f64,
+}
+
+impl EulerTrig {
+    pub fn new(alpha: f64, beta: f64, gamma: f64) -> Self {
+        let (sa, ca) = alpha.sin_cos();
+        let (sb, cb) = beta.sin_cos();
+        let (sg, cg) = gamma.sin_cos();
+        Self { sa, ca, sb, cb, sg, cg }
+    }
+
+    /// `R = Rz(γ) Ry(β) Rx(α)` (MODEL.md §1, seed eq. 1–2).
+    pub fn rotation(&self) -> Mat3 {
+        let Self { sa, ca, sb, cb, sg, cg } = *self;
+        Mat3::new(
+            cg * cb,
+            cg * sb * sa - sg * ca,
+            cg * sb * ca + sg * sa,
+            sg * cb,
+            sg * sb * sa + cg * ca,
+            sg * sb * ca - cg * sa,
+            -sb,
+            cb * sa,
+            cb * ca,
+        )
+    }
+
+    /// Euler-rate map `E(β, γ)` with `ω = E q̇_e`, `q_e = [α, β, γ]` (MODEL.md §3, seed eq. 19).
+    ///
+    /// `E = [[cγcβ, −sγ, 0], [sγcβ, cγ, 0], [−sβ, 0, 1]]`: its columns are the rotation axes of
+    /// α (`Rz Ry e_x`), β (`Rz e_y`) and γ (`e_z`) in the base frame.
+    pub fn rate_matrix(&self) -> Mat3 {
+        let Self { sb, cb, sg, cg, .. } = *self;
+        Mat3::new(cg * cb, -sg, 0.0, sg * cb, cg, 0.0, -sb, 0.0, 1.0)
+    }
+
+    /// Time derivative `Ė` of [`Self::rate_matrix`] for rates `β̇, γ̇` (MODEL.md §3,
+    /// `ω̇ = E q̈_e + Ė q̇_e`).
+    pub fn rate_matrix_dot(&self, beta_dot: f64, gamma_dot: f64) -> Mat3 {
+        let Self { sb, cb, sg, cg, .. } = *self;
+        Mat3::new(
+            -sg * cb * gamma_dot - cg * sb * beta_dot,
+            -cg * gamma_dot,
+            0.0,
+            cg * cb * gamma_dot - sg * sb * beta_dot,
+            -sg * gamma_dot,
+            0.0,
+            -cb * beta_dot,
+            0.0,
+            0.0,
+        )
+    }
+}
+
+/// Rotation `R = Rz(γ) Ry(β) Rx(α)` (MODEL.md §1, seed eq. 1–2), see [`EulerTrig::rotation`].
 ///
 /// Equals nalgebra's `Rotation3::from_euler_angles(α, β, γ)` (pinned by a test).
 pub fn rotation_zyx(alpha: f64, beta: f64, gamma: f64) -> Mat3 {
-    let (sa, ca) = alpha.sin_cos();
-    let (sb, cb) = beta.sin_cos();
-    let (sg, cg) = gamma.sin_cos();
-    Mat3::new(
-        cg * cb,
-        cg * sb * sa - sg * ca,
-        cg * sb * ca + sg * sa,
-        sg * cb,
-        sg * sb * sa + cg * ca,
-        sg * sb * ca - cg * sa,
-        -sb,
-        cb * sa,
-        cb * ca,
-    )
+    EulerTrig::new(alpha, beta, gamma).rotation()
 }
 
 /// Euler ZYX angles `[α, β, γ]` of a rotation, the inverse of [`rotation_zyx`], with
@@ -41,36 +103,59 @@ pub fn euler_zyx_from_rotation(r: &Mat3) -> Vec3 {
     Vec3::new(r[(2, 1)].atan2(r[(2, 2)]), beta, r[(1, 0)].atan2(r[(0, 0)]))
 }
 
-/// Euler-rate map `E(β, γ)` with `ω = E q̇_e`, `q_e = [α, β, γ]` (MODEL.md §3, seed eq. 19).
-///
-/// `E = [[cγcβ, −sγ, 0], [sγcβ, cγ, 0], [−sβ, 0, 1]]`: its columns are the rotation axes of
-/// α (`Rz Ry e_x`), β (`Rz e_y`) and γ (`e_z`) in the base frame.
+/// Euler-rate map `E(β, γ)`, see [`EulerTrig::rate_matrix`].
 pub fn euler_rate_matrix(beta: f64, gamma: f64) -> Mat3 {
-    let (sb, cb) = beta.sin_cos();
-    let (sg, cg) = gamma.sin_cos();
-    Mat3::new(cg * cb, -sg, 0.0, sg * cb, cg, 0.0, -sb, 0.0, 1.0)
+    EulerTrig::new(0.0, beta, gamma).rate_matrix()
 }
 
-/// Time derivative `Ė` of [`euler_rate_matrix`] for rates `β̇, γ̇` (MODEL.md §3, `ω̇ = E q̈_e + Ė q̇_e`).
+/// Time derivative `Ė` of [`euler_rate_matrix`] for rates `β̇, γ̇`, see [`EulerTrig::rate_matrix_dot`].
 pub fn euler_rate_matrix_dot(beta: f64, gamma: f64, beta_dot: f64, gamma_dot: f64) -> Mat3 {
-    let (sb, cb) = beta.sin_cos();
-    let (sg, cg) = gamma.sin_cos();
-    Mat3::new(
-        -sg * cb * gamma_dot - cg * sb * beta_dot,
-        -cg * gamma_dot,
-        0.0,
-        cg * cb * gamma_dot - sg * sb * beta_dot,
-        -sg * gamma_dot,
-        0.0,
-        -cb * beta_dot,
-        0.0,
-        0.0,
-    )
+    EulerTrig::new(0.0, beta, gamma).rate_matrix_dot(beta_dot, gamma_dot)
 }
 
 /// Skew-symmetric cross-product matrix: `skew(a) b = a × b`.
 pub fn skew(a: &Vec3) -> Mat3 {
     Mat3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+/// `x` with `Jᵀ x = b` for a 6×6 `J`: LU with partial pivoting (never an explicit inverse),
+/// on plain arrays with the pivot loop unrolled; `None` on an exactly zero pivot. Jᵀ's rows are
+/// J's columns, contiguous in nalgebra's column-major storage.
+pub fn solve_transposed(j: &Mat6, b: &Vec6) -> Option<Vec6> {
+    let entries = j.as_slice();
+    let mut m: [[f64; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| entries[6 * r + c]));
+    let mut y: [f64; 6] = std::array::from_fn(|r| b[r]);
+    unroll_six!(k => {
+        // Partial pivoting by compare-and-swap into row k: every index stays a compile-time
+        // constant (the rows live in registers) and, along a cycle, the branches repeat from one
+        // sample to the next. The other rows' order differs from a textbook search, the pivot not.
+        for i in k + 1..6 {
+            if m[i][k].abs() > m[k][k].abs() {
+                (m[k], m[i]) = (m[i], m[k]);
+                (y[k], y[i]) = (y[i], y[k]);
+            }
+        }
+        if m[k][k] == 0.0 {
+            return None;
+        }
+        let inv = 1.0 / m[k][k];
+        let pivot_row = m[k];
+        for i in k + 1..6 {
+            let f = m[i][k] * inv;
+            for c in k + 1..6 {
+                m[i][c] -= f * pivot_row[c];
+            }
+            y[i] -= f * y[k];
+        }
+    });
+    unroll_six!(n => {
+        let k = 5 - n;
+        for c in k + 1..6 {
+            y[k] -= m[k][c] * y[c];
+        }
+        y[k] /= m[k][k];
+    });
+    Some(Vec6::from_column_slice(&y))
 }
 
 /// Largest singular value over the smallest, `σ_max / σ_min`, in SI units (m, rad): the exact
@@ -138,7 +223,8 @@ const RQI_MAX_STEPS: usize = 3;
 #[derive(Debug, Clone, Default)]
 pub struct ConditionTracker {
     /// Unit eigenvectors of `JᵀJ` for λ_max and λ_min at the previous sample; `None` = cold.
-    vectors: Option<(Vec6, Vec6)>,
+    /// Lane 0: λ_max, lane 1: λ_min (see [`Pair`]).
+    vectors: Option<PairVec6>,
     warm: bool,
 }
 
@@ -157,39 +243,37 @@ impl ConditionTracker {
     pub fn condition(&mut self, m: &Mat6) -> f64 {
         self.warm = false;
         // cond is scale-invariant: scale the largest entry to 1 (no over- or underflow in JᵀJ).
-        let scale = m.amax();
-        if !m.iter().all(|x| x.is_finite()) || scale == 0.0 {
+        let scale = largest_magnitude(m);
+        if !scale.is_finite() || scale == 0.0 {
             self.vectors = None;
             return CONDITION_CAP;
         }
-        let j = m / scale;
-        let a = j.tr_mul(&j);
-        if let Some((mut top, mut bottom)) = self.vectors {
+        let a = scaled_gram(m, 1.0 / scale);
+        if let Some(mut vectors) = self.vectors {
             // One Rayleigh-quotient step per extreme, then try to certify; cubic convergence makes
             // one step enough along a smooth trajectory.
             for _ in 0..RQI_MAX_STEPS {
-                let max;
-                let min;
-                (max, top) = rayleigh_quotient_step(&a, &top);
-                (min, bottom) = rayleigh_quotient_step(&a, &bottom);
+                let [max, min];
+                ([max, min], vectors) = rayleigh_quotient_steps(&a, &vectors);
                 let moderate = min > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max;
                 if !moderate {
                     break;
                 }
-                if positive_definite(&(Mat6::from_diagonal_element(max * (1.0 + TRACKER_BRACKET)) - a))
-                    && positive_definite(&(a - Mat6::from_diagonal_element(min * (1.0 - TRACKER_BRACKET))))
-                {
-                    self.vectors = Some((top, bottom));
+                // A − ρ_max(1+δ)I negative definite and A − ρ_min(1−δ)I positive definite ⇔ every
+                // pivot of their LDLᵀ (backward stable on definite matrices) has that sign.
+                let mut bracket = shifted(&a, [max * (1.0 + TRACKER_BRACKET), min * (1.0 - TRACKER_BRACKET)]);
+                if ldlt_in_place(&mut bracket).iter().all(|d| d[0] < 0.0 && d[1] > 0.0) {
+                    self.vectors = Some(vectors);
                     self.warm = true;
                     return (max / min).sqrt();
                 }
             }
         }
-        let eigen = a.symmetric_eigen();
+        let eigen = Mat6::from_fn(|r, c| a[r][c]).symmetric_eigen();
         let (imax, max) = eigen.eigenvalues.argmax();
         let (imin, min) = eigen.eigenvalues.argmin();
         if max > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max {
-            self.vectors = Some((eigen.eigenvectors.column(imax).into_owned(), eigen.eigenvectors.column(imin).into_owned()));
+            self.vectors = Some(std::array::from_fn(|r| [eigen.eigenvectors[(r, imax)], eigen.eigenvectors[(r, imin)]]));
             return (max / min).sqrt();
         }
         self.vectors = None;
@@ -197,65 +281,173 @@ impl ConditionTracker {
     }
 }
 
-/// One Rayleigh-quotient iteration step from `x`: the refined unit vector and its quotient
-/// `ρ = xᵀAx`, a lower bound of λ_max and an upper bound of λ_min.
-fn rayleigh_quotient_step(a: &Mat6, x: &Vec6) -> (f64, Vec6) {
-    let x = x.normalize();
-    let rho = x.dot(&(a * x));
-    // A singular shift means x is already an eigenvector to working precision.
-    let y = solve_shifted(a, rho, &x).map(|y| (y.norm(), y));
-    match y {
-        Some((norm, y)) if norm.is_finite() && norm > 0.0 => {
-            let y = y / norm;
-            (y.dot(&(a * y)), y)
+/// A symmetric 6×6 matrix in full row-major storage.
+type Sym6 = [[f64; 6]; 6];
+
+/// One value per extreme, `[for λ_max, for λ_min]`. The tracker's two problems are independent
+/// and run in lockstep on pairs: each step is then one 2-wide SIMD operation (SSE2, baseline
+/// x86-64) and the two dependent elimination chains hide each other's latency.
+type Pair = [f64; 2];
+/// A pair of 6-vectors, entry-wise: `v[r][p]` is entry r of vector p.
+type PairVec6 = [Pair; 6];
+/// A pair of symmetric 6×6 matrices, entry-wise.
+type PairSym6 = [[Pair; 6]; 6];
+
+/// `max |m_rc|`, or NaN when an entry is NaN (six independent running maxima: a single fold
+/// would be a 36-long dependent chain).
+fn largest_magnitude(m: &Mat6) -> f64 {
+    let mut column_max = [0.0_f64; 6];
+    let mut nan = false;
+    for column in m.as_slice().chunks_exact(6) {
+        for (max, x) in column_max.iter_mut().zip(column) {
+            nan |= x.is_nan();
+            *max = max.max(x.abs());
         }
-        _ => (rho, x),
     }
+    if nan { f64::NAN } else { column_max.into_iter().fold(0.0, f64::max) }
 }
 
-/// `(A − ρI) y = x` by Gaussian elimination with partial pivoting; `None` on a zero pivot.
-fn solve_shifted(a: &Mat6, rho: f64, x: &Vec6) -> Option<Vec6> {
-    let mut m = a - Mat6::from_diagonal_element(rho);
-    let mut y = *x;
-    for k in 0..6 {
-        let (p, pivot) = (k..6).map(|i| (i, m[(i, k)])).fold((k, 0.0_f64), |best, (i, v)| if v.abs() > best.1.abs() { (i, v) } else { best });
-        if pivot == 0.0 {
-            return None;
+/// `(s J)ᵀ(s J)`: the Gram matrix of the Jacobian scaled by `s`.
+fn scaled_gram(j: &Mat6, s: f64) -> Sym6 {
+    // nalgebra is column-major: column c of J is the contiguous slice [6c, 6c + 6).
+    let entries = j.as_slice();
+    let columns: [[f64; 6]; 6] = std::array::from_fn(|c| std::array::from_fn(|r| entries[6 * c + r] * s));
+    let mut a = [[0.0; 6]; 6];
+    unroll_six!(r => {
+        for c in r..6 {
+            let v = (0..6).map(|k| columns[r][k] * columns[c][k]).sum();
+            a[r][c] = v;
+            a[c][r] = v;
         }
-        m.swap_rows(k, p);
-        y.swap_rows(k, p);
-        for i in k + 1..6 {
-            let f = m[(i, k)] / pivot;
-            for c in k + 1..6 {
-                m[(i, c)] -= f * m[(k, c)];
+    });
+    a
+}
+
+/// `A − shifts[p]·I` for each lane `p`.
+fn shifted(a: &Sym6, shifts: Pair) -> PairSym6 {
+    let mut m = [[[0.0; 2]; 6]; 6];
+    for r in 0..6 {
+        for c in 0..6 {
+            m[r][c] = [a[r][c]; 2];
+        }
+        m[r][r] = [a[r][r] - shifts[0], a[r][r] - shifts[1]];
+    }
+    m
+}
+
+/// `x_pᵀ y_p` per lane.
+fn dot(x: &PairVec6, y: &PairVec6) -> Pair {
+    let mut s = [0.0; 2];
+    for r in 0..6 {
+        for p in 0..2 {
+            s[p] += x[r][p] * y[r][p];
+        }
+    }
+    s
+}
+
+/// `x_pᵀ A x_p` per lane.
+fn quadratic_form(a: &Sym6, x: &PairVec6) -> Pair {
+    let mut ax = [[0.0; 2]; 6];
+    for r in 0..6 {
+        for c in 0..6 {
+            for p in 0..2 {
+                ax[r][p] += a[r][c] * x[c][p];
             }
-            y[i] -= f * y[k];
         }
     }
-    for k in (0..6).rev() {
-        let s: f64 = (k + 1..6).map(|c| m[(k, c)] * y[c]).sum();
-        y[k] = (y[k] - s) / m[(k, k)];
-    }
-    Some(y)
+    dot(x, &ax)
 }
 
-/// Whether the symmetric `m` is positive definite: every pivot of its `LDLᵀ` (Cholesky without
-/// square roots, backward stable on definite matrices) is positive.
-fn positive_definite(m: &Mat6) -> bool {
-    let mut l = *m;
-    for k in 0..6 {
-        let d = l[(k, k)];
-        if !(d > 0.0) {
-            return false;
+/// One Rayleigh-quotient iteration step for each extreme, from the previous vectors
+/// (lane 0 toward λ_max, lane 1 toward λ_min): the refined unit vectors and their quotients
+/// `[ρ_max, ρ_min]`, a lower bound of λ_max and an upper bound of λ_min.
+///
+/// The shifted systems `(A − ρ I) y = x` are solved by `LDLᵀ` without pivoting: started from the
+/// previous sample's eigenvectors, each `ρ` lies just inside its end of the spectrum, so `A − ρ_min I`
+/// is positive definite and `A − ρ_max I` negative definite but for one tiny eigenvalue (the one
+/// inverse iteration wants to amplify). A poor solve can only cost a certification, never a
+/// wrong result.
+fn rayleigh_quotient_steps(a: &Sym6, x: &PairVec6) -> (Pair, PairVec6) {
+    let (xx, xax) = (dot(x, x), quadratic_form(a, x));
+    let rho = [xax[0] / xx[0], xax[1] / xx[1]];
+    let mut factors = shifted(a, rho);
+    let pivots = ldlt_in_place(&mut factors);
+    let mut y = ldlt_solve(&factors, &pivots, x);
+    let (yy, yay) = (dot(&y, &y), quadratic_form(a, &y));
+    let mut refined = [0.0; 2];
+    for p in 0..2 {
+        // A zero pivot means x is already an eigenvector to working precision.
+        let singular = pivots.iter().any(|d| d[p] == 0.0);
+        let (norm_squared, quotient) = if singular || !(yy[p].is_finite() && yy[p] > 0.0) {
+            for r in 0..6 {
+                y[r][p] = x[r][p];
+            }
+            (xx[p], rho[p] * xx[p])
+        } else {
+            (yy[p], yay[p])
+        };
+        refined[p] = quotient / norm_squared;
+        let inv_norm = 1.0 / norm_squared.sqrt();
+        for row in y.iter_mut() {
+            row[p] *= inv_norm;
         }
+    }
+    (refined, y)
+}
+
+/// `m = L D Lᵀ` of both symmetric matrices, without pivoting, in place: on return the strictly
+/// lower part of `m` holds the unit lower-triangular `L`s; the pivots `D` are returned.
+fn ldlt_in_place(l: &mut PairSym6) -> PairVec6 {
+    let mut d = [[0.0; 2]; 6];
+    // Unrolled over the pivot index: every inner loop then has constant bounds and is unrolled
+    // too (the rolled triangular loops cost more in branches than in arithmetic).
+    unroll_six!(k => {
+        d[k] = l[k][k];
+        let inv = [1.0 / d[k][0], 1.0 / d[k][1]];
+        // Schur complement of the pivot on the lower triangle, from the unscaled column k…
         for i in k + 1..6 {
-            let f = l[(i, k)] / d;
+            let f = [l[i][k][0] * inv[0], l[i][k][1] * inv[1]];
             for c in k + 1..=i {
-                l[(i, c)] -= f * l[(c, k)];
+                for p in 0..2 {
+                    l[i][c][p] -= f[p] * l[c][k][p];
+                }
             }
         }
+        // …then column k becomes L's.
+        for row in l.iter_mut().skip(k + 1) {
+            for p in 0..2 {
+                row[k][p] *= inv[p];
+            }
+        }
+    });
+    d
+}
+
+/// `y` with `L D Lᵀ y = x` per lane, from [`ldlt_in_place`]'s factors.
+fn ldlt_solve(l: &PairSym6, d: &PairVec6, x: &PairVec6) -> PairVec6 {
+    let mut y = *x;
+    unroll_six!(i => {
+        for c in 0..i {
+            for p in 0..2 {
+                y[i][p] -= l[i][c][p] * y[c][p];
+            }
+        }
+    });
+    for i in 0..6 {
+        for p in 0..2 {
+            y[i][p] /= d[i][p];
+        }
     }
-    true
+    unroll_six!(k => {
+        let i = 5 - k;
+        for r in i + 1..6 {
+            for p in 0..2 {
+                y[i][p] -= l[r][i][p] * y[r][p];
+            }
+        }
+    });
+    y
 }
 
 #[cfg(test)]
@@ -263,6 +455,7 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
     use nalgebra::Rotation3;
+    use proptest::{prop_assert, prop_assert_eq};
 
     #[test]
     fn rotation_matches_nalgebra_euler_convention() {
@@ -378,7 +571,33 @@ mod tests {
         sv
     }
 
+    #[test]
+    fn transposed_solve_rejects_a_zero_pivot() {
+        let mut rank_five = Mat6::identity();
+        rank_five[(3, 3)] = 0.0;
+        assert_eq!(solve_transposed(&rank_five, &Vec6::repeat(1.0)), None);
+        assert_eq!(solve_transposed(&Mat6::zeros(), &Vec6::repeat(1.0)), None);
+    }
+
     proptest::proptest! {
+        #[test]
+        fn transposed_solve_satisfies_the_system_and_matches_nalgebra(
+            entries in proptest::collection::vec(-1.0..1.0_f64, 36),
+            rhs in proptest::collection::vec(-1e3..1e3_f64, 6),
+        ) {
+            let j = Mat6::from_column_slice(&entries);
+            let b = Vec6::from_column_slice(&rhs);
+            let reference = j.transpose().lu().solve(&b);
+            let ours = solve_transposed(&j, &b);
+            prop_assert_eq!(ours.is_some(), reference.is_some());
+            if let (Some(x), Some(y)) = (ours, reference) {
+                // Same pivots as nalgebra's partial pivoting: rounding-level agreement, scaled by cond.
+                let tol = 1e-12 * condition_number_svd(&j) * (1.0 + y.amax());
+                prop_assert!((x - y).amax() <= tol, "{} vs {}: {:e}", x, y, (x - y).amax());
+                prop_assert!((j.transpose() * x - b).amax() <= 1e-9 * (1.0 + b.amax()) * condition_number_svd(&j));
+            }
+        }
+
         #[test]
         fn jacobi_condition_agrees_with_the_svd_on_random_matrices(
             u in proptest::collection::vec(-1.0..1.0_f64, 36),

@@ -1,6 +1,6 @@
 //! Pose `q = [x, y, z, α, β, γ]` and its time derivatives (MODEL.md §1, §3).
 
-use super::math::{euler_rate_matrix, euler_rate_matrix_dot, rotation_zyx, Mat3, Vec3, Vec6};
+use super::math::{EulerTrig, Mat3, Vec3, Vec6};
 
 /// Names of the six pose coordinates, in order; used in field paths and column names.
 pub const POSE_COORDINATES: [&str; 6] = ["x", "y", "z", "alpha", "beta", "gamma"];
@@ -41,24 +41,36 @@ impl PoseState {
         self.q_ddot.fixed_rows::<3>(3).into_owned()
     }
 
+    /// Sines and cosines of the Euler angles (one evaluation serves R, E and Ė).
+    pub fn euler_trig(&self) -> EulerTrig {
+        EulerTrig::new(self.q[3], self.q[4], self.q[5])
+    }
+
     /// `R = Rz(γ) Ry(β) Rx(α)` (seed eq. 1–2).
     pub fn rotation(&self) -> Mat3 {
-        rotation_zyx(self.q[3], self.q[4], self.q[5])
+        self.euler_trig().rotation()
     }
 
     /// `E(β, γ)` of seed eq. 19.
     pub fn euler_rate_matrix(&self) -> Mat3 {
-        euler_rate_matrix(self.q[4], self.q[5])
+        self.euler_trig().rate_matrix()
     }
 
     /// Angular velocity in the base frame, `ω = E q̇_e` (MODEL.md §3).
     pub fn angular_velocity(&self) -> Vec3 {
-        self.euler_rate_matrix() * self.euler_dot()
+        self.angular_rates(&self.euler_trig()).0
     }
 
     /// Angular acceleration in the base frame, `ω̇ = E q̈_e + Ė q̇_e` (MODEL.md §3).
     pub fn angular_acceleration(&self) -> Vec3 {
-        let e_dot = euler_rate_matrix_dot(self.q[4], self.q[5], self.q_dot[4], self.q_dot[5]);
-        self.euler_rate_matrix() * self.euler_ddot() + e_dot * self.euler_dot()
+        self.angular_rates(&self.euler_trig()).1
+    }
+
+    /// `(ω, ω̇)` from this pose's [`Self::euler_trig`] `trig`: `ω = E q̇_e`, `ω̇ = E q̈_e + Ė q̇_e`.
+    pub fn angular_rates(&self, trig: &EulerTrig) -> (Vec3, Vec3) {
+        let e = trig.rate_matrix();
+        let e_dot = trig.rate_matrix_dot(self.q_dot[4], self.q_dot[5]);
+        let euler_dot = self.euler_dot();
+        (e * euler_dot, e * self.euler_ddot() + e_dot * euler_dot)
     }
 }

@@ -15,7 +15,7 @@ pub use newton_euler::newton_euler;
 
 use super::design::Design;
 use super::kinematics::Kinematics;
-use super::math::{Mat6, Vec3, Vec6};
+use super::math::{self, Mat6, Vec3, Vec6};
 use super::pose::PoseState;
 
 /// Leg model of the dynamics (MODEL.md §4).
@@ -101,7 +101,7 @@ pub fn mantle_wrench(design: &Design, state: &PoseState, kin: &Kinematics, gravi
 
 /// Solve `J_xᵀ φ = w` by LU (never an explicit inverse); a singular `J_x` is an error.
 pub fn solve_transposed(twist_jacobian: &Mat6, wrench: &Vec6) -> Result<Vec6, SingularPose> {
-    let phi = twist_jacobian.transpose().lu().solve(wrench).ok_or(SingularPose)?;
+    let phi = math::solve_transposed(twist_jacobian, wrench).ok_or(SingularPose)?;
     if phi.iter().all(|x| x.is_finite()) {
         Ok(phi)
     } else {

@@ -30,8 +30,9 @@ pub fn newton_euler(
         let (u, l, l_dot) = (&leg.unit, leg.length, leg.velocity);
         // Leg angular velocity and acceleration (no spin): ω_i = u × v / l,
         // α_i = (u × a − 2 l̇ ω_i)/l; u̇ = ω_i × u, ü = α_i × u + ω_i × (ω_i × u).
-        let w_i = u.cross(&leg.joint_velocity) / l;
-        let alpha_i = (u.cross(&leg.joint_acceleration) - 2.0 * l_dot * w_i) / l;
+        let inv_l = 1.0 / l;
+        let w_i = u.cross(&leg.joint_velocity) * inv_l;
+        let alpha_i = (u.cross(&leg.joint_acceleration) - 2.0 * l_dot * w_i) * inv_l;
         let u_dot = w_i.cross(u);
         let u_ddot = alpha_i.cross(u) + w_i.cross(&u_dot);
         // CoM accelerations: a1 = s1 ü, a2 = l̈ u + 2 l̇ u̇ + (l − s2) ü.
@@ -41,7 +42,7 @@ pub fn newton_euler(
         // Moment balance about the base joint: u × F_i = K_i, F⊥_i = K_i × u.
         let k = (act.m1 * act.s1 * u.cross(&(gravity - a1)) + act.m2 * piston_arm * u.cross(&(gravity - a2))
             - transverse_inertia * alpha_i)
-            / l;
+            * inv_l;
         let f_perp = k.cross(u);
         // The legs' transverse forces are known: move them to the right-hand side.
         rhs -= wrench_at(&leg.arm, &f_perp);
