@@ -1,5 +1,6 @@
 //! Speed of the dynamics: per-sample inverse dynamics (`full`) and a whole paper-example cycle
-//! (2001 samples, in process, JSON serialisation included). `cargo bench --bench cycle`.
+//! (2001 samples, in process, JSON serialisation included), and a loaded cycle.
+//! `cargo bench --bench cycle`.
 
 use std::hint::black_box;
 
@@ -8,7 +9,7 @@ use criterion::measurement::WallTime;
 use crusher_cycle::api::analysis;
 use crusher_cycle::api::dto::{CycleRequest, OutputDto};
 use crusher_cycle::api::output::render;
-use crusher_cycle::api::routes::PAPER_EXAMPLE;
+use crusher_cycle::api::routes::{LOADED_EXAMPLE, PAPER_EXAMPLE};
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::CycleInput;
 use crusher_cycle::model::dynamics::{lagrange, massless, newton_euler, Wrench};
@@ -120,6 +121,11 @@ fn whole_cycle(c: &mut Criterion) {
             let response = analysis::cycle(black_box(&request), &[], &limits).expect("analysable");
             render(&response, Some(&summary), false).expect("serialises")
         })
+    });
+    // A loaded cycle (chamber, crushing wrench, loaded and no-load forces): `/v1/examples/loaded`.
+    let loaded: CycleRequest = serde_json::from_str(LOADED_EXAMPLE).expect("example parses");
+    group.bench_function("loaded_example_engine_only", |b| {
+        b.iter(|| analysis::cycle(black_box(&loaded), &[], &limits).expect("analysable"))
     });
     group.finish();
 }

@@ -1,5 +1,6 @@
-//! A loaded cycle (MODEL.md §7 → §4): the chamber over one period of the trajectory, the
-//! crushing wrench on the analysis grid, and the driving forces with and without it.
+//! A loaded cycle (MODEL.md §7 → §4): the chamber over one period of the trajectory and the
+//! crushing wrench on the analysis grid; [`super::run_loaded_dynamics`] gives the driving forces
+//! with and without it.
 //!
 //! **Two grids.** The zones (open/closed volumes, ε_k, opening times) need exactly one period,
 //! whatever the analysis interval. They are built on their own grid: `m + 1` samples from
@@ -12,7 +13,7 @@
 
 use std::f64::consts::TAU;
 
-use super::{run_dynamics, CycleInput, DynamicsSeries, EngineError};
+use super::CycleInput;
 use crate::model::chamber::zones::{MAX_NODE_EVALUATIONS, MAX_ZONES};
 use crate::model::chamber::gap::MAX_CYCLE_SAMPLES;
 use crate::model::chamber::{Chamber, ChamberCycle, CrushingLoad, CycleMotion, PressureLaw};
@@ -115,13 +116,6 @@ pub enum LoadError {
 /// The crushing wrench series as the external wrench of the dynamics (MODEL.md §4).
 pub fn wrenches(load: &CrushingLoad) -> Vec<Wrench> {
     load.force.iter().zip(&load.moment).map(|(f, n)| Wrench { force: *f, moment: *n }).collect()
-}
-
-/// Loaded and no-load dynamics of the cycle: two runs on the same grid, forces with and without
-/// the crushing wrench (one per analysis sample). Each run evaluates the kinematics again; the
-/// response takes the kinematic columns from the loaded run only.
-pub fn run_loaded_dynamics(input: &CycleInput, load: &[Wrench]) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
-    Ok((run_dynamics(input, Some(load))?, run_dynamics(input, None)?))
 }
 
 /// Period of the trajectory (s), when it is periodic.

@@ -1,12 +1,12 @@
 //! Driving forces, power and no-load energy of a whole cycle (MODEL.md §4–5), built on the
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
-use super::kinematics::Occurrences;
+use super::kinematics::{for_each_sample, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crate::model::energy::{no_load_energy, NoLoadEnergy};
-use crate::model::kinematics::{inverse_kinematics_into, Kinematics};
+use crate::model::kinematics::Kinematics;
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 use crate::model::validation::ValidationError;
@@ -48,9 +48,35 @@ pub struct DynamicsSeries {
     pub summary: DynamicsSummary,
 }
 
-/// Accumulates forces and power sample by sample next to a [`KinematicsCollector`].
+/// Accumulates the kinematics, forces and power of a cycle sample by sample.
 pub struct DynamicsCollector<'d> {
     kinematics: KinematicsCollector<'d>,
+    forces: ForceCollector<'d>,
+}
+
+impl<'d> DynamicsCollector<'d> {
+    pub fn new(input: &'d CycleInput) -> Self {
+        Self {
+            kinematics: KinematicsCollector::new(&input.design, input.max_condition, input.time.count),
+            forces: ForceCollector::new(input),
+        }
+    }
+
+    /// Record one sample under the external wrench `external` (zero for the no-load cycle).
+    /// Poses above the condition bound, or with a singular `J_x`, get no forces.
+    pub fn push(&mut self, t: f64, state: &PoseState, kin: &Kinematics, external: &Wrench) {
+        let condition = self.kinematics.push(t, state, kin);
+        self.forces.push(t, state, kin, condition, external);
+    }
+
+    pub fn finish(self) -> Result<DynamicsSeries, EngineError> {
+        self.forces.finish(self.kinematics.finish()?)
+    }
+}
+
+/// Accumulates forces and power sample by sample, given each sample's `cond(J_x)` from a
+/// [`KinematicsCollector`]: several force runs (loaded, no-load) can share one kinematics pass.
+struct ForceCollector<'d> {
     design: &'d Design,
     model: LegModel,
     gravity: Vec3,
@@ -64,12 +90,11 @@ pub struct DynamicsCollector<'d> {
     omitted: Occurrences,
 }
 
-impl<'d> DynamicsCollector<'d> {
-    pub fn new(input: &'d CycleInput) -> Self {
+impl<'d> ForceCollector<'d> {
+    fn new(input: &'d CycleInput) -> Self {
         let capacity = input.time.count;
         let column = || Vec::with_capacity(capacity);
         Self {
-            kinematics: KinematicsCollector::new(&input.design, input.max_condition, capacity),
             design: &input.design,
             model: input.leg_model,
             gravity: input.gravity,
@@ -84,10 +109,7 @@ impl<'d> DynamicsCollector<'d> {
         }
     }
 
-    /// Record one sample under the external wrench `external` (zero for the no-load cycle).
-    /// Poses above the condition bound, or with a singular `J_x`, get no forces.
-    pub fn push(&mut self, t: f64, state: &PoseState, kin: &Kinematics, external: &Wrench) {
-        let condition = self.kinematics.push(t, state, kin);
+    fn push(&mut self, t: f64, state: &PoseState, kin: &Kinematics, condition: f64, external: &Wrench) {
         let forces = if condition <= self.max_condition {
             inverse_dynamics(self.model, self.design, state, kin, &self.gravity, external).ok()
         } else {
@@ -118,8 +140,9 @@ impl<'d> DynamicsCollector<'d> {
         self.valid.push(true);
     }
 
-    pub fn finish(self) -> Result<DynamicsSeries, EngineError> {
-        let mut kinematics = self.kinematics.finish()?;
+    /// The dynamics series over `kinematics`, the finished columns of the same samples; the
+    /// dynamics warnings are appended to its summary's.
+    fn finish(self, mut kinematics: KinematicsSeries) -> Result<DynamicsSeries, EngineError> {
         if !self.valid.iter().any(|v| *v) {
             return Err(EngineError::Singular { max_condition: self.max_condition });
         }
@@ -199,22 +222,39 @@ impl<'d> DynamicsCollector<'d> {
 /// per sample (one per time sample, e.g. the crushing load of MODEL.md §7); `None` = no load.
 pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<DynamicsSeries, EngineError> {
     if let Some(w) = external {
-        if w.len() != input.time.count {
-            return Err(ValidationError::new(
-                "external_wrench",
-                format!("needs one wrench per sample ({}), got {}", input.time.count, w.len()),
-            )
-            .into());
-        }
+        check_wrench_count(input, w)?;
     }
     let mut collector = DynamicsCollector::new(input);
-    let mut kin = Kinematics::default();
-    for (k, t) in input.time.times().enumerate() {
-        super::progress::sample(t)?;
-        let state = input.trajectory.state(t);
-        inverse_kinematics_into(&input.design, &state, &mut kin).map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
+    for_each_sample(input, |k, t, state, kin| {
         let wrench = external.and_then(|w| w.get(k)).unwrap_or(&Wrench::ZERO);
-        collector.push(t, &state, &kin, wrench);
-    }
+        collector.push(t, state, kin, wrench);
+    })?;
     collector.finish()
+}
+
+/// Loaded and no-load dynamics of the cycle in one pass over the grid: the kinematics and
+/// cond(J_x) are computed once, the forces twice, with the crushing wrench `load` (one per
+/// sample) and without it. Both series carry the same kinematic columns.
+pub fn run_loaded_dynamics(input: &CycleInput, load: &[Wrench]) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
+    check_wrench_count(input, load)?;
+    let mut kinematics = KinematicsCollector::new(&input.design, input.max_condition, input.time.count);
+    let (mut loaded, mut no_load) = (ForceCollector::new(input), ForceCollector::new(input));
+    for_each_sample(input, |k, t, state, kin| {
+        let condition = kinematics.push(t, state, kin);
+        loaded.push(t, state, kin, condition, &load[k]);
+        no_load.push(t, state, kin, condition, &Wrench::ZERO);
+    })?;
+    let kinematics = kinematics.finish()?;
+    Ok((loaded.finish(kinematics.clone())?, no_load.finish(kinematics)?))
+}
+
+fn check_wrench_count(input: &CycleInput, wrenches: &[Wrench]) -> Result<(), EngineError> {
+    if wrenches.len() == input.time.count {
+        return Ok(());
+    }
+    Err(ValidationError::new(
+        "external_wrench",
+        format!("needs one wrench per sample ({}), got {}", input.time.count, wrenches.len()),
+    )
+    .into())
 }

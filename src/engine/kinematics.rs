@@ -220,13 +220,25 @@ impl<'d> KinematicsCollector<'d> {
 /// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid.
 pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
     let mut collector = KinematicsCollector::new(&input.design, input.max_condition, input.time.count);
+    for_each_sample(input, |_, t, state, kin| {
+        collector.push(t, state, kin);
+    })?;
+    collector.finish()
+}
+
+/// Visit every sample of the request's grid, in order, as `(index, t, pose state, kinematics)`,
+/// with one kinematics workspace reused throughout; cancellation is checked at every sample.
+pub(super) fn for_each_sample(
+    input: &CycleInput,
+    mut visit: impl FnMut(usize, f64, &PoseState, &Kinematics),
+) -> Result<(), EngineError> {
     let mut kin = Kinematics::default();
-    for t in input.time.times() {
+    for (k, t) in input.time.times().enumerate() {
         super::progress::sample(t)?;
         let state = input.trajectory.state(t);
         inverse_kinematics_into(&input.design, &state, &mut kin)
             .map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
-        collector.push(t, &state, &kin);
+        visit(k, t, &state, &kin);
     }
-    collector.finish()
+    Ok(())
 }

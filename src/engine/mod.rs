@@ -8,8 +8,8 @@ mod dynamics;
 mod kinematics;
 pub mod progress;
 
-pub use cycle::{period, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
-pub use dynamics::{run_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};
+pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
+pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
 
 use std::fmt;
