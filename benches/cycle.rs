@@ -13,7 +13,7 @@ use crusher_cycle::api::routes::{LOADED_EXAMPLE, PAPER_EXAMPLE};
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::CycleInput;
 use crusher_cycle::model::dynamics::{lagrange, massless, newton_euler, Wrench};
-use crusher_cycle::model::kinematics::{inverse_kinematics, Kinematics};
+use crusher_cycle::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
 use crusher_cycle::model::math::{condition_number, condition_number_svd, ConditionTracker};
 use crusher_cycle::model::pose::PoseState;
 
@@ -55,7 +55,15 @@ fn per_sample(c: &mut Criterion) {
     bench_samples(&mut group, "massless", &input, &samples, |i, s, k| {
         massless(&i.design, s, k, &i.gravity, &Wrench::ZERO)
     });
-    bench_samples(&mut group, "inverse_kinematics", &input, &samples, |i, s, _| inverse_kinematics(&i.design, s));
+    // Into a reused workspace, as the cycle does (no per-sample allocation or copy).
+    group.bench_function("inverse_kinematics_into", |b| {
+        let mut workspace = Kinematics::default();
+        let mut k = 0;
+        b.iter(|| {
+            k = (k + 1) % samples.len();
+            inverse_kinematics_into(black_box(&input.design), black_box(&samples[k].0), &mut workspace)
+        })
+    });
     bench_samples(&mut group, "condition_number_gram", &input, &samples, |_, _, k| {
         condition_number(&k.twist_jacobian)
     });
