@@ -6,7 +6,9 @@ use crusher_cycle::api::dto::{CycleRequest, OutputDto};
 use crusher_cycle::api::output::render;
 use crusher_cycle::api::routes::PAPER_EXAMPLE;
 use crusher_cycle::config::Limits;
-use crusher_cycle::engine::run_kinematics;
+use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics};
+use crusher_cycle::model::dynamics::Wrench;
+use crusher_cycle::model::math::Vec3;
 use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::math::{condition_number_svd, ConditionTracker};
 use serde_json::{json, Map, Value};
@@ -37,6 +39,28 @@ fn collector_condition_equals_the_svd_over_the_paper_cycle() {
 }
 
 /// The old shaping, computed independently: the whole response as a `Value`, decimated, filtered.
+#[test]
+fn one_pass_loaded_dynamics_equals_two_independent_runs() {
+    // The loaded cycle shares one kinematics pass (and one cond(J_x) tracker) between the loaded
+    // and the no-load forces; that must change nothing against two separate runs.
+    let input = paper_request().to_model(1_000_000).expect("example is valid");
+    let load: Vec<Wrench> = input
+        .time
+        .times()
+        .map(|t| Wrench {
+            force: Vec3::new(800.0 * (3.0 * t).sin(), -500.0 * t.cos(), -4000.0 - 900.0 * (2.0 * t).sin()),
+            moment: Vec3::new(60.0 * t.cos(), 45.0 * (5.0 * t).sin(), -20.0),
+        })
+        .collect();
+    let (loaded, no_load) = run_loaded_dynamics(&input, &load).expect("analysable");
+    assert_eq!(loaded, run_dynamics(&input, Some(&load)).expect("analysable"));
+    assert_eq!(no_load, run_dynamics(&input, None).expect("analysable"));
+    assert_ne!(loaded.force, no_load.force, "the load changes the forces");
+    // A wrench series of the wrong length names the field, as for one run.
+    let short = run_loaded_dynamics(&input, &load[1..]).expect_err("one wrench short");
+    assert_eq!(short.to_string(), run_dynamics(&input, Some(&load[1..])).expect_err("one wrench short").to_string());
+}
+
 fn shaped_reference(full: &Value, every: usize, fields: Option<&[&str]>) -> Value {
     let Value::Object(map) = full else { panic!("an object") };
     let samples = map["t"].as_array().expect("t").len();

@@ -133,7 +133,8 @@ pub fn dynamics(request: &CycleRequest, ignored_fields: &[String], limits: &Limi
 
 /// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle. With a `crushing`
 /// section: the size reduction, and with `crushing.chamber` the zones from the geometry, the
-/// crushing wrench and the loaded forces (engine/cycle.rs); errors inside the section name
+/// crushing wrench (engine/cycle.rs) and the loaded and no-load forces
+/// (`engine::run_loaded_dynamics`); errors inside the section name
 /// `crushing.<field>`.
 pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<CycleResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;

@@ -57,7 +57,7 @@ pub struct DynamicsCollector<'d> {
 impl<'d> DynamicsCollector<'d> {
     pub fn new(input: &'d CycleInput) -> Self {
         Self {
-            kinematics: KinematicsCollector::new(&input.design, input.max_condition, input.time.count),
+            kinematics: KinematicsCollector::for_input(input),
             forces: ForceCollector::new(input),
         }
     }
@@ -237,7 +237,7 @@ pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<D
 /// sample) and without it. Both series carry the same kinematic columns.
 pub fn run_loaded_dynamics(input: &CycleInput, load: &[Wrench]) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
     check_wrench_count(input, load)?;
-    let mut kinematics = KinematicsCollector::new(&input.design, input.max_condition, input.time.count);
+    let mut kinematics = KinematicsCollector::for_input(input);
     let (mut loaded, mut no_load) = (ForceCollector::new(input), ForceCollector::new(input));
     for_each_sample(input, |k, t, state, kin| {
         let condition = kinematics.push(t, state, kin);

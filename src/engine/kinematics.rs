@@ -94,8 +94,10 @@ pub struct KinematicsCollector<'d> {
 }
 
 impl<'d> KinematicsCollector<'d> {
-    pub fn new(design: &'d Design, max_condition: f64, capacity: usize) -> Self {
-        let column = || Vec::with_capacity(capacity);
+    /// A collector for the input's design, condition bound and grid.
+    pub fn for_input(input: &'d CycleInput) -> Self {
+        let (design, max_condition) = (&input.design, input.max_condition);
+        let column = || Vec::with_capacity(input.time.count);
         let leg = || LegSeries { length: column(), velocity: column(), acceleration: column() };
         Self {
             design,
@@ -219,7 +221,7 @@ impl<'d> KinematicsCollector<'d> {
 
 /// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid.
 pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
-    let mut collector = KinematicsCollector::new(&input.design, input.max_condition, input.time.count);
+    let mut collector = KinematicsCollector::for_input(input);
     for_each_sample(input, |_, t, state, kin| {
         collector.push(t, state, kin);
     })?;
@@ -227,7 +229,8 @@ pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineErro
 }
 
 /// Visit every sample of the request's grid, in order, as `(index, t, pose state, kinematics)`,
-/// with one kinematics workspace reused throughout; cancellation is checked at every sample.
+/// with one kinematics workspace reused throughout; every sample goes through
+/// [`super::progress::sample`] (accounting and cooperative cancellation).
 pub(super) fn for_each_sample(
     input: &CycleInput,
     mut visit: impl FnMut(usize, f64, &PoseState, &Kinematics),

@@ -1,7 +1,8 @@
 //! The immutable machine description (MODEL.md §1): joints, mantle, actuators.
 //!
 //! A [`Design`] is built once per request, validated in its constructor, and shared by `&`
-//! across all samples; per-sample results are fresh values computed from it.
+//! across all samples; per-sample results are computed from it (along a cycle into one reused
+//! workspace, [`super::kinematics::inverse_kinematics_into`]).
 
 use super::math::{Mat3, Vec3};
 use super::validation::{finite, finite_slice, non_negative, positive, ValidationError};

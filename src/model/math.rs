@@ -128,7 +128,8 @@ pub fn solve_transposed(j: &Mat6, b: &Vec6) -> Option<Vec6> {
     unroll_six!(k => {
         // Partial pivoting by compare-and-swap into row k: every index stays a compile-time
         // constant (the rows live in registers) and, along a cycle, the branches repeat from one
-        // sample to the next. The other rows' order differs from a textbook search, the pivot not.
+        // sample to the next. The pivot has the column's largest magnitude, as in a textbook
+        // search; the other rows' order differs, so on exact ties another row may be chosen.
         for i in k + 1..6 {
             if m[i][k].abs() > m[k][k].abs() {
                 (m[k], m[i]) = (m[i], m[k]);
@@ -215,7 +216,8 @@ const RQI_MAX_STEPS: usize = 3;
 /// `σ²` are the eigenvalues of `A = JᵀJ`; only the extreme two matter. From the previous
 /// sample's extreme eigenvectors, Rayleigh-quotient iteration gives Rayleigh quotients
 /// `ρ_max ≤ λ_max` and `ρ_min ≥ λ_min`; then two Cholesky-type factorisations *certify* them:
-/// `ρ_max(1+δ) I − A` and `A − ρ_min(1−δ) I` positive definite prove that every eigenvalue lies in
+/// `A − ρ_max(1+δ) I` negative definite and `A − ρ_min(1−δ) I` positive definite (every pivot of
+/// their `LDLᵀ` of that sign) prove that every eigenvalue lies in
 /// `(ρ_min(1−δ), ρ_max(1+δ))`, δ = [`TRACKER_BRACKET`]. If the warm start does not certify (first
 /// sample, a jump, a crossing of eigenvalues) a full symmetric eigendecomposition decides and
 /// re-seeds the vectors; beyond [`TRACKER_CONDITION_LIMIT`] the SVD. Same clamping at
@@ -248,15 +250,14 @@ impl ConditionTracker {
             self.vectors = None;
             return CONDITION_CAP;
         }
-        let a = scaled_gram(m, 1.0 / scale);
+        let a = scaled_gram(m, scale);
         if let Some(mut vectors) = self.vectors {
             // One Rayleigh-quotient step per extreme, then try to certify; cubic convergence makes
             // one step enough along a smooth trajectory.
             for _ in 0..RQI_MAX_STEPS {
                 let [max, min];
                 ([max, min], vectors) = rayleigh_quotient_steps(&a, &vectors);
-                let moderate = min > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max;
-                if !moderate {
+                if !moderate(max, min) {
                     break;
                 }
                 // A − ρ_max(1+δ)I negative definite and A − ρ_min(1−δ)I positive definite ⇔ every
@@ -272,13 +273,18 @@ impl ConditionTracker {
         let eigen = Mat6::from_fn(|r, c| a[r][c]).symmetric_eigen();
         let (imax, max) = eigen.eigenvalues.argmax();
         let (imin, min) = eigen.eigenvalues.argmin();
-        if max > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max {
+        if max > 0.0 && moderate(max, min) {
             self.vectors = Some(std::array::from_fn(|r| [eigen.eigenvectors[(r, imax)], eigen.eigenvectors[(r, imin)]]));
             return (max / min).sqrt();
         }
         self.vectors = None;
         condition_number_svd(m)
     }
+}
+
+/// The extremes `max ≥ min > 0` of `JᵀJ` give cond ≤ [`TRACKER_CONDITION_LIMIT`]: the tracker answers.
+fn moderate(max: f64, min: f64) -> bool {
+    min > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max
 }
 
 /// A symmetric 6×6 matrix in full row-major storage.
@@ -307,11 +313,14 @@ fn largest_magnitude(m: &Mat6) -> f64 {
     if nan { f64::NAN } else { column_max.into_iter().fold(0.0, f64::max) }
 }
 
-/// `(s J)ᵀ(s J)`: the Gram matrix of the Jacobian scaled by `s`.
-fn scaled_gram(j: &Mat6, s: f64) -> Sym6 {
+/// `(J/scale)ᵀ(J/scale)`: the Gram matrix of the Jacobian scaled by `1/scale` (`scale` finite, > 0).
+fn scaled_gram(j: &Mat6, scale: f64) -> Sym6 {
+    // Multiply by the reciprocal unless it overflows (a subnormal `scale`).
+    let inv = 1.0 / scale;
+    let scaled = |x: f64| if inv.is_finite() { x * inv } else { x / scale };
     // nalgebra is column-major: column c of J is the contiguous slice [6c, 6c + 6).
     let entries = j.as_slice();
-    let columns: [[f64; 6]; 6] = std::array::from_fn(|c| std::array::from_fn(|r| entries[6 * c + r] * s));
+    let columns: [[f64; 6]; 6] = std::array::from_fn(|c| std::array::from_fn(|r| scaled(entries[6 * c + r])));
     let mut a = [[0.0; 6]; 6];
     unroll_six!(r => {
         for c in r..6 {
@@ -569,6 +578,19 @@ mod tests {
             sv[1] = 1.0;
         }
         sv
+    }
+
+    #[test]
+    fn tracker_is_scale_invariant_down_to_subnormal_entries() {
+        // A largest entry below ~5.6e-309 has an infinite reciprocal: the scaling must divide then.
+        let u = *Rotation3::from_euler_angles(0.3, -0.7, 1.9).matrix();
+        let mut m = Mat6::from_diagonal(&Vec6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0));
+        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&u);
+        let reference = condition_number_svd(&m);
+        for scale in [1e-300, 1e-309, 1e-312, 1e300] {
+            let cond = ConditionTracker::new().condition(&(m * scale));
+            assert!((cond - reference).abs() <= 1e-9 * reference, "scale {scale:e}: {cond} vs {reference}");
+        }
     }
 
     #[test]

@@ -58,7 +58,12 @@ impl PoseState {
 
     /// Angular velocity in the base frame, `ω = E q̇_e` (MODEL.md §3).
     pub fn angular_velocity(&self) -> Vec3 {
-        self.angular_rates(&self.euler_trig()).0
+        self.angular_velocity_from(&self.euler_trig())
+    }
+
+    /// `ω = E q̇_e` from this pose's [`Self::euler_trig`] `trig`.
+    pub fn angular_velocity_from(&self, trig: &EulerTrig) -> Vec3 {
+        trig.rate_matrix() * self.euler_dot()
     }
 
     /// Angular acceleration in the base frame, `ω̇ = E q̈_e + Ė q̇_e` (MODEL.md §3).
@@ -68,9 +73,8 @@ impl PoseState {
 
     /// `(ω, ω̇)` from this pose's [`Self::euler_trig`] `trig`: `ω = E q̇_e`, `ω̇ = E q̈_e + Ė q̇_e`.
     pub fn angular_rates(&self, trig: &EulerTrig) -> (Vec3, Vec3) {
-        let e = trig.rate_matrix();
         let e_dot = trig.rate_matrix_dot(self.q_dot[4], self.q_dot[5]);
-        let euler_dot = self.euler_dot();
-        (e * euler_dot, e * self.euler_ddot() + e_dot * euler_dot)
+        let omega_dot = trig.rate_matrix() * self.euler_ddot() + e_dot * self.euler_dot();
+        (self.angular_velocity_from(trig), omega_dot)
     }
 }

@@ -102,11 +102,9 @@ impl Chamber {
         let rt = m.rotation.transpose();
         let a = rt * Vec3::new(c, s, 0.0);
         let b = rt * (Vec3::new(0.0, 0.0, z) - m.position);
-        // √(x² + y²), not `hypot`: liner coordinates are metres, far from over- or underflow, and
-        // libm's hypot was 40 % of a loaded cycle's time.
         let f = |rho: f64| {
             let x = b + a * rho;
-            (x.x * x.x + x.y * x.y).sqrt() - self.mantle.radius_clamped(x.z).0
+            horizontal_distance(&x) - self.mantle.radius_clamped(x.z).0
         };
         let (mut lo, mut hi) = (0.0, r_c);
         let (mut f_lo, mut f_hi) = (f(lo), f(hi));
@@ -148,7 +146,7 @@ impl Chamber {
         if !self.mantle.covers(x.z, PROFILE_TOLERANCE) {
             return Err(GapFailure::OffProfile { zeta: x.z });
         }
-        let radial = (x.x * x.x + x.y * x.y).sqrt();
+        let radial = horizontal_distance(&x);
         let (_, slope) = self.mantle.radius_clamped(x.z);
         // Outward normal of r = r_m(ζ) in the mantle frame, then in the base frame.
         let normal_m = Vec3::new(x.x / radial, x.y / radial, -slope);
@@ -247,13 +245,20 @@ pub struct MantleSample {
     pub angular_velocity: Vec3,
 }
 
+/// `√(x² + y²)` of a point (m), not `hypot`: liner coordinates are metres, far from over- or
+/// underflow, and libm's `hypot` was 40 % of a loaded cycle's time.
+fn horizontal_distance(x: &Vec3) -> f64 {
+    (x.x * x.x + x.y * x.y).sqrt()
+}
+
 impl MantleSample {
     pub fn from_pose(pose: &PoseState) -> Self {
+        let trig = pose.euler_trig();
         Self {
-            rotation: pose.rotation(),
+            rotation: trig.rotation(),
             position: pose.position(),
             velocity: pose.velocity(),
-            angular_velocity: pose.angular_velocity(),
+            angular_velocity: pose.angular_velocity_from(&trig),
         }
     }
 
