@@ -106,42 +106,18 @@ impl Chamber {
             let x = b + a * rho;
             horizontal_distance(&x) - self.mantle.radius_clamped(x.z).0
         };
-        let (mut lo, mut hi) = (0.0, r_c);
-        let (mut f_lo, mut f_hi) = (f(lo), f(hi));
+        let (f_lo, f_hi) = (f(0.0), f(r_c));
         if f_hi <= 0.0 {
             return Err(GapFailure::Touch { gap: -f_hi });
         }
         if f_lo >= 0.0 {
             return Err(GapFailure::AxisOutside);
         }
-        // Illinois (modified regula falsi): stays in the bracket, superlinear.
-        let mut rho = lo;
-        let mut side = 0i8;
-        for _ in 0..MAX_ROOT_ITERATIONS {
-            rho = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
-            let fr = f(rho);
-            if fr == 0.0 || (hi - lo) <= 1e-14 * r_c {
-                break;
-            }
-            if fr > 0.0 {
-                hi = rho;
-                f_hi = fr;
-                if side == 1 {
-                    f_lo *= 0.5;
-                }
-                side = 1;
-            } else {
-                lo = rho;
-                f_lo = fr;
-                if side == -1 {
-                    f_hi *= 0.5;
-                }
-                side = -1;
-            }
-            if fr.abs() <= 1e-15 * r_c {
-                break;
-            }
-        }
+        // The exact root on the mantle piece the ray crosses (verified), else the iterative search.
+        let guess = r_c * f_lo / (f_lo - f_hi);
+        let rho = piece_root(&self.mantle, &a, &b, guess, r_c)
+            .filter(|&rho| f(rho).abs() <= ROOT_TOLERANCE * r_c)
+            .unwrap_or_else(|| illinois_root(f, r_c, f_lo, f_hi));
         let x = b + a * rho;
         if !self.mantle.covers(x.z, PROFILE_TOLERANCE) {
             return Err(GapFailure::OffProfile { zeta: x.z });
@@ -243,6 +219,76 @@ pub struct MantleSample {
     pub velocity: Vec3,
     /// Angular velocity ω, base frame (rad/s).
     pub angular_velocity: Vec3,
+}
+
+/// A root `ρ` of the mantle-surface function is accepted when `|f(ρ)| ≤ ROOT_TOLERANCE · r_c`:
+/// 64 ε, a few roundings of `f` itself.
+const ROOT_TOLERANCE: f64 = 64.0 * f64::EPSILON;
+
+/// The crossing of the ray `x = b + aρ` (mantle frame, `ρ` in `(0, r_c)`) with the mantle, solved
+/// exactly on the one linear piece of the profile that holds the ray at `guess`: there
+/// `r(ρ) = v0 + v1 ρ`, and `|x_xy|² = r²` is a quadratic in `ρ`. `None` unless exactly one root
+/// with `r ≥ 0` lies inside `(0, r_c)` and on that piece (then the iterative search decides).
+fn piece_root(mantle: &LinerProfile, a: &Vec3, b: &Vec3, guess: f64, r_c: f64) -> Option<f64> {
+    let piece = mantle.piece(b.z + a.z * guess);
+    let v1 = piece.slope * a.z;
+    let v0 = piece.r0 + piece.slope * (b.z - piece.z0);
+    // qa ρ² + 2 qb ρ + qc = 0.
+    let qa = a.x * a.x + a.y * a.y - v1 * v1;
+    let qb = a.x * b.x + a.y * b.y - v0 * v1;
+    let qc = b.x * b.x + b.y * b.y - v0 * v0;
+    let discriminant = qb * qb - qa * qc;
+    if !(discriminant >= 0.0) || qa == 0.0 {
+        return None;
+    }
+    // Both roots without cancellation: q/qa and qc/q.
+    let q = -(qb + qb.signum() * discriminant.sqrt());
+    if q == 0.0 {
+        return None;
+    }
+    let on_piece = |rho: f64| {
+        let zeta = b.z + a.z * rho;
+        rho > 0.0 && rho < r_c && v0 + v1 * rho >= 0.0 && zeta >= piece.from - PROFILE_TOLERANCE && zeta <= piece.to + PROFILE_TOLERANCE
+    };
+    match (q / qa, qc / q) {
+        (r1, r2) if on_piece(r1) && !on_piece(r2) => Some(r1),
+        (r1, r2) if on_piece(r2) && !on_piece(r1) => Some(r2),
+        _ => None,
+    }
+}
+
+/// Illinois (modified regula falsi) on `f` over `[0, r_c]`, `f(0) = f_lo < 0 < f(r_c) = f_hi`:
+/// stays in the bracket, superlinear.
+fn illinois_root(f: impl Fn(f64) -> f64, r_c: f64, mut f_lo: f64, mut f_hi: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, r_c);
+    let mut rho = lo;
+    let mut side = 0i8;
+    for _ in 0..MAX_ROOT_ITERATIONS {
+        rho = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+        let fr = f(rho);
+        if fr == 0.0 || (hi - lo) <= 1e-14 * r_c {
+            break;
+        }
+        if fr > 0.0 {
+            hi = rho;
+            f_hi = fr;
+            if side == 1 {
+                f_lo *= 0.5;
+            }
+            side = 1;
+        } else {
+            lo = rho;
+            f_lo = fr;
+            if side == -1 {
+                f_hi *= 0.5;
+            }
+            side = -1;
+        }
+        if fr.abs() <= 1e-15 * r_c {
+            break;
+        }
+    }
+    rho
 }
 
 /// `√(x² + y²)` of a point (m), not `hypot`: liner coordinates are metres, far from over- or
@@ -512,5 +558,55 @@ impl GapProfile {
     /// Gaps at the discharge level.
     pub fn discharge(&self) -> &HeightGaps {
         &self.levels[0]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::math::rotation_zyx;
+
+    /// The exact piece root and the iterative search find the same mantle surface point, over
+    /// random polyline mantles (2–6 points, narrowing and widening), tilts, offsets, heights
+    /// (also beyond the profile's ends) and azimuths; and the exact root is the one in use.
+    #[test]
+    fn piece_root_agrees_with_the_iterative_search() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut cases, mut exact_used) = (0, 0);
+        for _ in 0..20_000 {
+            let count = 2 + (uniform(0.0, 4.999) as usize);
+            let mut z = 0.0;
+            let points: Vec<(f64, f64)> = (0..count).map(|_| { z += uniform(0.05, 0.5); (z, uniform(0.2, 1.0)) }).collect();
+            let mantle = LinerProfile::new(&points).expect("valid profile");
+            let rt = rotation_zyx(uniform(-0.08, 0.08), uniform(-0.08, 0.08), uniform(-3.2, 3.2)).transpose();
+            let azimuth = uniform(0.0, std::f64::consts::TAU);
+            let a = rt * Vec3::new(azimuth.cos(), azimuth.sin(), 0.0);
+            let p = Vec3::new(uniform(-0.05, 0.05), uniform(-0.05, 0.05), uniform(-0.1, 0.1));
+            let b = rt * (Vec3::new(0.0, 0.0, uniform(-0.1, 1.1) * z) - p);
+            let r_c = 1.5;
+            let f = |rho: f64| {
+                let x = b + a * rho;
+                horizontal_distance(&x) - mantle.radius_clamped(x.z).0
+            };
+            let (f_lo, f_hi) = (f(0.0), f(r_c));
+            if !(f_lo < 0.0 && f_hi > 0.0) {
+                continue;
+            }
+            cases += 1;
+            let iterative = illinois_root(f, r_c, f_lo, f_hi);
+            let exact = piece_root(&mantle, &a, &b, r_c * f_lo / (f_lo - f_hi), r_c).filter(|&rho| f(rho).abs() <= ROOT_TOLERANCE * r_c);
+            if let Some(exact) = exact {
+                exact_used += 1;
+                assert!((exact - iterative).abs() <= 1e-12, "exact {exact} vs iterative {iterative}");
+            }
+        }
+        assert!(cases > 10_000, "{cases} bracketed cases");
+        assert!(exact_used as f64 > 0.9 * cases as f64, "exact root used in {exact_used} of {cases} cases");
     }
 }

@@ -7,6 +7,17 @@ use crate::model::validation::{finite, positive, ValidationError};
 /// request size. Real liner drawings need a few dozen.
 pub const MAX_PROFILE_POINTS: usize = 1024;
 
+/// One linear piece of a profile (see [`LinerProfile::piece`]), all in metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct LinearPiece {
+    pub z0: f64,
+    pub r0: f64,
+    /// `dr/dz`.
+    pub slope: f64,
+    pub from: f64,
+    pub to: f64,
+}
+
 /// A liner surface of revolution `r(z)` about its frame's z axis: a piecewise-linear polyline
 /// through `(z, r)` points (m), z strictly increasing, r > 0.
 ///
@@ -102,6 +113,21 @@ impl LinerProfile {
         let (z0, z1, r0, r1) = (self.z[i], self.z[i + 1], self.r[i], self.r[i + 1]);
         let slope = (r1 - r0) / (z1 - z0);
         (r0 + slope * (z - z0), slope)
+    }
+
+    /// The linear piece of [`Self::radius_clamped`] that holds `z`: `r(ζ) = r0 + slope·(ζ − z0)`
+    /// for ζ in `[from, to]` (m; ±∞ beyond the held ends, where the slope is 0).
+    pub(crate) fn piece(&self, z: f64) -> LinearPiece {
+        let n = self.z.len();
+        if z < self.z_min() {
+            return LinearPiece { z0: self.z[0], r0: self.r[0], slope: 0.0, from: f64::NEG_INFINITY, to: self.z[0] };
+        }
+        if z > self.z_max() {
+            return LinearPiece { z0: self.z[n - 1], r0: self.r[n - 1], slope: 0.0, from: self.z[n - 1], to: f64::INFINITY };
+        }
+        let i = self.segment(z);
+        let slope = (self.r[i + 1] - self.r[i]) / (self.z[i + 1] - self.z[i]);
+        LinearPiece { z0: self.z[i], r0: self.r[i], slope, from: self.z[i], to: self.z[i + 1] }
     }
 
     /// Lateral area of the surface between heights `a < b` (m²), `2π ∫ r √(1 + r'²) dz` on the
