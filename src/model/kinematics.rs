@@ -4,48 +4,52 @@
 //! (leg vectors, lengths, unit vectors, rates, the twist Jacobian), overwritten sample after
 //! sample along a cycle; [`inverse_kinematics`] returns a fresh one.
 
+use nalgebra::{Matrix3, Matrix6, Vector3};
+
 use super::design::{Design, LEG_COUNT};
-use super::math::{condition_number, Mat3, Mat6, Vec3};
+use super::lane::{splat3, Lane};
+use super::math::{condition_number, Mat6};
 use super::pose::PoseState;
 
 /// Legs shorter than this (m) have no direction: the pose is degenerate.
 pub const MIN_LEG_LENGTH: f64 = 1e-9;
 
-/// Kinematic state of one leg at one instant (base frame, SI).
+/// Kinematic state of one leg at one instant (base frame, SI); of four samples with `S` =
+/// [`crate::model::lane::F64x4`].
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct LegKinematics {
+pub struct LegKinematics<S: Lane = f64> {
     /// `L_i = p + R a_i − b_i` (m), from the base joint to the top joint.
-    pub vector: Vec3,
+    pub vector: Vector3<S>,
     /// `l_i = |L_i|` (m).
-    pub length: f64,
+    pub length: S,
     /// `u_i = L_i / l_i`.
-    pub unit: Vec3,
+    pub unit: Vector3<S>,
     /// `R a_i` (m): the top joint relative to O1, in the base frame.
-    pub arm: Vec3,
+    pub arm: Vector3<S>,
     /// Top-joint velocity `v_i = ṗ + ω × R a_i` (m/s).
-    pub joint_velocity: Vec3,
+    pub joint_velocity: Vector3<S>,
     /// Top-joint acceleration `p̈ + ω̇ × R a_i + ω × (ω × R a_i)` (m/s²).
-    pub joint_acceleration: Vec3,
+    pub joint_acceleration: Vector3<S>,
     /// `l̇_i = u_i · v_i` (m/s).
-    pub velocity: f64,
+    pub velocity: S,
     /// `l̈_i = u_i · a_i + (|v_i|² − l̇_i²)/l_i` (m/s²).
-    pub acceleration: f64,
+    pub acceleration: S,
 }
 
-/// Everything the kinematics gives at one instant.
+/// Everything the kinematics gives at one instant (at four, with `S` = [`crate::model::lane::F64x4`]).
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct Kinematics {
+pub struct Kinematics<S: Lane = f64> {
     /// `R = Rz(γ) Ry(β) Rx(α)`.
-    pub rotation: Mat3,
+    pub rotation: Matrix3<S>,
     /// `E(β, γ)`, seed eq. 19.
-    pub euler_rate_matrix: Mat3,
+    pub euler_rate_matrix: Matrix3<S>,
     /// Angular velocity ω, base frame (rad/s).
-    pub angular_velocity: Vec3,
+    pub angular_velocity: Vector3<S>,
     /// Angular acceleration ω̇, base frame (rad/s²).
-    pub angular_acceleration: Vec3,
-    pub legs: [LegKinematics; LEG_COUNT],
+    pub angular_acceleration: Vector3<S>,
+    pub legs: [LegKinematics<S>; LEG_COUNT],
     /// Twist Jacobian `J_x`, row i = `[u_iᵀ, (R a_i × u_i)ᵀ]`: `l̇ = J_x [ṗ; ω]`.
-    pub twist_jacobian: Mat6,
+    pub twist_jacobian: Matrix6<S>,
 }
 
 impl Kinematics {
@@ -79,8 +83,14 @@ pub fn inverse_kinematics(design: &Design, state: &PoseState) -> Result<Kinemati
 }
 
 /// Inverse kinematics of one sample (MODEL.md §3), overwriting the workspace `kin` (a cycle
-/// reuses one: no per-sample allocation or copy). On error `kin` holds a partial sample.
-pub fn inverse_kinematics_into(design: &Design, state: &PoseState, kin: &mut Kinematics) -> Result<(), DegenerateLeg> {
+/// reuses one: no per-sample allocation or copy); of every lane with `S` =
+/// [`crate::model::lane::F64x4`]. On error (a degenerate leg in some lane; `length` is the first
+/// such lane's) `kin` holds a partial sample.
+pub fn inverse_kinematics_into<S: Lane>(
+    design: &Design,
+    state: &PoseState<S>,
+    kin: &mut Kinematics<S>,
+) -> Result<(), DegenerateLeg> {
     let trig = state.euler_trig();
     let rotation = trig.rotation();
     let (omega, omega_dot) = state.angular_rates(&trig);
@@ -89,19 +99,21 @@ pub fn inverse_kinematics_into(design: &Design, state: &PoseState, kin: &mut Kin
     let p_ddot = state.acceleration();
 
     for (i, leg) in kin.legs.iter_mut().enumerate() {
-        let arm = rotation * design.platform_joints[i];
-        let vector = p + arm - design.base_joints[i]; // §3, seed eq. 3
-        let length = vector.norm();
-        if !(length >= MIN_LEG_LENGTH) {
-            return Err(DegenerateLeg { leg: i, length });
+        let arm = rotation * splat3::<S>(&design.platform_joints[i]);
+        let vector = p + arm - splat3(&design.base_joints[i]); // §3, seed eq. 3
+        let length = vector.dot(&vector).sqrt();
+        let long_enough = length.ge(S::splat(MIN_LEG_LENGTH));
+        if !S::all(long_enough) {
+            let lane = (0..S::LANES).find(|j| !S::mask_lane(long_enough, *j)).unwrap_or(0);
+            return Err(DegenerateLeg { leg: i, length: length.lane(lane) });
         }
-        let inv_length = 1.0 / length;
+        let inv_length = S::one() / length;
         let unit = vector * inv_length;
         let joint_velocity = p_dot + omega.cross(&arm);
         let joint_acceleration = p_ddot + omega_dot.cross(&arm) + omega.cross(&omega.cross(&arm));
         let velocity = unit.dot(&joint_velocity);
         let acceleration =
-            unit.dot(&joint_acceleration) + (joint_velocity.norm_squared() - velocity * velocity) * inv_length;
+            unit.dot(&joint_acceleration) + (joint_velocity.dot(&joint_velocity) - velocity * velocity) * inv_length;
         let moment_arm = arm.cross(&unit);
         for c in 0..3 {
             kin.twist_jacobian[(i, c)] = unit[c];

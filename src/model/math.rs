@@ -4,6 +4,8 @@
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
+use super::lane::Lane;
+
 /// A 3-vector (position, displacement, velocity, force, moment…), SI units.
 pub type Vec3 = Vector3<f64>;
 /// A 3×3 matrix (rotation, inertia tensor…).
@@ -28,17 +30,17 @@ macro_rules! unroll_six {
 /// Sines and cosines of the Euler angles `[α, β, γ]`: the rotation and the Euler-rate maps all
 /// derive from these six numbers, computed once per sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EulerTrig {
-    pub sa: f64,
-    pub ca: f64,
-    pub sb: f64,
-    pub cb: f64,
-    pub sg: f64,
-    pub cg: f64,
+pub struct EulerTrig<S: Lane = f64> {
+    pub sa: S,
+    pub ca: S,
+    pub sb: S,
+    pub cb: S,
+    pub sg: S,
+    pub cg: S,
 }
 
-impl EulerTrig {
-    pub fn new(alpha: f64, beta: f64, gamma: f64) -> Self {
+impl<S: Lane> EulerTrig<S> {
+    pub fn new(alpha: S, beta: S, gamma: S) -> Self {
         let (sa, ca) = alpha.sin_cos();
         let (sb, cb) = beta.sin_cos();
         let (sg, cg) = gamma.sin_cos();
@@ -46,9 +48,9 @@ impl EulerTrig {
     }
 
     /// `R = Rz(γ) Ry(β) Rx(α)` (MODEL.md §1, seed eq. 1–2).
-    pub fn rotation(&self) -> Mat3 {
+    pub fn rotation(&self) -> Matrix3<S> {
         let Self { sa, ca, sb, cb, sg, cg } = *self;
-        Mat3::new(
+        Matrix3::new(
             cg * cb,
             cg * sb * sa - sg * ca,
             cg * sb * ca + sg * sa,
@@ -65,25 +67,27 @@ impl EulerTrig {
     ///
     /// `E = [[cγcβ, −sγ, 0], [sγcβ, cγ, 0], [−sβ, 0, 1]]`: its columns are the rotation axes of
     /// α (`Rz Ry e_x`), β (`Rz e_y`) and γ (`e_z`) in the base frame.
-    pub fn rate_matrix(&self) -> Mat3 {
+    pub fn rate_matrix(&self) -> Matrix3<S> {
         let Self { sb, cb, sg, cg, .. } = *self;
-        Mat3::new(cg * cb, -sg, 0.0, sg * cb, cg, 0.0, -sb, 0.0, 1.0)
+        let (zero, one) = (S::zero(), S::one());
+        Matrix3::new(cg * cb, -sg, zero, sg * cb, cg, zero, -sb, zero, one)
     }
 
     /// Time derivative `Ė` of [`Self::rate_matrix`] for rates `β̇, γ̇` (MODEL.md §3,
     /// `ω̇ = E q̈_e + Ė q̇_e`).
-    pub fn rate_matrix_dot(&self, beta_dot: f64, gamma_dot: f64) -> Mat3 {
+    pub fn rate_matrix_dot(&self, beta_dot: S, gamma_dot: S) -> Matrix3<S> {
         let Self { sb, cb, sg, cg, .. } = *self;
-        Mat3::new(
+        let zero = S::zero();
+        Matrix3::new(
             -sg * cb * gamma_dot - cg * sb * beta_dot,
             -cg * gamma_dot,
-            0.0,
+            zero,
             cg * cb * gamma_dot - sg * sb * beta_dot,
             -sg * gamma_dot,
-            0.0,
+            zero,
             -cb * beta_dot,
-            0.0,
-            0.0,
+            zero,
+            zero,
         )
     }
 }
@@ -119,27 +123,38 @@ pub fn skew(a: &Vec3) -> Mat3 {
 }
 
 /// `x` with `Jᵀ x = b` for a 6×6 `J`: LU with partial pivoting (never an explicit inverse),
-/// on plain arrays with the pivot loop unrolled; `None` on an exactly zero pivot. Jᵀ's rows are
-/// J's columns, contiguous in nalgebra's column-major storage.
+/// on plain arrays with the pivot loop unrolled; `None` on an exactly zero pivot.
 pub fn solve_transposed(j: &Mat6, b: &Vec6) -> Option<Vec6> {
+    let (x, regular) = solve_transposed_lanes(j, b);
+    regular.then_some(x)
+}
+
+/// [`solve_transposed`] of every lane: `x` and, per lane, whether every pivot was nonzero
+/// (where one was zero, that lane of `x` is not a solution).
+pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vector6<S>, S::Mask) {
+    // Jᵀ's rows are J's columns, contiguous in nalgebra's column-major storage.
     let entries = j.as_slice();
-    let mut m: [[f64; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| entries[6 * r + c]));
-    let mut y: [f64; 6] = std::array::from_fn(|r| b[r]);
+    let mut m: [[S; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| entries[6 * r + c]));
+    let mut y: [S; 6] = std::array::from_fn(|r| b[r]);
+    let mut regular = S::mask_splat(true);
     unroll_six!(k => {
         // Partial pivoting by compare-and-swap into row k: every index stays a compile-time
-        // constant (the rows live in registers) and, along a cycle, the branches repeat from one
-        // sample to the next. The pivot has the column's largest magnitude, as in a textbook
-        // search; the other rows' order differs, so on exact ties another row may be chosen.
+        // constant (the rows live in registers) and the swap is a per-lane select. The pivot has
+        // the column's largest magnitude, as in a textbook search; the other rows' order
+        // differs, so on exact ties another row may be chosen.
         for i in k + 1..6 {
-            if m[i][k].abs() > m[k][k].abs() {
-                (m[k], m[i]) = (m[i], m[k]);
-                (y[k], y[i]) = (y[i], y[k]);
+            let swap = m[i][k].abs().gt(m[k][k].abs());
+            for c in k..6 {
+                let (upper, lower) = (m[k][c], m[i][c]);
+                m[k][c] = S::select(swap, lower, upper);
+                m[i][c] = S::select(swap, upper, lower);
             }
+            let (upper, lower) = (y[k], y[i]);
+            y[k] = S::select(swap, lower, upper);
+            y[i] = S::select(swap, upper, lower);
         }
-        if m[k][k] == 0.0 {
-            return None;
-        }
-        let inv = 1.0 / m[k][k];
+        regular = S::mask_and(regular, S::mask_not(m[k][k].equal(S::zero())));
+        let inv = S::one() / m[k][k];
         let pivot_row = m[k];
         for i in k + 1..6 {
             let f = m[i][k] * inv;
@@ -156,7 +171,7 @@ pub fn solve_transposed(j: &Mat6, b: &Vec6) -> Option<Vec6> {
         }
         y[k] /= m[k][k];
     });
-    Some(Vec6::from_column_slice(&y))
+    (Vector6::from_column_slice(&y), regular)
 }
 
 /// Largest singular value over the smallest, `σ_max / σ_min`, in SI units (m, rad): the exact
@@ -222,109 +237,148 @@ const RQI_MAX_STEPS: usize = 3;
 /// sample, a jump, a crossing of eigenvalues) a full symmetric eigendecomposition decides and
 /// re-seeds the vectors; beyond [`TRACKER_CONDITION_LIMIT`] the SVD. Same clamping at
 /// [`CONDITION_CAP`] as [`condition_number`]; never `NaN` or `inf`.
-#[derive(Debug, Clone, Default)]
-pub struct ConditionTracker {
-    /// Unit eigenvectors of `JᵀJ` for λ_max and λ_min at the previous sample; `None` = cold.
-    /// Lane 0: λ_max, lane 1: λ_min (see [`Pair`]).
-    vectors: Option<PairVec6>,
-    warm: bool,
+#[derive(Debug, Clone)]
+pub struct ConditionTracker<S: Lane = f64> {
+    /// Unit eigenvectors of `JᵀJ` for λ_max and λ_min at the previous sample, per lane; valid
+    /// in the lanes of `seeded`. Entry `[r][0]`: λ_max's, `[r][1]`: λ_min's (see [`Pair`]).
+    vectors: PairVec6<S>,
+    seeded: S::Mask,
+    warm: S::Mask,
 }
 
-impl ConditionTracker {
+impl<S: Lane> Default for ConditionTracker<S> {
+    fn default() -> Self {
+        Self { vectors: [[S::zero(); 2]; 6], seeded: S::mask_splat(false), warm: S::mask_splat(false) }
+    }
+}
+
+impl<S: Lane> ConditionTracker<S> {
     /// A tracker whose first call starts cold.
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// Whether the last call was answered (and certified) from the warm start.
-    pub fn warm_started(&self) -> bool {
+    /// Whether the last call was answered (and certified) from the warm start, per lane.
+    pub fn warm_started(&self) -> S::Mask {
         self.warm
     }
 
-    /// `cond(m)`, warm-started from the previous call.
-    pub fn condition(&mut self, m: &Mat6) -> f64 {
-        self.warm = false;
+    /// `cond(m)` of every lane, each warm-started from the same lane of the previous call.
+    pub fn condition(&mut self, m: &Matrix6<S>) -> S {
         // cond is scale-invariant: scale the largest entry to 1 (no over- or underflow in JᵀJ).
         let scale = largest_magnitude(m);
-        if !scale.is_finite() || scale == 0.0 {
-            self.vectors = None;
-            return CONDITION_CAP;
-        }
-        let a = scaled_gram(m, scale);
-        if let Some(mut vectors) = self.vectors {
-            // One Rayleigh-quotient step per extreme, then try to certify; cubic convergence makes
-            // one step enough along a smooth trajectory.
-            for _ in 0..RQI_MAX_STEPS {
-                let [max, min];
-                ([max, min], vectors) = rayleigh_quotient_steps(&a, &vectors);
-                if !moderate(max, min) {
-                    break;
+        let usable = S::mask_and(scale.is_finite(), S::mask_not(scale.equal(S::zero())));
+        let a = scaled_gram(m, S::select(usable, scale, S::one()));
+        let mut result = S::splat(CONDITION_CAP);
+        // `done`: lanes answered; `active`: lanes still refining their warm start.
+        let mut done = S::mask_not(usable);
+        let mut active = S::mask_and(self.seeded, usable);
+        let mut vectors = self.vectors;
+        self.warm = S::mask_splat(false);
+        // One Rayleigh-quotient step per extreme, then try to certify; cubic convergence makes
+        // one step enough along a smooth trajectory.
+        for _ in 0..RQI_MAX_STEPS {
+            if !S::any(active) {
+                break;
+            }
+            let [max, min];
+            ([max, min], vectors) = rayleigh_quotient_steps(&a, &vectors);
+            // A lane whose extremes are not moderate goes to the cold path.
+            active = S::mask_and(active, moderate(max, min));
+            // A − ρ_max(1+δ)I negative definite and A − ρ_min(1−δ)I positive definite ⇔ every
+            // pivot of their LDLᵀ (backward stable on definite matrices) has that sign.
+            let mut bracket = shifted(&a, [max * (1.0 + TRACKER_BRACKET), min * (1.0 - TRACKER_BRACKET)]);
+            let certified = ldlt_in_place(&mut bracket)
+                .iter()
+                .fold(active, |all, d| S::mask_and(all, S::mask_and(d[0].lt(S::zero()), d[1].gt(S::zero()))));
+            result = S::select(certified, (max / min).sqrt(), result);
+            for (kept, refined) in self.vectors.iter_mut().zip(&vectors) {
+                for p in 0..2 {
+                    kept[p] = S::select(certified, refined[p], kept[p]);
                 }
-                // A − ρ_max(1+δ)I negative definite and A − ρ_min(1−δ)I positive definite ⇔ every
-                // pivot of their LDLᵀ (backward stable on definite matrices) has that sign.
-                let mut bracket = shifted(&a, [max * (1.0 + TRACKER_BRACKET), min * (1.0 - TRACKER_BRACKET)]);
-                if ldlt_in_place(&mut bracket).iter().all(|d| d[0] < 0.0 && d[1] > 0.0) {
-                    self.vectors = Some(vectors);
-                    self.warm = true;
-                    return (max / min).sqrt();
+            }
+            self.warm = S::mask_or(self.warm, certified);
+            done = S::mask_or(done, certified);
+            active = S::mask_and(active, S::mask_not(certified));
+        }
+        self.seeded = S::mask_and(self.seeded, usable);
+        for j in (0..S::LANES).filter(|j| !S::mask_lane(done, *j)) {
+            let (condition, seed) = cold_condition(&a, m, j);
+            result = result.with_lane(j, condition);
+            self.seeded = S::mask_with_lane(self.seeded, j, seed.is_some());
+            if let Some(seed) = seed {
+                for (kept, fresh) in self.vectors.iter_mut().zip(seed) {
+                    for p in 0..2 {
+                        kept[p] = kept[p].with_lane(j, fresh[p]);
+                    }
                 }
             }
         }
-        let eigen = Mat6::from_fn(|r, c| a[r][c]).symmetric_eigen();
-        let (imax, max) = eigen.eigenvalues.argmax();
-        let (imin, min) = eigen.eigenvalues.argmin();
-        if max > 0.0 && moderate(max, min) {
-            self.vectors = Some(std::array::from_fn(|r| [eigen.eigenvectors[(r, imax)], eigen.eigenvectors[(r, imin)]]));
-            return (max / min).sqrt();
-        }
-        self.vectors = None;
-        condition_number_svd(m)
+        result
     }
+}
+
+/// cond of lane `j` from a full symmetric eigendecomposition of its `JᵀJ` (`a`), with the
+/// eigenvectors that seed the next warm start; beyond [`TRACKER_CONDITION_LIMIT`] the SVD of
+/// `J` (`m`) decides and there is no seed.
+fn cold_condition<S: Lane>(a: &Sym6<S>, m: &Matrix6<S>, j: usize) -> (f64, Option<PairVec6<f64>>) {
+    let eigen = Mat6::from_fn(|r, c| a[r][c].lane(j)).symmetric_eigen();
+    let (imax, max) = eigen.eigenvalues.argmax();
+    let (imin, min) = eigen.eigenvalues.argmin();
+    if max > 0.0 && moderate(max, min) {
+        let seed = std::array::from_fn(|r| [eigen.eigenvectors[(r, imax)], eigen.eigenvectors[(r, imin)]]);
+        return ((max / min).sqrt(), Some(seed));
+    }
+    (condition_number_svd(&m.map(|x| x.lane(j))), None)
 }
 
 /// The extremes `max ≥ min > 0` of `JᵀJ` give cond ≤ [`TRACKER_CONDITION_LIMIT`]: the tracker answers.
-fn moderate(max: f64, min: f64) -> bool {
-    min > 0.0 && min * TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT >= max
+fn moderate<S: Lane>(max: S, min: S) -> S::Mask {
+    S::mask_and(min.gt(S::zero()), (min * (TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT)).ge(max))
 }
 
 /// A symmetric 6×6 matrix in full row-major storage.
-type Sym6 = [[f64; 6]; 6];
+type Sym6<S> = [[S; 6]; 6];
 
 /// One value per extreme, `[for λ_max, for λ_min]`. The tracker's two problems are independent
-/// and run in lockstep on pairs: each step is then one 2-wide SIMD operation (SSE2, baseline
-/// x86-64) and the two dependent elimination chains hide each other's latency.
-type Pair = [f64; 2];
+/// and run in lockstep on pairs: the two dependent elimination chains hide each other's latency.
+type Pair<S> = [S; 2];
 /// A pair of 6-vectors, entry-wise: `v[r][p]` is entry r of vector p.
-type PairVec6 = [Pair; 6];
+type PairVec6<S> = [Pair<S>; 6];
 /// A pair of symmetric 6×6 matrices, entry-wise.
-type PairSym6 = [[Pair; 6]; 6];
+type PairSym6<S> = [[Pair<S>; 6]; 6];
 
 /// `max |m_rc|`, or NaN when an entry is NaN (six independent running maxima: a single fold
 /// would be a 36-long dependent chain).
-fn largest_magnitude(m: &Mat6) -> f64 {
-    let mut column_max = [0.0_f64; 6];
-    let mut nan = false;
+fn largest_magnitude<S: Lane>(m: &Matrix6<S>) -> S {
+    let mut column_max = [S::zero(); 6];
+    let mut nan = S::mask_splat(false);
     for column in m.as_slice().chunks_exact(6) {
         for (max, x) in column_max.iter_mut().zip(column) {
-            nan |= x.is_nan();
+            nan = S::mask_or(nan, x.is_nan());
             *max = max.max(x.abs());
         }
     }
-    if nan { f64::NAN } else { column_max.into_iter().fold(0.0, f64::max) }
+    let largest = column_max.into_iter().fold(S::zero(), S::max);
+    S::select(nan, S::splat(f64::NAN), largest)
 }
 
 /// `(J/scale)ᵀ(J/scale)`: the Gram matrix of the Jacobian scaled by `1/scale` (`scale` finite, > 0).
-fn scaled_gram(j: &Mat6, scale: f64) -> Sym6 {
+fn scaled_gram<S: Lane>(j: &Matrix6<S>, scale: S) -> Sym6<S> {
     // Multiply by the reciprocal unless it overflows (a subnormal `scale`).
-    let inv = 1.0 / scale;
-    let scaled = |x: f64| if inv.is_finite() { x * inv } else { x / scale };
+    let inv = S::one() / scale;
+    let reciprocal = inv.is_finite();
+    let scaled = |x: S| S::select(reciprocal, x * inv, x / scale);
     // nalgebra is column-major: column c of J is the contiguous slice [6c, 6c + 6).
     let entries = j.as_slice();
-    let columns: [[f64; 6]; 6] = std::array::from_fn(|c| std::array::from_fn(|r| scaled(entries[6 * c + r])));
-    let mut a = [[0.0; 6]; 6];
+    let columns: [[S; 6]; 6] = std::array::from_fn(|c| std::array::from_fn(|r| scaled(entries[6 * c + r])));
+    let mut a = [[S::zero(); 6]; 6];
     unroll_six!(r => {
         for c in r..6 {
-            let v = (0..6).map(|k| columns[r][k] * columns[c][k]).sum();
+            let mut v = columns[r][0] * columns[c][0];
+            for k in 1..6 {
+                v += columns[r][k] * columns[c][k];
+            }
             a[r][c] = v;
             a[c][r] = v;
         }
@@ -333,8 +387,8 @@ fn scaled_gram(j: &Mat6, scale: f64) -> Sym6 {
 }
 
 /// `A − shifts[p]·I` for each lane `p`.
-fn shifted(a: &Sym6, shifts: Pair) -> PairSym6 {
-    let mut m = [[[0.0; 2]; 6]; 6];
+fn shifted<S: Lane>(a: &Sym6<S>, shifts: Pair<S>) -> PairSym6<S> {
+    let mut m = [[[S::zero(); 2]; 6]; 6];
     for r in 0..6 {
         for c in 0..6 {
             m[r][c] = [a[r][c]; 2];
@@ -345,8 +399,8 @@ fn shifted(a: &Sym6, shifts: Pair) -> PairSym6 {
 }
 
 /// `x_pᵀ y_p` per lane.
-fn dot(x: &PairVec6, y: &PairVec6) -> Pair {
-    let mut s = [0.0; 2];
+fn dot<S: Lane>(x: &PairVec6<S>, y: &PairVec6<S>) -> Pair<S> {
+    let mut s = [S::zero(); 2];
     for r in 0..6 {
         for p in 0..2 {
             s[p] += x[r][p] * y[r][p];
@@ -356,8 +410,8 @@ fn dot(x: &PairVec6, y: &PairVec6) -> Pair {
 }
 
 /// `x_pᵀ A x_p` per lane.
-fn quadratic_form(a: &Sym6, x: &PairVec6) -> Pair {
-    let mut ax = [[0.0; 2]; 6];
+fn quadratic_form<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> Pair<S> {
+    let mut ax = [[S::zero(); 2]; 6];
     for r in 0..6 {
         for c in 0..6 {
             for p in 0..2 {
@@ -377,27 +431,26 @@ fn quadratic_form(a: &Sym6, x: &PairVec6) -> Pair {
 /// is positive definite and `A − ρ_max I` negative definite but for one tiny eigenvalue (the one
 /// inverse iteration wants to amplify). A poor solve can only cost a certification, never a
 /// wrong result.
-fn rayleigh_quotient_steps(a: &Sym6, x: &PairVec6) -> (Pair, PairVec6) {
+fn rayleigh_quotient_steps<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> (Pair<S>, PairVec6<S>) {
     let (xx, xax) = (dot(x, x), quadratic_form(a, x));
     let rho = [xax[0] / xx[0], xax[1] / xx[1]];
     let mut factors = shifted(a, rho);
     let pivots = ldlt_in_place(&mut factors);
     let mut y = ldlt_solve(&factors, &pivots, x);
     let (yy, yay) = (dot(&y, &y), quadratic_form(a, &y));
-    let mut refined = [0.0; 2];
+    let mut refined = [S::zero(); 2];
     for p in 0..2 {
-        // A zero pivot means x is already an eigenvector to working precision.
-        let singular = pivots.iter().any(|d| d[p] == 0.0);
-        let (norm_squared, quotient) = if singular || !(yy[p].is_finite() && yy[p] > 0.0) {
-            for r in 0..6 {
-                y[r][p] = x[r][p];
-            }
-            (xx[p], rho[p] * xx[p])
-        } else {
-            (yy[p], yay[p])
-        };
+        // A zero pivot means x is already an eigenvector to working precision: keep it.
+        let singular = pivots.iter().fold(S::mask_splat(false), |any, d| S::mask_or(any, d[p].equal(S::zero())));
+        let usable = S::mask_and(yy[p].is_finite(), yy[p].gt(S::zero()));
+        let keep = S::mask_or(singular, S::mask_not(usable));
+        for row in y.iter_mut().zip(x) {
+            row.0[p] = S::select(keep, row.1[p], row.0[p]);
+        }
+        let norm_squared = S::select(keep, xx[p], yy[p]);
+        let quotient = S::select(keep, rho[p] * xx[p], yay[p]);
         refined[p] = quotient / norm_squared;
-        let inv_norm = 1.0 / norm_squared.sqrt();
+        let inv_norm = S::one() / norm_squared.sqrt();
         for row in y.iter_mut() {
             row[p] *= inv_norm;
         }
@@ -407,13 +460,13 @@ fn rayleigh_quotient_steps(a: &Sym6, x: &PairVec6) -> (Pair, PairVec6) {
 
 /// `m = L D Lᵀ` of both symmetric matrices, without pivoting, in place: on return the strictly
 /// lower part of `m` holds the unit lower-triangular `L`s; the pivots `D` are returned.
-fn ldlt_in_place(l: &mut PairSym6) -> PairVec6 {
-    let mut d = [[0.0; 2]; 6];
+fn ldlt_in_place<S: Lane>(l: &mut PairSym6<S>) -> PairVec6<S> {
+    let mut d = [[S::zero(); 2]; 6];
     // Unrolled over the pivot index: every inner loop then has constant bounds and is unrolled
     // too (the rolled triangular loops cost more in branches than in arithmetic).
     unroll_six!(k => {
         d[k] = l[k][k];
-        let inv = [1.0 / d[k][0], 1.0 / d[k][1]];
+        let inv = [S::one() / d[k][0], S::one() / d[k][1]];
         // Schur complement of the pivot on the lower triangle, from the unscaled column k…
         for i in k + 1..6 {
             let f = [l[i][k][0] * inv[0], l[i][k][1] * inv[1]];
@@ -434,7 +487,7 @@ fn ldlt_in_place(l: &mut PairSym6) -> PairVec6 {
 }
 
 /// `y` with `L D Lᵀ y = x` per lane, from [`ldlt_in_place`]'s factors.
-fn ldlt_solve(l: &PairSym6, d: &PairVec6, x: &PairVec6) -> PairVec6 {
+fn ldlt_solve<S: Lane>(l: &PairSym6<S>, d: &PairVec6<S>, x: &PairVec6<S>) -> PairVec6<S> {
     let mut y = *x;
     unroll_six!(i => {
         for c in 0..i {

@@ -2,6 +2,7 @@
 //!
 //! | module | MODEL.md | what |
 //! |---|---|---|
+//! | [`lane`] | — | the kernels' number type: one sample (`f64`) or four in lockstep |
 //! | [`math`] | §1, §3 | type aliases, `R = Rz Ry Rx`, `E(q)`, condition number |
 //! | [`design`] | §1 | immutable machine description |
 //! | [`pose`] | §1, §3 | pose state `q, q̇, q̈`, ω, ω̇ |
@@ -23,6 +24,7 @@ pub mod dynamics;
 pub mod energy;
 pub mod forward_kinematics;
 pub mod kinematics;
+pub mod lane;
 pub mod math;
 pub mod pose;
 pub mod trajectory;

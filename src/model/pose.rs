@@ -1,6 +1,9 @@
 //! Pose `q = [x, y, z, α, β, γ]` and its time derivatives (MODEL.md §1, §3).
 
-use super::math::{EulerTrig, Mat3, Vec3, Vec6};
+use nalgebra::{Matrix3, Vector3, Vector6};
+
+use super::lane::Lane;
+use super::math::EulerTrig;
 
 /// Names of the six pose coordinates, in order; used in field paths and column names.
 pub const POSE_COORDINATES: [&str; 6] = ["x", "y", "z", "alpha", "beta", "gamma"];
@@ -9,70 +12,82 @@ pub const POSE_COORDINATES: [&str; 6] = ["x", "y", "z", "alpha", "beta", "gamma"
 ///
 /// `q = [x, y, z, α, β, γ]`: position of O1 in the base frame (m) and Euler ZYX angles (rad),
 /// `R = Rz(γ) Ry(β) Rx(α)`. `q̇`, `q̈` are the plain time derivatives of those numbers.
+/// With `S` = [`crate::model::lane::F64x4`], four samples' states in lockstep.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PoseState {
-    pub q: Vec6,
-    pub q_dot: Vec6,
-    pub q_ddot: Vec6,
+pub struct PoseState<S: Lane = f64> {
+    pub q: Vector6<S>,
+    pub q_dot: Vector6<S>,
+    pub q_ddot: Vector6<S>,
 }
 
 impl PoseState {
     /// A pose at rest.
-    pub fn at_rest(q: Vec6) -> Self {
-        Self { q, q_dot: Vec6::zeros(), q_ddot: Vec6::zeros() }
+    pub fn at_rest(q: Vector6<f64>) -> Self {
+        Self { q, q_dot: Vector6::zeros(), q_ddot: Vector6::zeros() }
+    }
+}
+
+impl<S: Lane> PoseState<S> {
+    /// The lanes' states: lane `j` is `lanes[j]` (`S::LANES` of them).
+    pub fn gather(lanes: &[PoseState]) -> Self {
+        debug_assert_eq!(lanes.len(), S::LANES);
+        let column = |pick: fn(&PoseState) -> &Vector6<f64>| {
+            Vector6::from_fn(|r, _| S::from_lanes(|j| pick(&lanes[j])[r]))
+        };
+        Self { q: column(|s| &s.q), q_dot: column(|s| &s.q_dot), q_ddot: column(|s| &s.q_ddot) }
     }
 
-    pub fn position(&self) -> Vec3 {
+    pub fn position(&self) -> Vector3<S> {
         self.q.fixed_rows::<3>(0).into_owned()
     }
-    pub fn velocity(&self) -> Vec3 {
+    pub fn velocity(&self) -> Vector3<S> {
         self.q_dot.fixed_rows::<3>(0).into_owned()
     }
-    pub fn acceleration(&self) -> Vec3 {
+    pub fn acceleration(&self) -> Vector3<S> {
         self.q_ddot.fixed_rows::<3>(0).into_owned()
     }
-    pub fn euler(&self) -> Vec3 {
+    pub fn euler(&self) -> Vector3<S> {
         self.q.fixed_rows::<3>(3).into_owned()
     }
-    pub fn euler_dot(&self) -> Vec3 {
+    pub fn euler_dot(&self) -> Vector3<S> {
         self.q_dot.fixed_rows::<3>(3).into_owned()
     }
-    pub fn euler_ddot(&self) -> Vec3 {
+    pub fn euler_ddot(&self) -> Vector3<S> {
         self.q_ddot.fixed_rows::<3>(3).into_owned()
     }
 
     /// Sines and cosines of the Euler angles (one evaluation serves R, E and Ė).
-    pub fn euler_trig(&self) -> EulerTrig {
+    pub fn euler_trig(&self) -> EulerTrig<S> {
         EulerTrig::new(self.q[3], self.q[4], self.q[5])
     }
 
     /// `R = Rz(γ) Ry(β) Rx(α)` (seed eq. 1–2).
-    pub fn rotation(&self) -> Mat3 {
+    pub fn rotation(&self) -> Matrix3<S> {
         self.euler_trig().rotation()
     }
 
     /// `E(β, γ)` of seed eq. 19.
-    pub fn euler_rate_matrix(&self) -> Mat3 {
+    pub fn euler_rate_matrix(&self) -> Matrix3<S> {
         self.euler_trig().rate_matrix()
     }
 
     /// Angular velocity in the base frame, `ω = E q̇_e` (MODEL.md §3).
-    pub fn angular_velocity(&self) -> Vec3 {
+    pub fn angular_velocity(&self) -> Vector3<S> {
         self.angular_velocity_from(&self.euler_trig())
     }
 
     /// `ω = E q̇_e` from this pose's [`Self::euler_trig`] `trig`.
-    pub fn angular_velocity_from(&self, trig: &EulerTrig) -> Vec3 {
+    pub fn angular_velocity_from(&self, trig: &EulerTrig<S>) -> Vector3<S> {
         trig.rate_matrix() * self.euler_dot()
     }
 
     /// Angular acceleration in the base frame, `ω̇ = E q̈_e + Ė q̇_e` (MODEL.md §3).
-    pub fn angular_acceleration(&self) -> Vec3 {
+    pub fn angular_acceleration(&self) -> Vector3<S> {
         self.angular_rates(&self.euler_trig()).1
     }
 
     /// `(ω, ω̇)` from this pose's [`Self::euler_trig`] `trig`: `ω = E q̇_e`, `ω̇ = E q̈_e + Ė q̇_e`.
-    pub fn angular_rates(&self, trig: &EulerTrig) -> (Vec3, Vec3) {
+    pub fn angular_rates(&self, trig: &EulerTrig<S>) -> (Vector3<S>, Vector3<S>) {
         let e_dot = trig.rate_matrix_dot(self.q_dot[4], self.q_dot[5]);
         let omega_dot = trig.rate_matrix() * self.euler_ddot() + e_dot * self.euler_dot();
         (self.angular_velocity_from(trig), omega_dot)

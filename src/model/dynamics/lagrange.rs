@@ -31,35 +31,39 @@
 //! `H`, `T_m`, `M_p` equals the response of `τ` to unit `q̈`, and the power balance
 //! `Σ f_i l̇_i = d/dt(½ q̇ᵀ M_ek q̇ + E_p)` holds along random trajectories.
 
-use super::{mantle_wrench, solve_transposed, wrench_at, DrivingForces, SingularPose, Wrench};
+use nalgebra::Vector6;
+
+use super::{mantle_wrench, wrench_at, DrivingForces, Wrench};
 use crate::model::design::Design;
 use crate::model::kinematics::Kinematics;
+use crate::model::lane::{splat3, Lane};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 
-/// Inverse dynamics of one sample with the seed's lumped legs (MODEL.md §4, `paper`).
-pub fn lagrange(
+/// Inverse dynamics of one sample (or of every lane) with the seed's lumped legs (MODEL.md §4, `paper`).
+pub fn lagrange<S: Lane>(
     design: &Design,
-    state: &PoseState,
-    kin: &Kinematics,
+    state: &PoseState<S>,
+    kin: &Kinematics<S>,
     gravity: &Vec3,
-    external: &Wrench,
-) -> Result<DrivingForces, SingularPose> {
+    external: &Wrench<S>,
+) -> DrivingForces<S> {
     let act = &design.actuator;
     let m = act.leg_mass();
     let mut rhs = mantle_wrench(design, state, kin, gravity, external);
     if m > 0.0 {
         let l_c = (act.m1 * act.s1 - act.m2 * act.s2) / m; // seed eq. 24
         let piston_share = act.m2 / m;
+        let g = splat3::<S>(gravity);
         for leg in &kin.legs {
             let (l, l_dot) = (leg.length, leg.velocity);
-            let k = l_c / (l * l);
-            let h = l_c / l + piston_share; // seed eq. A.6
+            let k = S::splat(l_c) / (l * l);
+            let h = S::splat(l_c) / l + S::splat(piston_share); // seed eq. A.6
             let h_dot = -k * l_dot;
-            let g_i = m * h * (h * leg.joint_acceleration + 2.0 * h_dot * leg.joint_velocity - gravity)
-                + m * k * (h * leg.joint_velocity.norm_squared() + gravity.dot(&leg.vector)) * leg.unit;
+            let g_i = (leg.joint_acceleration * h + leg.joint_velocity * (h_dot * 2.0) - g) * (h * m)
+                + leg.unit * (k * m * (h * leg.joint_velocity.dot(&leg.joint_velocity) + g.dot(&leg.vector)));
             rhs += wrench_at(&leg.arm, &g_i);
         }
     }
-    solve_transposed(&kin.twist_jacobian, &rhs).map(|force| DrivingForces { force })
+    DrivingForces::solve(kin, &rhs, Vector6::zeros())
 }

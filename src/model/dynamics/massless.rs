@@ -1,19 +1,23 @@
 //! `massless` leg model: the legs are two-force members, `f = J_x^{-T} [F; N]` (MODEL.md §4).
 
-use super::{mantle_wrench, solve_transposed, DrivingForces, SingularPose, Wrench};
+use nalgebra::Vector6;
+
+use super::{mantle_wrench, DrivingForces, Wrench};
 use crate::model::design::Design;
 use crate::model::kinematics::Kinematics;
+use crate::model::lane::Lane;
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 
-/// Inverse dynamics of one sample with massless legs: the actuator masses in the design are ignored.
-pub fn massless(
+/// Inverse dynamics of one sample (or of every lane) with massless legs: the actuator masses
+/// in the design are ignored.
+pub fn massless<S: Lane>(
     design: &Design,
-    state: &PoseState,
-    kin: &Kinematics,
+    state: &PoseState<S>,
+    kin: &Kinematics<S>,
     gravity: &Vec3,
-    external: &Wrench,
-) -> Result<DrivingForces, SingularPose> {
+    external: &Wrench<S>,
+) -> DrivingForces<S> {
     let wrench = mantle_wrench(design, state, kin, gravity, external);
-    solve_transposed(&kin.twist_jacobian, &wrench).map(|force| DrivingForces { force })
+    DrivingForces::solve(kin, &wrench, Vector6::zeros())
 }

@@ -13,9 +13,12 @@ pub use lagrange::lagrange;
 pub use massless::massless;
 pub use newton_euler::newton_euler;
 
+use nalgebra::{Vector3, Vector6};
+
 use super::design::Design;
 use super::kinematics::Kinematics;
-use super::math::{self, Mat6, Vec3, Vec6};
+use super::lane::{splat3, splat33, Lane};
+use super::math::{self, Vec3};
 use super::pose::PoseState;
 
 /// Leg model of the dynamics (MODEL.md §4).
@@ -33,11 +36,11 @@ pub enum LegModel {
 /// An external wrench on the mantle, base frame: force (N) and moment about O1 (N·m).
 /// `F_ext`, `N_ext` of MODEL.md §4; the crushing load of §7 enters here.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Wrench {
+pub struct Wrench<S: Lane = f64> {
     /// Force `F_ext` (N), base frame.
-    pub force: Vec3,
+    pub force: Vector3<S>,
     /// Moment `N_ext` about O1 (N·m), base frame.
-    pub moment: Vec3,
+    pub moment: Vector3<S>,
 }
 
 impl Wrench {
@@ -50,17 +53,39 @@ impl Wrench {
     }
 }
 
-/// Result of one sample's inverse dynamics.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DrivingForces {
-    /// Actuator forces `f_i` (N), positive = pushing (extending).
-    pub force: Vec6,
+impl<S: Lane> Wrench<S> {
+    /// The lanes' wrenches: lane `j` is `lanes[j]` (`S::LANES` of them).
+    pub fn gather(lanes: &[&Wrench]) -> Self {
+        debug_assert_eq!(lanes.len(), S::LANES);
+        Self {
+            force: Vector3::from_fn(|r, _| S::from_lanes(|j| lanes[j].force[r])),
+            moment: Vector3::from_fn(|r, _| S::from_lanes(|j| lanes[j].moment[r])),
+        }
+    }
 }
 
-impl DrivingForces {
+/// Result of one sample's inverse dynamics (of four in lockstep with `S` = [`crate::model::lane::F64x4`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DrivingForces<S: Lane = f64> {
+    /// Actuator forces `f_i` (N), positive = pushing (extending).
+    pub force: Vector6<S>,
+    /// Per lane: `J_xᵀ` was regular and every force is finite. Where false, `force` is not a
+    /// solution ([`inverse_dynamics`] turns that into [`SingularPose`]).
+    pub regular: S::Mask,
+}
+
+impl<S: Lane> DrivingForces<S> {
+    /// The forces `φ + extra` (N), `φ` solving `J_xᵀ φ = w` (LU, never an explicit inverse):
+    /// irregular where `J_x` is singular or `φ` is not finite.
+    fn solve(kin: &Kinematics<S>, wrench: &Vector6<S>, extra: Vector6<S>) -> Self {
+        let (phi, solvable) = math::solve_transposed_lanes(&kin.twist_jacobian, wrench);
+        let regular = phi.iter().fold(solvable, |all, f| S::mask_and(all, f.is_finite()));
+        Self { force: phi + extra, regular }
+    }
+
     /// Per-leg power `P_i = f_i l̇_i` (W), MODEL.md §5.
-    pub fn power(&self, kin: &Kinematics) -> Vec6 {
-        Vec6::from_fn(|i, _| self.force[i] * kin.legs[i].velocity)
+    pub fn power(&self, kin: &Kinematics<S>) -> Vector6<S> {
+        Vector6::from_fn(|i, _| self.force[i] * kin.legs[i].velocity)
     }
 }
 
@@ -77,6 +102,19 @@ pub fn inverse_dynamics(
     gravity: &Vec3,
     external: &Wrench,
 ) -> Result<DrivingForces, SingularPose> {
+    let forces = inverse_dynamics_lanes(model, design, state, kin, gravity, external);
+    if forces.regular { Ok(forces) } else { Err(SingularPose) }
+}
+
+/// [`inverse_dynamics`] of every lane; [`DrivingForces::regular`] says where it succeeded.
+pub fn inverse_dynamics_lanes<S: Lane>(
+    model: LegModel,
+    design: &Design,
+    state: &PoseState<S>,
+    kin: &Kinematics<S>,
+    gravity: &Vec3,
+    external: &Wrench<S>,
+) -> DrivingForces<S> {
     match model {
         LegModel::Full => newton_euler(design, state, kin, gravity, external),
         LegModel::Paper => lagrange(design, state, kin, gravity, external),
@@ -87,30 +125,26 @@ pub fn inverse_dynamics(
 /// The wrench `[F; N]` the legs must apply to the mantle, about O1, base frame (MODEL.md §4):
 /// `F = M (a_c − g) − F_ext`, `N = I_w ω̇ + ω × I_w ω + r_c × M (a_c − g) − N_ext`, with
 /// `r_c = R c`, `a_c = p̈ + ω̇ × r_c + ω × (ω × r_c)`, `I_w = R I_c Rᵀ`.
-pub fn mantle_wrench(design: &Design, state: &PoseState, kin: &Kinematics, gravity: &Vec3, external: &Wrench) -> Vec6 {
+pub fn mantle_wrench<S: Lane>(
+    design: &Design,
+    state: &PoseState<S>,
+    kin: &Kinematics<S>,
+    gravity: &Vec3,
+    external: &Wrench<S>,
+) -> Vector6<S> {
     let mantle = &design.mantle;
     let (w, w_dot) = (&kin.angular_velocity, &kin.angular_acceleration);
-    let r_c = kin.rotation * mantle.com;
+    let r_c = kin.rotation * splat3::<S>(&mantle.com);
     let a_c = state.acceleration() + w_dot.cross(&r_c) + w.cross(&w.cross(&r_c));
-    let inertia = kin.rotation * mantle.inertia * kin.rotation.transpose();
-    let inertial = mantle.mass * (a_c - gravity);
+    let inertia = kin.rotation * splat33::<S>(&mantle.inertia) * kin.rotation.transpose();
+    let inertial = (a_c - splat3(gravity)) * S::splat(mantle.mass);
     let force = inertial - external.force;
     let moment = inertia * w_dot + w.cross(&(inertia * w)) + r_c.cross(&inertial) - external.moment;
-    Vec6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
-}
-
-/// Solve `J_xᵀ φ = w` by LU (never an explicit inverse); a singular `J_x` is an error.
-pub fn solve_transposed(twist_jacobian: &Mat6, wrench: &Vec6) -> Result<Vec6, SingularPose> {
-    let phi = math::solve_transposed(twist_jacobian, wrench).ok_or(SingularPose)?;
-    if phi.iter().all(|x| x.is_finite()) {
-        Ok(phi)
-    } else {
-        Err(SingularPose)
-    }
+    Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
 }
 
 /// The wrench `[F; R a_i × F]` about O1 of a force `F` applied at top joint `i` (`arm` = `R a_i`).
-pub(crate) fn wrench_at(arm: &Vec3, force: &Vec3) -> Vec6 {
+pub(crate) fn wrench_at<S: Lane>(arm: &Vector3<S>, force: &Vector3<S>) -> Vector6<S> {
     let m = arm.cross(force);
-    Vec6::new(force.x, force.y, force.z, m.x, m.y, m.z)
+    Vector6::new(force.x, force.y, force.z, m.x, m.y, m.z)
 }

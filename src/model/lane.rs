@@ -1,0 +1,423 @@
+//! The number type of the physics kernels: one sample (`f64`) or several samples in lockstep
+//! ([`F64x4`]).
+//!
+//! The per-sample kernels (inverse kinematics, the three dynamics models, the `J_xᵀ` solve, the
+//! cond(J_x) tracker) are latency-bound chains of dependent floating-point operations. Written
+//! once over a [`Lane`], they run either on one sample or on four independent samples at once:
+//! each operation then acts on four numbers (two SSE2 instructions on baseline x86-64), and the
+//! four dependency chains hide each other's latency. Every lane performs exactly the operations
+//! the `f64` instance performs, in the same order (Rust never contracts `a * b + c` into an FMA),
+//! so a lane's results equal the `f64` kernel's bit for bit.
+
+use std::fmt::Debug;
+use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
+
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use num_traits::{One, Zero};
+
+/// A real number, or several in lockstep: everything the kernels do to a quantity.
+///
+/// Comparisons return a [`Lane::Mask`] (one truth value per lane); data-dependent choices are
+/// [`Lane::select`]s, never branches, so all lanes follow one instruction stream.
+pub trait Lane:
+    nalgebra::Scalar
+    + Copy
+    + Default
+    + Zero
+    + One
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Mul<f64, Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + DivAssign
+{
+    /// One truth value per lane.
+    type Mask: Copy + Debug + PartialEq;
+    /// Number of samples carried.
+    const LANES: usize;
+
+    /// The same value in every lane.
+    fn splat(x: f64) -> Self;
+    /// Lane `j`.
+    fn lane(self, j: usize) -> f64;
+    /// The lanes from `f(0), f(1), …`.
+    fn from_lanes(f: impl FnMut(usize) -> f64) -> Self;
+
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    /// Lane-wise maximum (as `f64::max`).
+    fn max(self, other: Self) -> Self;
+    /// `(sin, cos)`, lane by lane, with the same routine as `f64::sin_cos`.
+    fn sin_cos(self) -> (Self, Self);
+
+    fn lt(self, other: Self) -> Self::Mask;
+    fn gt(self, other: Self) -> Self::Mask;
+    fn ge(self, other: Self) -> Self::Mask;
+    fn equal(self, other: Self) -> Self::Mask;
+    fn is_finite(self) -> Self::Mask;
+    fn is_nan(self) -> Self::Mask;
+
+    /// Per lane, `if mask { yes } else { no }`.
+    fn select(mask: Self::Mask, yes: Self, no: Self) -> Self;
+    fn mask_and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn mask_or(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn mask_not(a: Self::Mask) -> Self::Mask;
+    /// The mask's value in lane `j`.
+    fn mask_lane(mask: Self::Mask, j: usize) -> bool;
+    fn mask_splat(value: bool) -> Self::Mask;
+    /// The mask whose lane `j` is `f(j)`.
+    fn mask_from_lanes(f: impl FnMut(usize) -> bool) -> Self::Mask;
+    /// True in every lane.
+    fn all(mask: Self::Mask) -> bool;
+    /// True in some lane.
+    fn any(mask: Self::Mask) -> bool;
+
+    /// `mask` with lane `j` replaced by `value`.
+    #[inline(always)]
+    fn mask_with_lane(mask: Self::Mask, j: usize, value: bool) -> Self::Mask {
+        Self::mask_from_lanes(|i| if i == j { value } else { Self::mask_lane(mask, i) })
+    }
+
+    /// This value with lane `j` replaced by `value`.
+    #[inline(always)]
+    fn with_lane(self, j: usize, value: f64) -> Self {
+        Self::from_lanes(|i| if i == j { value } else { self.lane(i) })
+    }
+}
+
+impl Lane for f64 {
+    type Mask = bool;
+    const LANES: usize = 1;
+
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn lane(self, _: usize) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn from_lanes(mut f: impl FnMut(usize) -> f64) -> Self {
+        f(0)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        f64::max(self, other)
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        f64::sin_cos(self)
+    }
+    #[inline(always)]
+    fn lt(self, other: Self) -> bool {
+        self < other
+    }
+    #[inline(always)]
+    fn gt(self, other: Self) -> bool {
+        self > other
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> bool {
+        self >= other
+    }
+    #[inline(always)]
+    fn equal(self, other: Self) -> bool {
+        self == other
+    }
+    #[inline(always)]
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
+    }
+    #[inline(always)]
+    fn is_nan(self) -> bool {
+        f64::is_nan(self)
+    }
+    #[inline(always)]
+    fn select(mask: bool, yes: Self, no: Self) -> Self {
+        if mask { yes } else { no }
+    }
+    #[inline(always)]
+    fn mask_and(a: bool, b: bool) -> bool {
+        a & b
+    }
+    #[inline(always)]
+    fn mask_or(a: bool, b: bool) -> bool {
+        a | b
+    }
+    #[inline(always)]
+    fn mask_not(a: bool) -> bool {
+        !a
+    }
+    #[inline(always)]
+    fn mask_lane(mask: bool, _: usize) -> bool {
+        mask
+    }
+    #[inline(always)]
+    fn mask_splat(value: bool) -> bool {
+        value
+    }
+    #[inline(always)]
+    fn mask_from_lanes(mut f: impl FnMut(usize) -> bool) -> bool {
+        f(0)
+    }
+    #[inline(always)]
+    fn all(mask: bool) -> bool {
+        mask
+    }
+    #[inline(always)]
+    fn any(mask: bool) -> bool {
+        mask
+    }
+}
+
+/// Number of samples an [`F64x4`] carries.
+pub const BATCH: usize = 4;
+
+/// Four samples' values of one quantity, operated on in lockstep.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C, align(32))]
+pub struct F64x4(pub [f64; BATCH]);
+
+/// Per-lane truth values of an [`F64x4`] comparison: all bits set (true) or clear (false), so
+/// [`Lane::select`] is a bitwise blend the compiler keeps in vector registers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Mask4(pub [u64; BATCH]);
+
+impl F64x4 {
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        F64x4([f(self.0[0]), f(self.0[1]), f(self.0[2]), f(self.0[3])])
+    }
+    #[inline(always)]
+    fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        let (a, b) = (self.0, other.0);
+        F64x4([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
+    }
+    #[inline(always)]
+    fn compare(self, other: Self, f: impl Fn(f64, f64) -> bool) -> Mask4 {
+        let (a, b) = (self.0, other.0);
+        let m = |x: bool| if x { u64::MAX } else { 0 };
+        Mask4([m(f(a[0], b[0])), m(f(a[1], b[1])), m(f(a[2], b[2])), m(f(a[3], b[3]))])
+    }
+}
+
+impl Mask4 {
+    #[inline(always)]
+    fn zip(self, other: Self, f: impl Fn(u64, u64) -> u64) -> Self {
+        let (a, b) = (self.0, other.0);
+        Mask4([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
+    }
+}
+
+macro_rules! lane_binary_ops {
+    ($($trait:ident $method:ident $assign_trait:ident $assign_method:ident $op:tt),*) => {$(
+        impl $trait for F64x4 {
+            type Output = F64x4;
+            #[inline(always)]
+            fn $method(self, other: F64x4) -> F64x4 {
+                self.zip(other, |a, b| a $op b)
+            }
+        }
+        impl $assign_trait for F64x4 {
+            #[inline(always)]
+            fn $assign_method(&mut self, other: F64x4) {
+                *self = self.zip(other, |a, b| a $op b);
+            }
+        }
+    )*};
+}
+lane_binary_ops!(Add add AddAssign add_assign +, Sub sub SubAssign sub_assign -, Mul mul MulAssign mul_assign *, Div div DivAssign div_assign /);
+
+impl Mul<f64> for F64x4 {
+    type Output = F64x4;
+    #[inline(always)]
+    fn mul(self, other: f64) -> F64x4 {
+        self.map(|a| a * other)
+    }
+}
+
+impl Neg for F64x4 {
+    type Output = F64x4;
+    #[inline(always)]
+    fn neg(self) -> F64x4 {
+        self.map(|a| -a)
+    }
+}
+
+impl Zero for F64x4 {
+    #[inline(always)]
+    fn zero() -> Self {
+        F64x4([0.0; BATCH])
+    }
+    fn is_zero(&self) -> bool {
+        self.0.iter().all(|x| *x == 0.0)
+    }
+}
+
+impl One for F64x4 {
+    #[inline(always)]
+    fn one() -> Self {
+        F64x4([1.0; BATCH])
+    }
+}
+
+impl Lane for F64x4 {
+    type Mask = Mask4;
+    const LANES: usize = BATCH;
+
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        F64x4([x; BATCH])
+    }
+    #[inline(always)]
+    fn lane(self, j: usize) -> f64 {
+        self.0[j]
+    }
+    #[inline(always)]
+    fn from_lanes(f: impl FnMut(usize) -> f64) -> Self {
+        F64x4(std::array::from_fn(f))
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        self.map(f64::abs)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        self.zip(other, f64::max)
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        let pairs = self.0.map(f64::sin_cos);
+        (F64x4(pairs.map(|p| p.0)), F64x4(pairs.map(|p| p.1)))
+    }
+    #[inline(always)]
+    fn lt(self, other: Self) -> Mask4 {
+        self.compare(other, |a, b| a < b)
+    }
+    #[inline(always)]
+    fn gt(self, other: Self) -> Mask4 {
+        self.compare(other, |a, b| a > b)
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> Mask4 {
+        self.compare(other, |a, b| a >= b)
+    }
+    #[inline(always)]
+    fn equal(self, other: Self) -> Mask4 {
+        self.compare(other, |a, b| a == b)
+    }
+    #[inline(always)]
+    fn is_finite(self) -> Mask4 {
+        // |x| < ∞ is false for ±∞ and NaN.
+        self.abs().compare(F64x4::splat(f64::INFINITY), |a, b| a < b)
+    }
+    #[inline(always)]
+    fn is_nan(self) -> Mask4 {
+        self.compare(self, |a, b| a != b)
+    }
+    #[inline(always)]
+    fn select(mask: Mask4, yes: Self, no: Self) -> Self {
+        let blend = |j: usize| f64::from_bits((yes.0[j].to_bits() & mask.0[j]) | (no.0[j].to_bits() & !mask.0[j]));
+        F64x4([blend(0), blend(1), blend(2), blend(3)])
+    }
+    #[inline(always)]
+    fn mask_and(a: Mask4, b: Mask4) -> Mask4 {
+        a.zip(b, |x, y| x & y)
+    }
+    #[inline(always)]
+    fn mask_or(a: Mask4, b: Mask4) -> Mask4 {
+        a.zip(b, |x, y| x | y)
+    }
+    #[inline(always)]
+    fn mask_not(a: Mask4) -> Mask4 {
+        Mask4(a.0.map(|x| !x))
+    }
+    #[inline(always)]
+    fn mask_lane(mask: Mask4, j: usize) -> bool {
+        mask.0[j] != 0
+    }
+    #[inline(always)]
+    fn mask_splat(value: bool) -> Mask4 {
+        Mask4([if value { u64::MAX } else { 0 }; BATCH])
+    }
+    #[inline(always)]
+    fn mask_from_lanes(mut f: impl FnMut(usize) -> bool) -> Mask4 {
+        Mask4(std::array::from_fn(|j| if f(j) { u64::MAX } else { 0 }))
+    }
+    #[inline(always)]
+    fn all(mask: Mask4) -> bool {
+        mask.0.iter().all(|x| *x != 0)
+    }
+    #[inline(always)]
+    fn any(mask: Mask4) -> bool {
+        mask.0.iter().any(|x| *x != 0)
+    }
+}
+
+/// A design constant, the same in every lane.
+#[inline(always)]
+pub fn splat3<S: Lane>(v: &Vector3<f64>) -> Vector3<S> {
+    v.map(S::splat)
+}
+
+/// A 3×3 design constant, the same in every lane.
+#[inline(always)]
+pub fn splat33<S: Lane>(m: &Matrix3<f64>) -> Matrix3<S> {
+    m.map(S::splat)
+}
+
+/// Lane `j` of a 6-vector.
+pub fn lane6<S: Lane>(v: &Vector6<S>, j: usize) -> Vector6<f64> {
+    v.map(|x| x.lane(j))
+}
+
+/// Lane `j` of a 6×6 matrix.
+pub fn lane66<S: Lane>(m: &Matrix6<S>, j: usize) -> Matrix6<f64> {
+    m.map(|x| x.lane(j))
+}
+
+/// A 6-vector whose lane `j` is `parts[j]`.
+pub fn gather6<S: Lane>(parts: impl Fn(usize) -> Vector6<f64>) -> Vector6<S> {
+    let columns: Vec<Vector6<f64>> = (0..S::LANES).map(parts).collect();
+    Vector6::from_fn(|r, _| S::from_lanes(|j| columns[j][r]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lanes_compute_as_f64_does() {
+        let a = F64x4([1.5, -2.0, 0.0, f64::INFINITY]);
+        let b = F64x4([0.5, 3.0, -3.0, 1.0]);
+        for j in 0..BATCH {
+            let (x, y) = (a.0[j], b.0[j]);
+            assert_eq!((a + b).0[j].to_bits(), (x + y).to_bits());
+            assert_eq!((a / b).0[j].to_bits(), (x / y).to_bits());
+            assert_eq!(F64x4::mask_lane(a.gt(b), j), x > y);
+            assert_eq!(F64x4::mask_lane(Lane::is_finite(a), j), x.is_finite());
+            assert_eq!(F64x4::select(a.lt(b), a, b).0[j], if x < y { x } else { y });
+        }
+        let nan = F64x4([f64::NAN, 1.0, 2.0, 3.0]);
+        assert!(F64x4::mask_lane(Lane::is_nan(nan), 0) && !F64x4::mask_lane(Lane::is_nan(nan), 1));
+        assert!(!F64x4::mask_lane(Lane::is_finite(nan), 0));
+    }
+}
