@@ -10,6 +10,7 @@ use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics};
 use crusher_cycle::model::dynamics::Wrench;
 use crusher_cycle::model::math::Vec3;
 use crusher_cycle::model::kinematics::inverse_kinematics;
+use crusher_cycle::model::lane::BATCH;
 use crusher_cycle::model::math::{condition_number_svd, ConditionTracker};
 use serde_json::{json, Map, Value};
 
@@ -26,15 +27,21 @@ fn paper_request() -> CycleRequest {
 fn collector_condition_equals_the_svd_over_the_paper_cycle() {
     let input = paper_request().to_model(1_000_000).expect("example is valid");
     let series = run_kinematics(&input).expect("analysable");
+    // The engine walks the grid in BATCH contiguous runs, one lockstep lane each: every lane
+    // must equal a scalar tracker walking the same run, bit for bit.
+    let run = input.time.count.div_ceil(BATCH);
     let mut tracker = ConditionTracker::new();
     for (k, (t, cond)) in input.time.times().zip(&series.jacobian_condition).enumerate() {
+        if k % run == 0 {
+            tracker = ConditionTracker::new();
+        }
         let kin = inverse_kinematics(&input.design, &input.trajectory.state(t)).expect("regular");
         let svd = condition_number_svd(&kin.twist_jacobian);
         assert!((cond - svd).abs() <= CONDITION_TOLERANCE * svd, "t = {t}: collector {cond} vs SVD {svd}");
-        assert_eq!(tracker.condition(&kin.twist_jacobian), *cond, "the collector uses the same warm start");
-        // Cold on the first sample; along the smooth paper trajectory every later one is certified
-        // from the warm start (the fast path is the one in use).
-        assert_eq!(tracker.warm_started(), k > 0, "t = {t}");
+        assert_eq!(tracker.condition(&kin.twist_jacobian).to_bits(), cond.to_bits(), "t = {t}: the lane equals the scalar tracker");
+        // Cold on the first sample of a run; along the smooth paper trajectory every later one
+        // is certified from the warm start (the fast path is the one in use).
+        assert_eq!(tracker.warm_started(), k % run > 0, "t = {t}");
     }
 }
 

@@ -1,12 +1,13 @@
 //! Driving forces, power and no-load energy of a whole cycle (MODEL.md §4–5), built on the
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
-use super::kinematics::{for_each_sample, Occurrences};
+use super::kinematics::{for_each_batch, Batch, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
-use crate::model::dynamics::{inverse_dynamics, LegModel, Wrench};
+use crate::model::dynamics::{inverse_dynamics_lanes, LegModel, Wrench};
 use crate::model::energy::{no_load_energy, NoLoadEnergy};
 use crate::model::kinematics::Kinematics;
+use crate::model::lane::{with_widest_lanes, F64x4, Lane};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 use crate::model::validation::ValidationError;
@@ -48,7 +49,7 @@ pub struct DynamicsSeries {
     pub summary: DynamicsSummary,
 }
 
-/// Accumulates the kinematics, forces and power of a cycle sample by sample.
+/// Accumulates the kinematics, forces and power of a cycle batch by batch.
 pub struct DynamicsCollector<'d> {
     kinematics: KinematicsCollector<'d>,
     forces: ForceCollector<'d>,
@@ -62,11 +63,12 @@ impl<'d> DynamicsCollector<'d> {
         }
     }
 
-    /// Record one sample under the external wrench `external` (zero for the no-load cycle).
+    /// Record one batch under the external wrenches `external` (zero for the no-load cycle).
     /// Poses above the condition bound, or with a singular `J_x`, get no forces.
-    pub fn push(&mut self, t: f64, state: &PoseState, kin: &Kinematics, external: &Wrench) {
-        let condition = self.kinematics.push(t, state, kin);
-        self.forces.push(t, state, kin, condition, external);
+    #[inline(always)]
+    pub fn push(&mut self, batch: &Batch, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>, external: &Wrench<F64x4>) {
+        let condition = self.kinematics.push(batch, state, kin);
+        self.forces.push(batch, state, kin, condition, external);
     }
 
     pub fn finish(self) -> Result<DynamicsSeries, EngineError> {
@@ -74,7 +76,7 @@ impl<'d> DynamicsCollector<'d> {
     }
 }
 
-/// Accumulates forces and power sample by sample, given each sample's `cond(J_x)` from a
+/// Accumulates forces and power batch by batch, given each sample's `cond(J_x)` from a
 /// [`KinematicsCollector`]: several force runs (loaded, no-load) can share one kinematics pass.
 struct ForceCollector<'d> {
     design: &'d Design,
@@ -86,14 +88,13 @@ struct ForceCollector<'d> {
     leg_power: [Vec<f64>; LEG_COUNT],
     power: Vec<f64>,
     valid: Vec<bool>,
-    above_rating: [Occurrences; LEG_COUNT],
-    omitted: Occurrences,
+    /// `cond(J_x)` per sample, for the warning on samples without forces.
+    condition: Vec<f64>,
 }
 
 impl<'d> ForceCollector<'d> {
     fn new(input: &'d CycleInput) -> Self {
-        let capacity = input.time.count;
-        let column = || Vec::with_capacity(capacity);
+        let column = || vec![0.0; input.time.count];
         Self {
             design: &input.design,
             model: input.leg_model,
@@ -103,41 +104,31 @@ impl<'d> ForceCollector<'d> {
             force: std::array::from_fn(|_| column()),
             leg_power: std::array::from_fn(|_| column()),
             power: column(),
-            valid: Vec::with_capacity(capacity),
-            above_rating: Default::default(),
-            omitted: Occurrences::default(),
+            valid: vec![false; input.time.count],
+            condition: column(),
         }
     }
 
-    fn push(&mut self, t: f64, state: &PoseState, kin: &Kinematics, condition: f64, external: &Wrench) {
-        let forces = if condition <= self.max_condition {
-            inverse_dynamics(self.model, self.design, state, kin, &self.gravity, external).ok()
-        } else {
-            None
-        };
-        let Some(forces) = forces else {
-            self.omitted.record(t, condition, |a, b| a > b);
-            for i in 0..LEG_COUNT {
-                self.force[i].push(0.0);
-                self.leg_power[i].push(0.0);
-            }
-            self.power.push(0.0);
-            self.valid.push(false);
-            return;
-        };
+    /// Forces where `condition` is within the bound and `J_x` regular; elsewhere force and
+    /// power stay 0 and the sample is not valid.
+    #[inline(always)]
+    fn push(&mut self, batch: &Batch, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>, condition: F64x4, external: &Wrench<F64x4>) {
+        let forces = inverse_dynamics_lanes(self.model, self.design, state, kin, &self.gravity, external);
         let leg_power = forces.power(kin);
-        for i in 0..LEG_COUNT {
-            let f = forces.force[i];
-            self.force[i].push(f);
-            self.leg_power[i].push(leg_power[i]);
-            if let Some(rating) = self.design.actuator.max_force {
-                if f.abs() > rating {
-                    self.above_rating[i].record(t, f.abs(), |a, b| a > b);
-                }
+        for (j, k) in batch.samples() {
+            self.condition[k] = condition.0[j];
+            if !(condition.0[j] <= self.max_condition && F64x4::mask_lane(forces.regular, j)) {
+                continue;
             }
+            let mut power = 0.0;
+            for i in 0..LEG_COUNT {
+                self.force[i][k] = forces.force[i].0[j];
+                self.leg_power[i][k] = leg_power[i].0[j];
+                power += leg_power[i].0[j];
+            }
+            self.power[k] = power;
+            self.valid[k] = true;
         }
-        self.power.push(leg_power.sum());
-        self.valid.push(true);
     }
 
     /// The dynamics series over `kinematics`, the finished columns of the same samples; the
@@ -174,7 +165,11 @@ impl<'d> ForceCollector<'d> {
 
         let warnings = &mut kinematics.summary.warnings;
         let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
-        for (i, over) in self.above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
+        let above_rating: [Occurrences; LEG_COUNT] = std::array::from_fn(|i| {
+            let force = &self.force[i];
+            Occurrences::scan(t, |k| (self.valid[k] && force[k].abs() > rating).then_some(force[k].abs()), |a, b| a > b)
+        });
+        for (i, over) in above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
             warnings.push(over.warning(
                 WarningCode::ForceAboveMax,
                 Some(i),
@@ -184,7 +179,7 @@ impl<'d> ForceCollector<'d> {
                 ),
             ));
         }
-        let omitted = &self.omitted;
+        let omitted = &Occurrences::scan(t, |k| (!self.valid[k]).then_some(self.condition[k]), |a, b| a > b);
         if omitted.count > 0 {
             warnings.push(omitted.warning(
                 WarningCode::ForcesOmitted,
@@ -204,7 +199,7 @@ impl<'d> ForceCollector<'d> {
             power_peak,
             power_peak_time: t[power_peak_sample],
             leg_power_max,
-            force_within_rating: self.above_rating.iter().all(|o| o.count == 0),
+            force_within_rating: above_rating.iter().all(|o| o.count == 0),
         };
         Ok(DynamicsSeries {
             kinematics,
@@ -225,9 +220,10 @@ pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<D
         check_wrench_count(input, w)?;
     }
     let mut collector = DynamicsCollector::new(input);
-    for_each_sample(input, |k, t, state, kin| {
-        let wrench = external.and_then(|w| w.get(k)).unwrap_or(&Wrench::ZERO);
-        collector.push(t, state, kin, wrench);
+    with_widest_lanes(#[inline(always)] || {
+        for_each_batch(input, #[inline(always)] |batch, state, kin| {
+            collector.push(batch, state, kin, &batch_wrench(batch, external));
+        })
     })?;
     collector.finish()
 }
@@ -239,13 +235,24 @@ pub fn run_loaded_dynamics(input: &CycleInput, load: &[Wrench]) -> Result<(Dynam
     check_wrench_count(input, load)?;
     let mut kinematics = KinematicsCollector::for_input(input);
     let (mut loaded, mut no_load) = (ForceCollector::new(input), ForceCollector::new(input));
-    for_each_sample(input, |k, t, state, kin| {
-        let condition = kinematics.push(t, state, kin);
-        loaded.push(t, state, kin, condition, &load[k]);
-        no_load.push(t, state, kin, condition, &Wrench::ZERO);
+    with_widest_lanes(#[inline(always)] || {
+        for_each_batch(input, #[inline(always)] |batch, state, kin| {
+            let condition = kinematics.push(batch, state, kin);
+            loaded.push(batch, state, kin, condition, &batch_wrench(batch, Some(load)));
+            no_load.push(batch, state, kin, condition, &Wrench::default());
+        })
     })?;
     let kinematics = kinematics.finish()?;
     Ok((loaded.finish(kinematics.clone())?, no_load.finish(kinematics)?))
+}
+
+/// The batch's wrenches from one per sample (`None` = no load).
+#[inline(always)]
+fn batch_wrench(batch: &Batch, per_sample: Option<&[Wrench]>) -> Wrench<F64x4> {
+    match per_sample {
+        Some(w) => Wrench::gather(&batch.index.map(|k| &w[k])),
+        None => Wrench::default(),
+    }
 }
 
 fn check_wrench_count(input: &CycleInput, wrenches: &[Wrench]) -> Result<(), EngineError> {

@@ -2,7 +2,8 @@
 
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
-use crate::model::kinematics::{inverse_kinematics_into, Kinematics};
+use crate::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
+use crate::model::lane::{with_widest_lanes, F64x4, BATCH};
 use crate::model::math::{ConditionTracker, CONDITION_CAP};
 use crate::model::pose::{PoseState, POSE_COORDINATES};
 
@@ -17,18 +18,21 @@ pub(super) struct Occurrences {
 }
 
 impl Occurrences {
-    /// `worse(a, b)`: `a` is worse than `b`.
-    pub(super) fn record(&mut self, t: f64, value: f64, worse: fn(f64, f64) -> bool) {
-        if self.count == 0 {
-            self.first = t;
-            self.worst = value;
-            self.worst_time = t;
-        } else if worse(value, self.worst) {
-            self.worst = value;
-            self.worst_time = t;
+    /// The samples `k`, in time order, where `value(k)` is `Some`, with `t` the sample times;
+    /// `worse(a, b)`: `a` is worse than `b` (ties keep the earliest).
+    pub(super) fn scan(t: &[f64], value: impl Fn(usize) -> Option<f64>, worse: fn(f64, f64) -> bool) -> Self {
+        let mut seen = Occurrences::default();
+        for (k, &tk) in t.iter().enumerate() {
+            let Some(v) = value(k) else { continue };
+            if seen.count == 0 {
+                (seen.first, seen.worst, seen.worst_time) = (tk, v, tk);
+            } else if worse(v, seen.worst) {
+                (seen.worst, seen.worst_time) = (v, tk);
+            }
+            seen.last = tk;
+            seen.count += 1;
         }
-        self.last = t;
-        self.count += 1;
+        seen
     }
 
     /// The warning reporting these occurrences (count and first/last time).
@@ -77,7 +81,9 @@ pub struct KinematicsSeries {
     pub summary: KinematicsSummary,
 }
 
-/// Accumulates the kinematic columns sample by sample (pre-sized, no reallocation).
+/// The kinematic columns of a cycle, filled batch by batch ([`for_each_batch`]) at each
+/// sample's index (pre-sized, no reallocation); extremes and warnings come from the finished
+/// columns.
 pub struct KinematicsCollector<'d> {
     design: &'d Design,
     max_condition: f64,
@@ -85,67 +91,48 @@ pub struct KinematicsCollector<'d> {
     pose: [Vec<f64>; 6],
     legs: [LegSeries; LEG_COUNT],
     condition: Vec<f64>,
-    /// Warm start of cond(J_x) from the previous sample (cold on the first).
-    condition_tracker: ConditionTracker,
-    below_min: [Occurrences; LEG_COUNT],
-    above_max: [Occurrences; LEG_COUNT],
-    near_singular: Occurrences,
-    singular_count: usize,
+    /// Warm start of cond(J_x) from the previous sample of the same lane (cold on its first).
+    condition_tracker: ConditionTracker<F64x4>,
 }
 
 impl<'d> KinematicsCollector<'d> {
     /// A collector for the input's design, condition bound and grid.
     pub fn for_input(input: &'d CycleInput) -> Self {
         let (design, max_condition) = (&input.design, input.max_condition);
-        let column = || Vec::with_capacity(input.time.count);
+        let column = || vec![0.0; input.time.count];
         let leg = || LegSeries { length: column(), velocity: column(), acceleration: column() };
         Self {
             design,
             max_condition,
-            t: column(),
+            t: input.time.times().collect(),
             pose: std::array::from_fn(|_| column()),
             legs: std::array::from_fn(|_| leg()),
             condition: column(),
             condition_tracker: ConditionTracker::new(),
-            below_min: Default::default(),
-            above_max: Default::default(),
-            near_singular: Occurrences::default(),
-            singular_count: 0,
         }
     }
 
-    /// Record one sample; returns its `cond(J_x)`.
-    pub fn push(&mut self, t: f64, state: &PoseState, kin: &Kinematics) -> f64 {
-        let actuator = &self.design.actuator;
-        self.t.push(t);
-        for (column, q) in self.pose.iter_mut().zip(state.q.iter()) {
-            column.push(*q);
-        }
-        for (i, (series, leg)) in self.legs.iter_mut().zip(kin.legs.iter()).enumerate() {
-            series.length.push(leg.length);
-            series.velocity.push(leg.velocity);
-            series.acceleration.push(leg.acceleration);
-            if leg.length < actuator.stroke_min {
-                self.below_min[i].record(t, leg.length, |a, b| a < b);
-            }
-            if leg.length > actuator.stroke_max {
-                self.above_max[i].record(t, leg.length, |a, b| a > b);
-            }
-        }
-        // Same value as `kin.condition()` (exact σ_max/σ_min), warm-started from the previous sample.
+    /// Record one batch; returns its lanes' `cond(J_x)`.
+    #[inline(always)]
+    pub fn push(&mut self, batch: &Batch, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>) -> F64x4 {
+        // Exact σ_max/σ_min (as `Kinematics::condition`), warm-started from each lane's previous sample.
         let condition = self.condition_tracker.condition(&kin.twist_jacobian);
-        self.condition.push(condition);
-        if condition > self.max_condition {
-            self.near_singular.record(t, condition, |a, b| a > b);
-        }
-        if condition >= CONDITION_CAP {
-            self.singular_count += 1;
+        for (j, k) in batch.samples() {
+            for (column, q) in self.pose.iter_mut().zip(state.q.iter()) {
+                column[k] = q.0[j];
+            }
+            for (series, leg) in self.legs.iter_mut().zip(kin.legs.iter()) {
+                series.length[k] = leg.length.0[j];
+                series.velocity[k] = leg.velocity.0[j];
+                series.acceleration[k] = leg.acceleration.0[j];
+            }
+            self.condition[k] = condition.0[j];
         }
         condition
     }
 
     pub fn finish(self) -> Result<KinematicsSeries, EngineError> {
-        if self.t.is_empty() || self.singular_count == self.t.len() {
+        if self.condition.iter().all(|c| *c >= CONDITION_CAP) {
             return Err(EngineError::Singular { max_condition: CONDITION_CAP });
         }
         for (k, column) in self.pose.iter().enumerate() {
@@ -177,9 +164,12 @@ impl<'d> KinematicsCollector<'d> {
 
         let mut warnings = Vec::new();
         for i in 0..LEG_COUNT {
+            let length = &self.legs[i].length;
+            let below_min = Occurrences::scan(&self.t, |k| (length[k] < actuator.stroke_min).then_some(length[k]), |a, b| a < b);
+            let above_max = Occurrences::scan(&self.t, |k| (length[k] > actuator.stroke_max).then_some(length[k]), |a, b| a > b);
             let sides = [
-                (&self.below_min[i], WarningCode::StrokeBelowMin, "shorter than the stroke minimum", actuator.stroke_min, "shortest"),
-                (&self.above_max[i], WarningCode::StrokeAboveMax, "longer than the stroke maximum", actuator.stroke_max, "longest"),
+                (&below_min, WarningCode::StrokeBelowMin, "shorter than the stroke minimum", actuator.stroke_min, "shortest"),
+                (&above_max, WarningCode::StrokeAboveMax, "longer than the stroke maximum", actuator.stroke_max, "longest"),
             ];
             for (seen, code, what, bound, extreme) in sides.into_iter().filter(|side| side.0.count > 0) {
                 let message = format!(
@@ -189,7 +179,8 @@ impl<'d> KinematicsCollector<'d> {
                 warnings.push(seen.warning(code, Some(i), message));
             }
         }
-        let ns = &self.near_singular;
+        let condition = &self.condition;
+        let ns = &Occurrences::scan(&self.t, |k| (condition[k] > self.max_condition).then_some(condition[k]), |a, b| a > b);
         if ns.count > 0 {
             let message = format!(
                 "near-singular pose (cond(J_x) > {:e}) at {} samples from t = {} s to t = {} s; worst {:.3e} at t = {} s: forces there are unreliable",
@@ -222,26 +213,72 @@ impl<'d> KinematicsCollector<'d> {
 /// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid.
 pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
     let mut collector = KinematicsCollector::for_input(input);
-    for_each_sample(input, |_, t, state, kin| {
-        collector.push(t, state, kin);
+    with_widest_lanes(#[inline(always)] || {
+        for_each_batch(input, #[inline(always)] |batch, state, kin| {
+            collector.push(batch, state, kin);
+        })
     })?;
     collector.finish()
 }
 
-/// Visit every sample of the request's grid, in order, as `(index, t, pose state, kinematics)`,
-/// with one kinematics workspace reused throughout; every sample goes through
-/// [`super::progress::sample`] (accounting and cooperative cancellation).
-pub(super) fn for_each_sample(
+/// [`BATCH`] samples of the grid computed in lockstep (one lane each).
+///
+/// Lane `j` walks the `j`-th of [`BATCH`] contiguous runs of the grid, so each lane's samples
+/// are one step apart (the cond(J_x) warm start stays warm). Past the end of the grid a lane
+/// repeats the last sample and is inactive: its results are not recorded.
+#[derive(Debug, Clone, Copy)]
+pub struct Batch {
+    /// Sample index of each lane.
+    pub index: [usize; BATCH],
+    /// The lane holds a sample of its own (not a repeat past the end of the grid).
+    pub active: [bool; BATCH],
+}
+
+impl Batch {
+    /// Step `step` of a grid of `count` samples walked in runs of `run` samples.
+    #[inline(always)]
+    fn at(step: usize, run: usize, count: usize) -> Self {
+        let own = |j: usize| j * run + step;
+        Self { index: std::array::from_fn(|j| own(j).min(count - 1)), active: std::array::from_fn(|j| own(j) < count) }
+    }
+
+    /// `(lane, sample index)` of the active lanes.
+    #[inline(always)]
+    pub fn samples(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (0..BATCH).filter(|j| self.active[*j]).map(|j| (j, self.index[j]))
+    }
+}
+
+/// Visit every sample of the request's grid once, [`BATCH`] at a time in lockstep, as
+/// `(batch, pose states, kinematics)`, with one kinematics workspace reused throughout; every
+/// sample goes through [`super::progress::samples`] (accounting and cooperative cancellation).
+#[inline(always)]
+pub(super) fn for_each_batch(
     input: &CycleInput,
-    mut visit: impl FnMut(usize, f64, &PoseState, &Kinematics),
+    mut visit: impl FnMut(&Batch, &PoseState<F64x4>, &Kinematics<F64x4>),
 ) -> Result<(), EngineError> {
-    let mut kin = Kinematics::default();
-    for (k, t) in input.time.times().enumerate() {
-        super::progress::sample(t)?;
-        let state = input.trajectory.state(t);
-        inverse_kinematics_into(&input.design, &state, &mut kin)
-            .map_err(|d| EngineError::DegenerateLeg { t, leg: d.leg })?;
-        visit(k, t, &state, &kin);
+    let count = input.time.count;
+    let run = count.div_ceil(BATCH);
+    let mut kin = Kinematics::<F64x4>::default();
+    for step in 0..run {
+        let batch = Batch::at(step, run, count);
+        let t = batch.index.map(|k| input.time.time(k));
+        super::progress::samples(batch.samples().count() as u64, t[0])?;
+        let states = t.map(|t| input.trajectory.state(t));
+        let state = PoseState::<F64x4>::gather(&states);
+        if inverse_kinematics_into(&input.design, &state, &mut kin).is_err() {
+            return Err(first_degenerate_leg(input));
+        }
+        visit(&batch, &state, &kin);
     }
     Ok(())
+}
+
+/// The earliest sample with a degenerate leg, in time order (the lanes of a batch are not).
+fn first_degenerate_leg(input: &CycleInput) -> EngineError {
+    input
+        .time
+        .times()
+        .find_map(|t| inverse_kinematics(&input.design, &input.trajectory.state(t)).err().map(|d| (t, d.leg)))
+        .map_or(EngineError::DegenerateLeg { t: input.time.start, leg: 0 }, |(t, leg)| EngineError::DegenerateLeg { t, leg })
 }

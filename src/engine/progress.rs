@@ -57,14 +57,22 @@ pub fn track<R>(flag: CancelFlag, work: impl FnOnce() -> R) -> (R, u64) {
 }
 
 /// Account one sample at time `t` (s); `Err(Cancelled)` once the computation is cancelled.
-/// Call it at the top of every sample loop of the engine.
+/// Call it (or [`samples`]) at the top of every sample loop of the engine.
 pub fn sample(t: f64) -> Result<(), EngineError> {
-    let n = SAMPLES.with(|s| {
-        let n = s.get().wrapping_add(1);
-        s.set(n);
-        n
+    samples(1, t)
+}
+
+/// Account `count` samples, the first at time `t` (s); `Err(Cancelled)` once the computation
+/// is cancelled (checked whenever the count passes a multiple of [`CHECK_EVERY`]).
+pub fn samples(count: u64, t: f64) -> Result<(), EngineError> {
+    let (before, after) = SAMPLES.with(|s| {
+        let before = s.get();
+        let after = before.wrapping_add(count);
+        s.set(after);
+        (before, after)
     });
-    if n.is_multiple_of(CHECK_EVERY) && FLAG.with(|f| f.borrow().as_ref().is_some_and(CancelFlag::is_cancelled)) {
+    let checkpoint = before / CHECK_EVERY != after / CHECK_EVERY;
+    if checkpoint && FLAG.with(|f| f.borrow().as_ref().is_some_and(CancelFlag::is_cancelled)) {
         return Err(EngineError::Cancelled { t });
     }
     Ok(())

@@ -200,18 +200,18 @@ pub struct Mask4(pub [u64; BATCH]);
 impl F64x4 {
     #[inline(always)]
     fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        F64x4([f(self.0[0]), f(self.0[1]), f(self.0[2]), f(self.0[3])])
+        F64x4(std::array::from_fn(|j| f(self.0[j])))
     }
     #[inline(always)]
     fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
         let (a, b) = (self.0, other.0);
-        F64x4([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
+        F64x4(std::array::from_fn(|j| f(a[j], b[j])))
     }
     #[inline(always)]
     fn compare(self, other: Self, f: impl Fn(f64, f64) -> bool) -> Mask4 {
         let (a, b) = (self.0, other.0);
         let m = |x: bool| if x { u64::MAX } else { 0 };
-        Mask4([m(f(a[0], b[0])), m(f(a[1], b[1])), m(f(a[2], b[2])), m(f(a[3], b[3]))])
+        Mask4(std::array::from_fn(|j| m(f(a[j], b[j]))))
     }
 }
 
@@ -219,7 +219,7 @@ impl Mask4 {
     #[inline(always)]
     fn zip(self, other: Self, f: impl Fn(u64, u64) -> u64) -> Self {
         let (a, b) = (self.0, other.0);
-        Mask4([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
+        Mask4(std::array::from_fn(|j| f(a[j], b[j])))
     }
 }
 
@@ -336,7 +336,7 @@ impl Lane for F64x4 {
     #[inline(always)]
     fn select(mask: Mask4, yes: Self, no: Self) -> Self {
         let blend = |j: usize| f64::from_bits((yes.0[j].to_bits() & mask.0[j]) | (no.0[j].to_bits() & !mask.0[j]));
-        F64x4([blend(0), blend(1), blend(2), blend(3)])
+        F64x4(std::array::from_fn(blend))
     }
     #[inline(always)]
     fn mask_and(a: Mask4, b: Mask4) -> Mask4 {
@@ -372,16 +372,59 @@ impl Lane for F64x4 {
     }
 }
 
+/// Run `work` with the widest vector instructions this CPU has: with AVX2 (one instruction
+/// per [`F64x4`] operation instead of two) where available, else with the baseline SSE2.
+///
+/// The engine's batch loops run inside; the kernels they call are `#[inline(always)]` so that
+/// they are compiled into both variants. Results are the same bit for bit: each lane performs
+/// the same IEEE operations either way (no FMA contraction, correctly rounded `sqrt` and `/`).
+#[inline(always)]
+pub fn with_widest_lanes<R>(work: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn with_avx2<R>(work: impl FnOnce() -> R) -> R {
+            work()
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { with_avx2(work) };
+        }
+    }
+    work()
+}
+
+/// `m v`, written out: nalgebra's generic product is not inlined into the AVX2 variant of
+/// [`with_widest_lanes`]. Same operations in the same order as nalgebra's (column by column).
+#[inline(always)]
+pub fn mat_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<S>) -> Vector3<S> {
+    Vector3::from_fn(|r, _| m[(r, 0)] * v.x + m[(r, 1)] * v.y + m[(r, 2)] * v.z)
+}
+
+/// `m v` for a design constant `v` (the same in every lane), as [`mat_vec`].
+#[inline(always)]
+pub fn mat_const_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<f64>) -> Vector3<S> {
+    Vector3::from_fn(|r, _| m[(r, 0)] * v.x + m[(r, 1)] * v.y + m[(r, 2)] * v.z)
+}
+
+/// `a b`, column by column with [`mat_vec`].
+#[inline(always)]
+pub fn mat_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
+    let columns = [0, 1, 2].map(|c| mat_vec(a, &b.column(c).into_owned()));
+    Matrix3::from_fn(|r, c| columns[c][r])
+}
+
+/// `a b` for a design constant `b`, column by column with [`mat_const_vec`].
+#[inline(always)]
+pub fn mat_const_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<f64>) -> Matrix3<S> {
+    let columns = [0, 1, 2].map(|c| mat_const_vec(a, &b.column(c).into_owned()));
+    Matrix3::from_fn(|r, c| columns[c][r])
+}
+
 /// A design constant, the same in every lane.
 #[inline(always)]
 pub fn splat3<S: Lane>(v: &Vector3<f64>) -> Vector3<S> {
     v.map(S::splat)
-}
-
-/// A 3×3 design constant, the same in every lane.
-#[inline(always)]
-pub fn splat33<S: Lane>(m: &Matrix3<f64>) -> Matrix3<S> {
-    m.map(S::splat)
 }
 
 /// Lane `j` of a 6-vector.

@@ -40,6 +40,7 @@ pub struct EulerTrig<S: Lane = f64> {
 }
 
 impl<S: Lane> EulerTrig<S> {
+    #[inline(always)]
     pub fn new(alpha: S, beta: S, gamma: S) -> Self {
         let (sa, ca) = alpha.sin_cos();
         let (sb, cb) = beta.sin_cos();
@@ -48,6 +49,7 @@ impl<S: Lane> EulerTrig<S> {
     }
 
     /// `R = Rz(γ) Ry(β) Rx(α)` (MODEL.md §1, seed eq. 1–2).
+    #[inline(always)]
     pub fn rotation(&self) -> Matrix3<S> {
         let Self { sa, ca, sb, cb, sg, cg } = *self;
         Matrix3::new(
@@ -67,6 +69,7 @@ impl<S: Lane> EulerTrig<S> {
     ///
     /// `E = [[cγcβ, −sγ, 0], [sγcβ, cγ, 0], [−sβ, 0, 1]]`: its columns are the rotation axes of
     /// α (`Rz Ry e_x`), β (`Rz e_y`) and γ (`e_z`) in the base frame.
+    #[inline(always)]
     pub fn rate_matrix(&self) -> Matrix3<S> {
         let Self { sb, cb, sg, cg, .. } = *self;
         let (zero, one) = (S::zero(), S::one());
@@ -75,6 +78,7 @@ impl<S: Lane> EulerTrig<S> {
 
     /// Time derivative `Ė` of [`Self::rate_matrix`] for rates `β̇, γ̇` (MODEL.md §3,
     /// `ω̇ = E q̈_e + Ė q̇_e`).
+    #[inline(always)]
     pub fn rate_matrix_dot(&self, beta_dot: S, gamma_dot: S) -> Matrix3<S> {
         let Self { sb, cb, sg, cg, .. } = *self;
         let zero = S::zero();
@@ -131,27 +135,31 @@ pub fn solve_transposed(j: &Mat6, b: &Vec6) -> Option<Vec6> {
 
 /// [`solve_transposed`] of every lane: `x` and, per lane, whether every pivot was nonzero
 /// (where one was zero, that lane of `x` is not a solution).
+///
+/// Lane 0's partial pivoting orders the rows of every lane, so all lanes share one instruction
+/// stream; a lane for which some pivot is not its column's largest magnitude (the row order of
+/// nearby samples rarely differs) is then solved again on its own, with its own pivoting.
+#[inline(always)]
 pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vector6<S>, S::Mask) {
     // Jᵀ's rows are J's columns, contiguous in nalgebra's column-major storage.
     let entries = j.as_slice();
     let mut m: [[S; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| entries[6 * r + c]));
     let mut y: [S; 6] = std::array::from_fn(|r| b[r]);
     let mut regular = S::mask_splat(true);
+    let mut pivoted = S::mask_splat(true);
     unroll_six!(k => {
-        // Partial pivoting by compare-and-swap into row k: every index stays a compile-time
-        // constant (the rows live in registers) and the swap is a per-lane select. The pivot has
-        // the column's largest magnitude, as in a textbook search; the other rows' order
-        // differs, so on exact ties another row may be chosen.
+        // Partial pivoting by compare-and-swap into row k, decided by lane 0: the indexes stay
+        // compile-time constants and, along a cycle, the branches repeat from one sample to the
+        // next. The pivot has the column's largest magnitude, as in a textbook search; the other
+        // rows' order differs, so on exact ties another row may be chosen.
         for i in k + 1..6 {
-            let swap = m[i][k].abs().gt(m[k][k].abs());
-            for c in k..6 {
-                let (upper, lower) = (m[k][c], m[i][c]);
-                m[k][c] = S::select(swap, lower, upper);
-                m[i][c] = S::select(swap, upper, lower);
+            if m[i][k].lane(0).abs() > m[k][k].lane(0).abs() {
+                m.swap(i, k);
+                y.swap(i, k);
             }
-            let (upper, lower) = (y[k], y[i]);
-            y[k] = S::select(swap, lower, upper);
-            y[i] = S::select(swap, upper, lower);
+        }
+        for row in m.iter().skip(k + 1) {
+            pivoted = S::mask_and(pivoted, S::mask_not(row[k].abs().gt(m[k][k].abs())));
         }
         regular = S::mask_and(regular, S::mask_not(m[k][k].equal(S::zero())));
         let inv = S::one() / m[k][k];
@@ -171,7 +179,18 @@ pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vecto
         }
         y[k] /= m[k][k];
     });
-    (Vector6::from_column_slice(&y), regular)
+    let mut x = Vector6::from_column_slice(&y);
+    // Lane 0 always passes its own pivoting, so the one-lane instance never gets here.
+    if S::LANES > 1 && !S::all(pivoted) {
+        for lane in (0..S::LANES).filter(|l| !S::mask_lane(pivoted, *l)) {
+            let (alone, ok) = solve_transposed_lanes(&j.map(|v| v.lane(lane)), &b.map(|v| v.lane(lane)));
+            for r in 0..6 {
+                x[r] = x[r].with_lane(lane, alone[r]);
+            }
+            regular = S::mask_with_lane(regular, lane, ok);
+        }
+    }
+    (x, regular)
 }
 
 /// Largest singular value over the smallest, `σ_max / σ_min`, in SI units (m, rad): the exact
@@ -264,6 +283,7 @@ impl<S: Lane> ConditionTracker<S> {
     }
 
     /// `cond(m)` of every lane, each warm-started from the same lane of the previous call.
+    #[inline(always)]
     pub fn condition(&mut self, m: &Matrix6<S>) -> S {
         // cond is scale-invariant: scale the largest entry to 1 (no over- or underflow in JᵀJ).
         let scale = largest_magnitude(m);
@@ -333,6 +353,7 @@ fn cold_condition<S: Lane>(a: &Sym6<S>, m: &Matrix6<S>, j: usize) -> (f64, Optio
 }
 
 /// The extremes `max ≥ min > 0` of `JᵀJ` give cond ≤ [`TRACKER_CONDITION_LIMIT`]: the tracker answers.
+#[inline(always)]
 fn moderate<S: Lane>(max: S, min: S) -> S::Mask {
     S::mask_and(min.gt(S::zero()), (min * (TRACKER_CONDITION_LIMIT * TRACKER_CONDITION_LIMIT)).ge(max))
 }
@@ -350,6 +371,7 @@ type PairSym6<S> = [[Pair<S>; 6]; 6];
 
 /// `max |m_rc|`, or NaN when an entry is NaN (six independent running maxima: a single fold
 /// would be a 36-long dependent chain).
+#[inline(always)]
 fn largest_magnitude<S: Lane>(m: &Matrix6<S>) -> S {
     let mut column_max = [S::zero(); 6];
     let mut nan = S::mask_splat(false);
@@ -364,6 +386,7 @@ fn largest_magnitude<S: Lane>(m: &Matrix6<S>) -> S {
 }
 
 /// `(J/scale)ᵀ(J/scale)`: the Gram matrix of the Jacobian scaled by `1/scale` (`scale` finite, > 0).
+#[inline(always)]
 fn scaled_gram<S: Lane>(j: &Matrix6<S>, scale: S) -> Sym6<S> {
     // Multiply by the reciprocal unless it overflows (a subnormal `scale`).
     let inv = S::one() / scale;
@@ -387,6 +410,7 @@ fn scaled_gram<S: Lane>(j: &Matrix6<S>, scale: S) -> Sym6<S> {
 }
 
 /// `A − shifts[p]·I` for each lane `p`.
+#[inline(always)]
 fn shifted<S: Lane>(a: &Sym6<S>, shifts: Pair<S>) -> PairSym6<S> {
     let mut m = [[[S::zero(); 2]; 6]; 6];
     for r in 0..6 {
@@ -399,6 +423,7 @@ fn shifted<S: Lane>(a: &Sym6<S>, shifts: Pair<S>) -> PairSym6<S> {
 }
 
 /// `x_pᵀ y_p` per lane.
+#[inline(always)]
 fn dot<S: Lane>(x: &PairVec6<S>, y: &PairVec6<S>) -> Pair<S> {
     let mut s = [S::zero(); 2];
     for r in 0..6 {
@@ -410,6 +435,7 @@ fn dot<S: Lane>(x: &PairVec6<S>, y: &PairVec6<S>) -> Pair<S> {
 }
 
 /// `x_pᵀ A x_p` per lane.
+#[inline(always)]
 fn quadratic_form<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> Pair<S> {
     let mut ax = [[S::zero(); 2]; 6];
     for r in 0..6 {
@@ -431,6 +457,7 @@ fn quadratic_form<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> Pair<S> {
 /// is positive definite and `A − ρ_max I` negative definite but for one tiny eigenvalue (the one
 /// inverse iteration wants to amplify). A poor solve can only cost a certification, never a
 /// wrong result.
+#[inline(always)]
 fn rayleigh_quotient_steps<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> (Pair<S>, PairVec6<S>) {
     let (xx, xax) = (dot(x, x), quadratic_form(a, x));
     let rho = [xax[0] / xx[0], xax[1] / xx[1]];
@@ -460,6 +487,7 @@ fn rayleigh_quotient_steps<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> (Pair<S>, P
 
 /// `m = L D Lᵀ` of both symmetric matrices, without pivoting, in place: on return the strictly
 /// lower part of `m` holds the unit lower-triangular `L`s; the pivots `D` are returned.
+#[inline(always)]
 fn ldlt_in_place<S: Lane>(l: &mut PairSym6<S>) -> PairVec6<S> {
     let mut d = [[S::zero(); 2]; 6];
     // Unrolled over the pivot index: every inner loop then has constant bounds and is unrolled
@@ -487,6 +515,7 @@ fn ldlt_in_place<S: Lane>(l: &mut PairSym6<S>) -> PairVec6<S> {
 }
 
 /// `y` with `L D Lᵀ y = x` per lane, from [`ldlt_in_place`]'s factors.
+#[inline(always)]
 fn ldlt_solve<S: Lane>(l: &PairSym6<S>, d: &PairVec6<S>, x: &PairVec6<S>) -> PairVec6<S> {
     let mut y = *x;
     unroll_six!(i => {

@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, Vector3, Vector6};
 
-use super::lane::Lane;
+use super::lane::{mat_vec, Lane};
 use super::math::EulerTrig;
 
 /// Names of the six pose coordinates, in order; used in field paths and column names.
@@ -29,6 +29,7 @@ impl PoseState {
 
 impl<S: Lane> PoseState<S> {
     /// The lanes' states: lane `j` is `lanes[j]` (`S::LANES` of them).
+    #[inline(always)]
     pub fn gather(lanes: &[PoseState]) -> Self {
         debug_assert_eq!(lanes.len(), S::LANES);
         let column = |pick: fn(&PoseState) -> &Vector6<f64>| {
@@ -37,26 +38,33 @@ impl<S: Lane> PoseState<S> {
         Self { q: column(|s| &s.q), q_dot: column(|s| &s.q_dot), q_ddot: column(|s| &s.q_ddot) }
     }
 
+    #[inline(always)]
     pub fn position(&self) -> Vector3<S> {
         self.q.fixed_rows::<3>(0).into_owned()
     }
+    #[inline(always)]
     pub fn velocity(&self) -> Vector3<S> {
         self.q_dot.fixed_rows::<3>(0).into_owned()
     }
+    #[inline(always)]
     pub fn acceleration(&self) -> Vector3<S> {
         self.q_ddot.fixed_rows::<3>(0).into_owned()
     }
+    #[inline(always)]
     pub fn euler(&self) -> Vector3<S> {
         self.q.fixed_rows::<3>(3).into_owned()
     }
+    #[inline(always)]
     pub fn euler_dot(&self) -> Vector3<S> {
         self.q_dot.fixed_rows::<3>(3).into_owned()
     }
+    #[inline(always)]
     pub fn euler_ddot(&self) -> Vector3<S> {
         self.q_ddot.fixed_rows::<3>(3).into_owned()
     }
 
     /// Sines and cosines of the Euler angles (one evaluation serves R, E and Ė).
+    #[inline(always)]
     pub fn euler_trig(&self) -> EulerTrig<S> {
         EulerTrig::new(self.q[3], self.q[4], self.q[5])
     }
@@ -77,8 +85,9 @@ impl<S: Lane> PoseState<S> {
     }
 
     /// `ω = E q̇_e` from this pose's [`Self::euler_trig`] `trig`.
+    #[inline(always)]
     pub fn angular_velocity_from(&self, trig: &EulerTrig<S>) -> Vector3<S> {
-        trig.rate_matrix() * self.euler_dot()
+        mat_vec(&trig.rate_matrix(), &self.euler_dot())
     }
 
     /// Angular acceleration in the base frame, `ω̇ = E q̈_e + Ė q̇_e` (MODEL.md §3).
@@ -87,9 +96,10 @@ impl<S: Lane> PoseState<S> {
     }
 
     /// `(ω, ω̇)` from this pose's [`Self::euler_trig`] `trig`: `ω = E q̇_e`, `ω̇ = E q̈_e + Ė q̇_e`.
+    #[inline(always)]
     pub fn angular_rates(&self, trig: &EulerTrig<S>) -> (Vector3<S>, Vector3<S>) {
         let e_dot = trig.rate_matrix_dot(self.q_dot[4], self.q_dot[5]);
-        let omega_dot = trig.rate_matrix() * self.euler_ddot() + e_dot * self.euler_dot();
+        let omega_dot = mat_vec(&trig.rate_matrix(), &self.euler_ddot()) + mat_vec(&e_dot, &self.euler_dot());
         (self.angular_velocity_from(trig), omega_dot)
     }
 }

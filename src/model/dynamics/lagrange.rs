@@ -41,6 +41,7 @@ use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 
 /// Inverse dynamics of one sample (or of every lane) with the seed's lumped legs (MODEL.md §4, `paper`).
+#[inline(always)]
 pub fn lagrange<S: Lane>(
     design: &Design,
     state: &PoseState<S>,

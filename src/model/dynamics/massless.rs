@@ -11,6 +11,7 @@ use crate::model::pose::PoseState;
 
 /// Inverse dynamics of one sample (or of every lane) with massless legs: the actuator masses
 /// in the design are ignored.
+#[inline(always)]
 pub fn massless<S: Lane>(
     design: &Design,
     state: &PoseState<S>,

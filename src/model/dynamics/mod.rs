@@ -17,7 +17,7 @@ use nalgebra::{Vector3, Vector6};
 
 use super::design::Design;
 use super::kinematics::Kinematics;
-use super::lane::{splat3, splat33, Lane};
+use super::lane::{mat_const_mat, mat_const_vec, mat_mat, mat_vec, splat3, Lane};
 use super::math::{self, Vec3};
 use super::pose::PoseState;
 
@@ -55,6 +55,7 @@ impl Wrench {
 
 impl<S: Lane> Wrench<S> {
     /// The lanes' wrenches: lane `j` is `lanes[j]` (`S::LANES` of them).
+    #[inline(always)]
     pub fn gather(lanes: &[&Wrench]) -> Self {
         debug_assert_eq!(lanes.len(), S::LANES);
         Self {
@@ -77,6 +78,7 @@ pub struct DrivingForces<S: Lane = f64> {
 impl<S: Lane> DrivingForces<S> {
     /// The forces `φ + extra` (N), `φ` solving `J_xᵀ φ = w` (LU, never an explicit inverse):
     /// irregular where `J_x` is singular or `φ` is not finite.
+    #[inline(always)]
     fn solve(kin: &Kinematics<S>, wrench: &Vector6<S>, extra: Vector6<S>) -> Self {
         let (phi, solvable) = math::solve_transposed_lanes(&kin.twist_jacobian, wrench);
         let regular = phi.iter().fold(solvable, |all, f| S::mask_and(all, f.is_finite()));
@@ -84,6 +86,7 @@ impl<S: Lane> DrivingForces<S> {
     }
 
     /// Per-leg power `P_i = f_i l̇_i` (W), MODEL.md §5.
+    #[inline(always)]
     pub fn power(&self, kin: &Kinematics<S>) -> Vector6<S> {
         Vector6::from_fn(|i, _| self.force[i] * kin.legs[i].velocity)
     }
@@ -107,6 +110,7 @@ pub fn inverse_dynamics(
 }
 
 /// [`inverse_dynamics`] of every lane; [`DrivingForces::regular`] says where it succeeded.
+#[inline(always)]
 pub fn inverse_dynamics_lanes<S: Lane>(
     model: LegModel,
     design: &Design,
@@ -125,6 +129,7 @@ pub fn inverse_dynamics_lanes<S: Lane>(
 /// The wrench `[F; N]` the legs must apply to the mantle, about O1, base frame (MODEL.md §4):
 /// `F = M (a_c − g) − F_ext`, `N = I_w ω̇ + ω × I_w ω + r_c × M (a_c − g) − N_ext`, with
 /// `r_c = R c`, `a_c = p̈ + ω̇ × r_c + ω × (ω × r_c)`, `I_w = R I_c Rᵀ`.
+#[inline(always)]
 pub fn mantle_wrench<S: Lane>(
     design: &Design,
     state: &PoseState<S>,
@@ -134,16 +139,17 @@ pub fn mantle_wrench<S: Lane>(
 ) -> Vector6<S> {
     let mantle = &design.mantle;
     let (w, w_dot) = (&kin.angular_velocity, &kin.angular_acceleration);
-    let r_c = kin.rotation * splat3::<S>(&mantle.com);
+    let r_c = mat_const_vec(&kin.rotation, &mantle.com);
     let a_c = state.acceleration() + w_dot.cross(&r_c) + w.cross(&w.cross(&r_c));
-    let inertia = kin.rotation * splat33::<S>(&mantle.inertia) * kin.rotation.transpose();
+    let inertia = mat_mat(&mat_const_mat(&kin.rotation, &mantle.inertia), &kin.rotation.transpose());
     let inertial = (a_c - splat3(gravity)) * S::splat(mantle.mass);
     let force = inertial - external.force;
-    let moment = inertia * w_dot + w.cross(&(inertia * w)) + r_c.cross(&inertial) - external.moment;
+    let moment = mat_vec(&inertia, w_dot) + w.cross(&mat_vec(&inertia, w)) + r_c.cross(&inertial) - external.moment;
     Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
 }
 
 /// The wrench `[F; R a_i × F]` about O1 of a force `F` applied at top joint `i` (`arm` = `R a_i`).
+#[inline(always)]
 pub(crate) fn wrench_at<S: Lane>(arm: &Vector3<S>, force: &Vector3<S>) -> Vector6<S> {
     let m = arm.cross(force);
     Vector6::new(force.x, force.y, force.z, m.x, m.y, m.z)

@@ -16,6 +16,7 @@ use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 
 /// Inverse dynamics of one sample (or of every lane) with massive legs (MODEL.md §4, `full`).
+#[inline(always)]
 pub fn newton_euler<S: Lane>(
     design: &Design,
     state: &PoseState<S>,
