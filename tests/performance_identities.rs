@@ -7,7 +7,7 @@ use crusher_cycle::api::output::render;
 use crusher_cycle::api::routes::PAPER_EXAMPLE;
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics};
-use crusher_cycle::model::dynamics::Wrench;
+use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crusher_cycle::model::math::Vec3;
 use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::lane::BATCH;
@@ -42,6 +42,30 @@ fn collector_condition_equals_the_svd_over_the_paper_cycle() {
         // Cold on the first sample of a run; along the smooth paper trajectory every later one
         // is certified from the warm start (the fast path is the one in use).
         assert_eq!(tracker.warm_started(), k % run > 0, "t = {t}");
+    }
+}
+
+/// The engine computes four samples in lockstep (AVX2 where the CPU has it): every sample's
+/// kinematics and forces equal the one-sample kernels', bit for bit, for every leg model.
+#[test]
+fn lockstep_cycle_equals_the_one_sample_kernels_bit_for_bit() {
+    for model in [LegModel::Full, LegModel::Paper, LegModel::Massless] {
+        let mut input = paper_request().to_model(1_000_000).expect("example is valid");
+        input.leg_model = model;
+        let series = run_dynamics(&input, None).expect("analysable");
+        for (k, t) in input.time.times().enumerate() {
+            let state = input.trajectory.state(t);
+            let kin = inverse_kinematics(&input.design, &state).expect("regular");
+            let forces = inverse_dynamics(model, &input.design, &state, &kin, &input.gravity, &Wrench::ZERO).expect("regular");
+            for i in 0..6 {
+                let leg = &series.kinematics.legs[i];
+                let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+                assert!(same(leg.length[k], kin.legs[i].length), "{model:?} t = {t} leg {i} length");
+                assert!(same(leg.velocity[k], kin.legs[i].velocity), "{model:?} t = {t} leg {i} velocity");
+                assert!(same(leg.acceleration[k], kin.legs[i].acceleration), "{model:?} t = {t} leg {i} acceleration");
+                assert!(same(series.force[i][k], forces.force[i]), "{model:?} t = {t} leg {i} force");
+            }
+        }
     }
 }
 

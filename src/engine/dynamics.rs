@@ -153,20 +153,30 @@ impl<'d> ForceCollector<'d> {
         let force_max = std::array::from_fn(|i| samples().map(|k| self.force[i][k]).fold(f64::NEG_INFINITY, f64::max));
         let leg_power_max =
             std::array::from_fn(|i| samples().map(|k| self.leg_power[i][k]).fold(f64::NEG_INFINITY, f64::max));
-        // (value, leg, sample) of the largest |f|, then of the largest P.
-        let (force_peak, force_peak_leg, force_peak_sample) = samples()
-            .flat_map(|k| (0..LEG_COUNT).map(move |i| (k, i)))
-            .fold((f64::NEG_INFINITY, 0, 0), |best, (k, i)| {
-                let f = self.force[i][k].abs();
-                if f > best.0 { (f, i, k) } else { best }
+        // (value, leg, sample) of the largest |f| (on ties the earliest sample, then the lowest
+        // leg), then of the largest P.
+        let (force_peak, force_peak_leg, force_peak_sample) = (0..LEG_COUNT)
+            .map(|i| {
+                let (f, k) = samples().fold((f64::NEG_INFINITY, 0), |best, k| {
+                    let f = self.force[i][k].abs();
+                    if f > best.0 { (f, k) } else { best }
+                });
+                (f, i, k)
+            })
+            .fold((f64::NEG_INFINITY, 0, 0), |best, (f, i, k)| {
+                if f > best.0 || (f == best.0 && k < best.2) { (f, i, k) } else { best }
             });
         let (power_peak, power_peak_sample) = samples()
             .fold((f64::NEG_INFINITY, 0), |best, k| if self.power[k] > best.0 { (self.power[k], k) } else { best });
 
         let warnings = &mut kinematics.summary.warnings;
         let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
+        // The scans only run when an extreme shows there is something to report.
         let above_rating: [Occurrences; LEG_COUNT] = std::array::from_fn(|i| {
             let force = &self.force[i];
+            if force_min[i].abs().max(force_max[i].abs()) <= rating {
+                return Occurrences::default();
+            }
             Occurrences::scan(t, |k| (self.valid[k] && force[k].abs() > rating).then_some(force[k].abs()), |a, b| a > b)
         });
         for (i, over) in above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
@@ -179,7 +189,11 @@ impl<'d> ForceCollector<'d> {
                 ),
             ));
         }
-        let omitted = &Occurrences::scan(t, |k| (!self.valid[k]).then_some(self.condition[k]), |a, b| a > b);
+        let omitted = &if self.valid.iter().all(|v| *v) {
+            Occurrences::default()
+        } else {
+            Occurrences::scan(t, |k| (!self.valid[k]).then_some(self.condition[k]), |a, b| a > b)
+        };
         if omitted.count > 0 {
             warnings.push(omitted.warning(
                 WarningCode::ForcesOmitted,

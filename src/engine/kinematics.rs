@@ -165,8 +165,17 @@ impl<'d> KinematicsCollector<'d> {
         let mut warnings = Vec::new();
         for i in 0..LEG_COUNT {
             let length = &self.legs[i].length;
-            let below_min = Occurrences::scan(&self.t, |k| (length[k] < actuator.stroke_min).then_some(length[k]), |a, b| a < b);
-            let above_max = Occurrences::scan(&self.t, |k| (length[k] > actuator.stroke_max).then_some(length[k]), |a, b| a > b);
+            // The scans only run when the extremes show there is something to report.
+            let below_min = if length_min[i] < actuator.stroke_min {
+                Occurrences::scan(&self.t, |k| (length[k] < actuator.stroke_min).then_some(length[k]), |a, b| a < b)
+            } else {
+                Occurrences::default()
+            };
+            let above_max = if length_max[i] > actuator.stroke_max {
+                Occurrences::scan(&self.t, |k| (length[k] > actuator.stroke_max).then_some(length[k]), |a, b| a > b)
+            } else {
+                Occurrences::default()
+            };
             let sides = [
                 (&below_min, WarningCode::StrokeBelowMin, "shorter than the stroke minimum", actuator.stroke_min, "shortest"),
                 (&above_max, WarningCode::StrokeAboveMax, "longer than the stroke maximum", actuator.stroke_max, "longest"),
@@ -180,7 +189,11 @@ impl<'d> KinematicsCollector<'d> {
             }
         }
         let condition = &self.condition;
-        let ns = &Occurrences::scan(&self.t, |k| (condition[k] > self.max_condition).then_some(condition[k]), |a, b| a > b);
+        let ns = &if jacobian_condition_max > self.max_condition {
+            Occurrences::scan(&self.t, |k| (condition[k] > self.max_condition).then_some(condition[k]), |a, b| a > b)
+        } else {
+            Occurrences::default()
+        };
         if ns.count > 0 {
             let message = format!(
                 "near-singular pose (cond(J_x) > {:e}) at {} samples from t = {} s to t = {} s; worst {:.3e} at t = {} s: forces there are unreliable",

@@ -12,7 +12,7 @@
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
-use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3};
 use num_traits::{One, Zero};
 
 /// A real number, or several in lockstep: everything the kernels do to a quantity.
@@ -398,49 +398,35 @@ pub fn with_widest_lanes<R>(work: impl FnOnce() -> R) -> R {
 /// [`with_widest_lanes`]. Same operations in the same order as nalgebra's (column by column).
 #[inline(always)]
 pub fn mat_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<S>) -> Vector3<S> {
-    Vector3::from_fn(|r, _| m[(r, 0)] * v.x + m[(r, 1)] * v.y + m[(r, 2)] * v.z)
+    let row = |r: usize| m[(r, 0)] * v.x + m[(r, 1)] * v.y + m[(r, 2)] * v.z;
+    Vector3::new(row(0), row(1), row(2))
 }
 
 /// `m v` for a design constant `v` (the same in every lane), as [`mat_vec`].
 #[inline(always)]
 pub fn mat_const_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<f64>) -> Vector3<S> {
-    Vector3::from_fn(|r, _| m[(r, 0)] * v.x + m[(r, 1)] * v.y + m[(r, 2)] * v.z)
+    let row = |r: usize| m[(r, 0)] * v.x + m[(r, 1)] * v.y + m[(r, 2)] * v.z;
+    Vector3::new(row(0), row(1), row(2))
 }
 
 /// `a b`, column by column with [`mat_vec`].
 #[inline(always)]
 pub fn mat_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
-    let columns = [0, 1, 2].map(|c| mat_vec(a, &b.column(c).into_owned()));
-    Matrix3::from_fn(|r, c| columns[c][r])
+    let [c0, c1, c2] = [0, 1, 2].map(|c| mat_vec(a, &Vector3::new(b[(0, c)], b[(1, c)], b[(2, c)])));
+    Matrix3::from_columns(&[c0, c1, c2])
 }
 
 /// `a b` for a design constant `b`, column by column with [`mat_const_vec`].
 #[inline(always)]
 pub fn mat_const_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<f64>) -> Matrix3<S> {
-    let columns = [0, 1, 2].map(|c| mat_const_vec(a, &b.column(c).into_owned()));
-    Matrix3::from_fn(|r, c| columns[c][r])
+    let [c0, c1, c2] = [0, 1, 2].map(|c| mat_const_vec(a, &Vector3::new(b[(0, c)], b[(1, c)], b[(2, c)])));
+    Matrix3::from_columns(&[c0, c1, c2])
 }
 
 /// A design constant, the same in every lane.
 #[inline(always)]
 pub fn splat3<S: Lane>(v: &Vector3<f64>) -> Vector3<S> {
     v.map(S::splat)
-}
-
-/// Lane `j` of a 6-vector.
-pub fn lane6<S: Lane>(v: &Vector6<S>, j: usize) -> Vector6<f64> {
-    v.map(|x| x.lane(j))
-}
-
-/// Lane `j` of a 6×6 matrix.
-pub fn lane66<S: Lane>(m: &Matrix6<S>, j: usize) -> Matrix6<f64> {
-    m.map(|x| x.lane(j))
-}
-
-/// A 6-vector whose lane `j` is `parts[j]`.
-pub fn gather6<S: Lane>(parts: impl Fn(usize) -> Vector6<f64>) -> Vector6<S> {
-    let columns: Vec<Vector6<f64>> = (0..S::LANES).map(parts).collect();
-    Vector6::from_fn(|r, _| S::from_lanes(|j| columns[j][r]))
 }
 
 #[cfg(test)]

@@ -702,6 +702,33 @@ mod tests {
             }
         }
 
+        /// Four lanes with unrelated matrices (different pivot orders, so the per-lane fallback
+        /// runs) and four lanes of one matrix slightly perturbed (lane 0's order serves all):
+        /// every lane equals the one-lane solve bit for bit.
+        #[test]
+        fn lockstep_solve_equals_the_one_lane_solve_in_every_lane(
+            entries in proptest::collection::vec(-1.0..1.0_f64, 4 * 36),
+            rhs in proptest::collection::vec(-1e3..1e3_f64, 4 * 6),
+            nearby in proptest::bool::ANY,
+        ) {
+            use crate::model::lane::{F64x4, BATCH};
+            let matrix = |l: usize| {
+                let base = if nearby { 0 } else { 36 * l };
+                Mat6::from_fn(|r, c| entries[base + 6 * c + r] * if nearby { 1.0 + 1e-3 * entries[36 * l + 6 * c + r] } else { 1.0 })
+            };
+            let vector = |l: usize| Vec6::from_fn(|r, _| rhs[6 * l + r]);
+            let j4 = Matrix6::<F64x4>::from_fn(|r, c| F64x4::from_lanes(|l| matrix(l)[(r, c)]));
+            let b4 = Vector6::<F64x4>::from_fn(|r, _| F64x4::from_lanes(|l| vector(l)[r]));
+            let (x4, regular) = solve_transposed_lanes(&j4, &b4);
+            for l in 0..BATCH {
+                let (x, ok) = solve_transposed_lanes(&matrix(l), &vector(l));
+                prop_assert_eq!(F64x4::mask_lane(regular, l), ok);
+                for r in 0..6 {
+                    prop_assert_eq!(x4[r].lane(l).to_bits(), x[r].to_bits(), "lane {} row {}", l, r);
+                }
+            }
+        }
+
         #[test]
         fn jacobi_condition_agrees_with_the_svd_on_random_matrices(
             u in proptest::collection::vec(-1.0..1.0_f64, 36),

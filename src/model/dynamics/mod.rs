@@ -88,7 +88,8 @@ impl<S: Lane> DrivingForces<S> {
     /// Per-leg power `P_i = f_i l̇_i` (W), MODEL.md §5.
     #[inline(always)]
     pub fn power(&self, kin: &Kinematics<S>) -> Vector6<S> {
-        Vector6::from_fn(|i, _| self.force[i] * kin.legs[i].velocity)
+        let p = |i: usize| self.force[i] * kin.legs[i].velocity;
+        Vector6::new(p(0), p(1), p(2), p(3), p(4), p(5))
     }
 }
 
