@@ -1,10 +1,10 @@
 //! Cooperative cancellation and sample accounting for the engine's sample loops.
 //!
 //! The server runs an analysis on a blocking thread inside [`track`] with a [`CancelFlag`];
-//! every sample loop calls [`sample`] once per sample. That counts the samples (for the
+//! every sample loop calls [`samples`] for the samples it computes. That counts the samples (for the
 //! `/metrics` counter) and, every [`CHECK_EVERY`] samples, stops the loop with
 //! [`EngineError::Cancelled`] once the flag is raised (request timed out or client gone).
-//! Outside [`track`] (the CLI, unit tests) [`sample`] only counts into a thread-local and never
+//! Outside [`track`] (the CLI, unit tests) [`samples`] only counts into a thread-local and never
 //! cancels, so the engine keeps plain, argument-free signatures.
 
 use std::cell::Cell;
@@ -56,14 +56,9 @@ pub fn track<R>(flag: CancelFlag, work: impl FnOnce() -> R) -> (R, u64) {
     (result, SAMPLES.with(|s| s.get()))
 }
 
-/// Account one sample at time `t` (s); `Err(Cancelled)` once the computation is cancelled.
-/// Call it (or [`samples`]) at the top of every sample loop of the engine.
-pub fn sample(t: f64) -> Result<(), EngineError> {
-    samples(1, t)
-}
-
 /// Account `count` samples, the first at time `t` (s); `Err(Cancelled)` once the computation
-/// is cancelled (checked whenever the count passes a multiple of [`CHECK_EVERY`]).
+/// is cancelled (checked whenever the count passes a multiple of [`CHECK_EVERY`]). Call it at
+/// the top of every sample loop of the engine.
 pub fn samples(count: u64, t: f64) -> Result<(), EngineError> {
     let (before, after) = SAMPLES.with(|s| {
         let before = s.get();
@@ -90,7 +85,7 @@ mod tests {
                 if k == 300 {
                     flag.cancel();
                 }
-                sample(k as f64)?;
+                samples(1, k as f64)?;
             }
             Ok::<(), EngineError>(())
         });
@@ -103,10 +98,10 @@ mod tests {
     fn never_cancels_outside_track_and_restores_the_thread() {
         let flag = CancelFlag::new();
         flag.cancel();
-        let (_, inner) = track(flag, || sample(0.0));
+        let (_, inner) = track(flag, || samples(1, 0.0));
         assert_eq!(inner, 1);
         for k in 0..(4 * CHECK_EVERY) {
-            assert!(sample(k as f64).is_ok());
+            assert!(samples(1, k as f64).is_ok());
         }
     }
 }
