@@ -88,8 +88,6 @@ struct ForceCollector<'d> {
     leg_power: [Vec<f64>; LEG_COUNT],
     power: Vec<f64>,
     valid: Vec<bool>,
-    /// `cond(J_x)` per sample, for the warning on samples without forces.
-    condition: Vec<f64>,
 }
 
 impl<'d> ForceCollector<'d> {
@@ -105,7 +103,6 @@ impl<'d> ForceCollector<'d> {
             leg_power: std::array::from_fn(|_| column()),
             power: column(),
             valid: vec![false; input.time.count],
-            condition: column(),
         }
     }
 
@@ -116,7 +113,6 @@ impl<'d> ForceCollector<'d> {
         let forces = inverse_dynamics_lanes(self.model, self.design, state, kin, &self.gravity, external);
         let leg_power = forces.power(kin);
         for (j, k) in batch.samples() {
-            self.condition[k] = condition.0[j];
             if !(condition.0[j] <= self.max_condition && F64x4::mask_lane(forces.regular, j)) {
                 continue;
             }
@@ -192,7 +188,7 @@ impl<'d> ForceCollector<'d> {
         let omitted = &if self.valid.iter().all(|v| *v) {
             Occurrences::default()
         } else {
-            Occurrences::scan(t, |k| (!self.valid[k]).then_some(self.condition[k]), |a, b| a > b)
+            Occurrences::scan(t, |k| (!self.valid[k]).then_some(kinematics.jacobian_condition[k]), |a, b| a > b)
         };
         if omitted.count > 0 {
             warnings.push(omitted.warning(
