@@ -7,7 +7,7 @@
 use nalgebra::{Matrix3, Matrix6, Vector3};
 
 use super::design::{Design, LEG_COUNT};
-use super::lane::{mat_const_vec, splat3, Lane};
+use super::lane::{mat_vec, splat3, Lane};
 use super::math::{condition_number, Mat6};
 use super::pose::PoseState;
 
@@ -100,7 +100,7 @@ pub fn inverse_kinematics_into<S: Lane>(
     let p_ddot = state.acceleration();
 
     for (i, leg) in kin.legs.iter_mut().enumerate() {
-        let arm = mat_const_vec(&rotation, &design.platform_joints[i]);
+        let arm = mat_vec(&rotation, &splat3(&design.platform_joints[i]));
         let vector = p + arm - splat3(&design.base_joints[i]); // §3, seed eq. 3
         let length = vector.dot(&vector).sqrt();
         let long_enough = length.ge(S::splat(MIN_LEG_LENGTH));

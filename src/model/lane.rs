@@ -402,13 +402,6 @@ pub fn mat_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<S>) -> Vector3<S> {
     Vector3::new(row(0), row(1), row(2))
 }
 
-/// `m v` for a design constant `v` (the same in every lane), as [`mat_vec`].
-#[inline(always)]
-pub fn mat_const_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<f64>) -> Vector3<S> {
-    let row = |r: usize| m[(r, 0)] * v.x + m[(r, 1)] * v.y + m[(r, 2)] * v.z;
-    Vector3::new(row(0), row(1), row(2))
-}
-
 /// `a b`, column by column with [`mat_vec`].
 #[inline(always)]
 pub fn mat_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
@@ -416,17 +409,16 @@ pub fn mat_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
     Matrix3::from_columns(&[c0, c1, c2])
 }
 
-/// `a b` for a design constant `b`, column by column with [`mat_const_vec`].
-#[inline(always)]
-pub fn mat_const_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<f64>) -> Matrix3<S> {
-    let [c0, c1, c2] = [0, 1, 2].map(|c| mat_const_vec(a, &Vector3::new(b[(0, c)], b[(1, c)], b[(2, c)])));
-    Matrix3::from_columns(&[c0, c1, c2])
-}
-
 /// A design constant, the same in every lane.
 #[inline(always)]
 pub fn splat3<S: Lane>(v: &Vector3<f64>) -> Vector3<S> {
     v.map(S::splat)
+}
+
+/// A 3×3 design constant, the same in every lane.
+#[inline(always)]
+pub fn splat33<S: Lane>(m: &Matrix3<f64>) -> Matrix3<S> {
+    m.map(S::splat)
 }
 
 #[cfg(test)]

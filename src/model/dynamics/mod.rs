@@ -17,7 +17,7 @@ use nalgebra::{Vector3, Vector6};
 
 use super::design::Design;
 use super::kinematics::Kinematics;
-use super::lane::{mat_const_mat, mat_const_vec, mat_mat, mat_vec, splat3, Lane};
+use super::lane::{mat_mat, mat_vec, splat3, splat33, Lane};
 use super::math::{self, Vec3};
 use super::pose::PoseState;
 
@@ -140,9 +140,9 @@ pub fn mantle_wrench<S: Lane>(
 ) -> Vector6<S> {
     let mantle = &design.mantle;
     let (w, w_dot) = (&kin.angular_velocity, &kin.angular_acceleration);
-    let r_c = mat_const_vec(&kin.rotation, &mantle.com);
+    let r_c = mat_vec(&kin.rotation, &splat3(&mantle.com));
     let a_c = state.acceleration() + w_dot.cross(&r_c) + w.cross(&w.cross(&r_c));
-    let inertia = mat_mat(&mat_const_mat(&kin.rotation, &mantle.inertia), &kin.rotation.transpose());
+    let inertia = mat_mat(&mat_mat(&kin.rotation, &splat33(&mantle.inertia)), &kin.rotation.transpose());
     let inertial = (a_c - splat3(gravity)) * S::splat(mantle.mass);
     let force = inertial - external.force;
     let moment = mat_vec(&inertia, w_dot) + w.cross(&mat_vec(&inertia, w)) + r_c.cross(&inertial) - external.moment;
