@@ -2,7 +2,7 @@
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
 use super::kinematics::{for_each_batch, Batch, Occurrences};
-use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
+use super::{check_finite, columns, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics_lanes, LegModel, Wrench};
 use crate::model::energy::{no_load_energy, NoLoadEnergy};
@@ -143,27 +143,21 @@ impl<'d> ForceCollector<'d> {
         let last = t.last().copied().unwrap_or(0.0);
         check_finite("energy", &[energy.net, energy.motoring, energy.braking, energy.no_load], &[last])?;
 
-        let valid = |k: &usize| self.valid[*k];
-        let samples = || (0..t.len()).filter(valid);
-        let force_min = std::array::from_fn(|i| samples().map(|k| self.force[i][k]).fold(f64::INFINITY, f64::min));
-        let force_max = std::array::from_fn(|i| samples().map(|k| self.force[i][k]).fold(f64::NEG_INFINITY, f64::max));
-        let leg_power_max =
-            std::array::from_fn(|i| samples().map(|k| self.leg_power[i][k]).fold(f64::NEG_INFINITY, f64::max));
-        // (value, leg, sample) of the largest |f| (on ties the earliest sample, then the lowest
-        // leg), then of the largest P.
-        let (force_peak, force_peak_leg, force_peak_sample) = (0..LEG_COUNT)
-            .map(|i| {
-                let (f, k) = samples().fold((f64::NEG_INFINITY, 0), |best, k| {
-                    let f = self.force[i][k].abs();
-                    if f > best.0 { (f, k) } else { best }
-                });
-                (f, i, k)
-            })
-            .fold((f64::NEG_INFINITY, 0, 0), |best, (f, i, k)| {
-                if f > best.0 || (f == best.0 && k < best.2) { (f, i, k) } else { best }
-            });
-        let (power_peak, power_peak_sample) = samples()
-            .fold((f64::NEG_INFINITY, 0), |best, k| if self.power[k] > best.0 { (self.power[k], k) } else { best });
+        let valid = &self.valid;
+        let force_min = std::array::from_fn(|i| columns::min_where(&self.force[i], valid));
+        let force_max = std::array::from_fn(|i| columns::max_where(&self.force[i], valid));
+        let leg_power_max = std::array::from_fn(|i| columns::max_where(&self.leg_power[i], valid));
+        // The largest |f| over all legs, at its earliest sample (on ties there, the lowest leg);
+        // then the largest P, at its earliest sample. Some sample is valid (checked above).
+        let leg_peak: [f64; LEG_COUNT] = std::array::from_fn(|i| columns::max_abs_where(&self.force[i], valid));
+        let force_peak = leg_peak.into_iter().fold(f64::NEG_INFINITY, f64::max);
+        let (force_peak_sample, force_peak_leg) = (0..LEG_COUNT)
+            .filter(|&i| leg_peak[i] == force_peak)
+            .filter_map(|i| Some((columns::first_index_of(&self.force[i], valid, force_peak, f64::abs)?, i)))
+            .min()
+            .unwrap_or((0, 0));
+        let power_peak = columns::max_where(&self.power, valid);
+        let power_peak_sample = columns::first_index_of(&self.power, valid, power_peak, |p| p).unwrap_or(0);
 
         let warnings = &mut kinematics.summary.warnings;
         let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);

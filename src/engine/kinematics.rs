@@ -1,8 +1,10 @@
 //! Kinematics of a whole cycle (MODEL.md §3): columns, extremes and warnings.
 
-use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
+use super::{check_finite, columns, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
+use nalgebra::Vector6;
+
 use crate::model::lane::{with_widest_lanes, F64x4, BATCH};
 use crate::model::math::{ConditionTracker, CONDITION_CAP};
 use crate::model::pose::{PoseState, POSE_COORDINATES};
@@ -144,23 +146,17 @@ impl<'d> KinematicsCollector<'d> {
             check_finite(&format!("legs[{i}].acceleration"), &leg.acceleration, &self.t)?;
         }
         let actuator = &self.design.actuator;
-        let extreme = |xs: &[f64], f: fn(f64, f64) -> f64, init: f64| xs.iter().copied().fold(init, f);
-        let length_min = std::array::from_fn(|i| extreme(&self.legs[i].length, f64::min, f64::INFINITY));
-        let length_max = std::array::from_fn(|i| extreme(&self.legs[i].length, f64::max, f64::NEG_INFINITY));
-        let abs_max = |xs: &[f64]| xs.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-        let velocity_max_abs = std::array::from_fn(|i| abs_max(&self.legs[i].velocity));
-        let acceleration_max_abs = std::array::from_fn(|i| abs_max(&self.legs[i].acceleration));
+        let length_min = std::array::from_fn(|i| columns::min(&self.legs[i].length));
+        let length_max = std::array::from_fn(|i| columns::max(&self.legs[i].length));
+        let velocity_max_abs = std::array::from_fn(|i| columns::max_abs(&self.legs[i].velocity));
+        let acceleration_max_abs = std::array::from_fn(|i| columns::max_abs(&self.legs[i].acceleration));
         let range = actuator.stroke_max - actuator.stroke_min;
         let stroke_used = std::array::from_fn(|i: usize| (length_max[i] - length_min[i]) / range);
         let stroke_margin = std::array::from_fn(|i: usize| {
             (length_min[i] - actuator.stroke_min).min(actuator.stroke_max - length_max[i])
         });
-        let (worst_index, jacobian_condition_max) = self
-            .condition
-            .iter()
-            .copied()
-            .enumerate()
-            .fold((0, f64::NEG_INFINITY), |best, (k, c)| if c > best.1 { (k, c) } else { best });
+        let jacobian_condition_max = columns::max(&self.condition);
+        let worst_index = self.condition.iter().position(|c| *c == jacobian_condition_max).unwrap_or(0);
 
         let mut warnings = Vec::new();
         for i in 0..LEG_COUNT {
@@ -277,7 +273,11 @@ pub(super) fn for_each_batch(
         let batch = Batch::at(step, run, count);
         let t = batch.index.map(|k| input.time.time(k));
         super::progress::samples(batch.samples().count() as u64, t[0])?;
-        let states = t.map(|t| input.trajectory.state(t));
+        // A plain loop, not `array::map`: that one is not inlined and copies the states through memmove.
+        let mut states = [PoseState::at_rest(Vector6::zeros()); BATCH];
+        for (state, &t) in states.iter_mut().zip(&t) {
+            *state = input.trajectory.state(t);
+        }
         let state = PoseState::<F64x4>::gather(&states);
         if inverse_kinematics_into(&input.design, &state, &mut kin).is_err() {
             return Err(first_degenerate_leg(input));

@@ -3,6 +3,7 @@
 //! Synchronous and pure; the HTTP layer calls it on a blocking thread and the CLI calls it
 //! directly, so both give the same numbers. One file per analysis.
 
+mod columns;
 mod cycle;
 mod dynamics;
 mod kinematics;
@@ -135,7 +136,7 @@ pub struct Warning {
 /// `t` holds the sample times of the column, the time.
 /// Run on every output column so the JSON never carries `null` for a number.
 pub fn check_finite(quantity: &str, column: &[f64], t: &[f64]) -> Result<(), EngineError> {
-    match column.iter().position(|x| !x.is_finite()) {
+    match columns::first_non_finite(column) {
         Some(k) => Err(EngineError::NonFinite { quantity: quantity.to_string(), t: t.get(k).copied() }),
         None => Ok(()),
     }

@@ -38,15 +38,21 @@ pub struct NoLoadEnergy {
 /// Trapezoid rule of `y(k)` over the grid `t`, skipping intervals with an invalid end sample.
 pub fn trapezoid(t: &[f64], valid: &[bool], y: impl Fn(usize) -> f64) -> f64 {
     let n = t.len().min(valid.len());
-    (1..n).filter(|&k| valid[k - 1] && valid[k]).map(|k| 0.5 * (t[k] - t[k - 1]) * (y(k - 1) + y(k))).sum()
+    (1..n).filter(|&k| valid[k - 1] && valid[k]).fold(0.0, |sum, k| sum + 0.5 * (t[k] - t[k - 1]) * (y(k - 1) + y(k)))
 }
 
 /// No-load energies of the per-leg power columns `P_i(t_k)` (W) with efficiency η.
 pub fn no_load_energy(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], eta: f64) -> NoLoadEnergy {
-    let sum = |k: usize, f: fn(f64) -> f64| leg_power.iter().map(|p| p.get(k).copied().map_or(0.0, f)).sum::<f64>();
-    let net = trapezoid(t, valid, |k| sum(k, |p| p));
-    let motoring = trapezoid(t, valid, |k| sum(k, |p| p.max(0.0)));
-    let braking = trapezoid(t, valid, |k| sum(k, |p| (-p).max(0.0)));
+    // Σ_i f(P_i(t_k)) per sample, once per integrand (each trapezoid reads every sample twice).
+    // Generic, not `fn(f64) -> f64`: a function pointer is called, not inlined, per value.
+    fn integral(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], f: impl Fn(f64) -> f64) -> f64 {
+        let y: Vec<f64> =
+            (0..t.len()).map(|k| leg_power.iter().map(|p| p.get(k).copied().map_or(0.0, &f)).fold(0.0, |s, x| s + x)).collect();
+        trapezoid(t, valid, |k| y[k])
+    }
+    let net = integral(t, valid, leg_power, |p| p);
+    let motoring = integral(t, valid, leg_power, |p| p.max(0.0));
+    let braking = integral(t, valid, leg_power, |p| (-p).max(0.0));
     let integrated_time = trapezoid(t, valid, |_| 1.0);
     NoLoadEnergy { net, motoring, braking, no_load: motoring - eta * braking, regeneration_efficiency: eta, integrated_time }
 }

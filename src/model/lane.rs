@@ -12,7 +12,7 @@
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector3, Vector6};
 use num_traits::{One, Zero};
 
 /// A real number, or several in lockstep: everything the kernels do to a quantity.
@@ -288,8 +288,14 @@ impl Lane for F64x4 {
         self.0[j]
     }
     #[inline(always)]
-    fn from_lanes(f: impl FnMut(usize) -> f64) -> Self {
-        F64x4(std::array::from_fn(f))
+    fn from_lanes(mut f: impl FnMut(usize) -> f64) -> Self {
+        F64x4([f(0), f(1), f(2), f(3)])
+    }
+    #[inline(always)]
+    fn with_lane(self, j: usize, value: f64) -> Self {
+        let mut lanes = self.0;
+        lanes[j] = value;
+        F64x4(lanes)
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -407,6 +413,21 @@ pub fn mat_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<S>) -> Vector3<S> {
 pub fn mat_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
     let [c0, c1, c2] = [0, 1, 2].map(|c| mat_vec(a, &Vector3::new(b[(0, c)], b[(1, c)], b[(2, c)])));
     Matrix3::from_columns(&[c0, c1, c2])
+}
+
+/// The zero 6-vector, entry by entry: nalgebra's `zeros()` and `Default` fill through an
+/// iterator that is not flattened for [`F64x4`] (measured: 7 % of a cycle).
+#[inline(always)]
+pub fn zeros6<S: Lane>() -> Vector6<S> {
+    let z = S::zero();
+    Vector6::new(z, z, z, z, z, z)
+}
+
+/// The zero 3-vector, as [`zeros6`].
+#[inline(always)]
+pub fn zeros3<S: Lane>() -> Vector3<S> {
+    let z = S::zero();
+    Vector3::new(z, z, z)
 }
 
 /// A design constant, the same in every lane.

@@ -143,8 +143,13 @@ pub fn solve_transposed(j: &Mat6, b: &Vec6) -> Option<Vec6> {
 pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vector6<S>, S::Mask) {
     // Jᵀ's rows are J's columns, contiguous in nalgebra's column-major storage.
     let entries = j.as_slice();
-    let mut m: [[S; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| entries[6 * r + c]));
-    let mut y: [S; 6] = std::array::from_fn(|r| b[r]);
+    // Plain loops, not `array::from_fn`: nested builders are not inlined and copy through memmove.
+    let mut m = [[S::zero(); 6]; 6];
+    let mut y = [S::zero(); 6];
+    for r in 0..6 {
+        m[r].copy_from_slice(&entries[6 * r..6 * r + 6]);
+        y[r] = b[r];
+    }
     let mut regular = S::mask_splat(true);
     let mut pivoted = S::mask_splat(true);
     unroll_six!(k => {
@@ -394,7 +399,12 @@ fn scaled_gram<S: Lane>(j: &Matrix6<S>, scale: S) -> Sym6<S> {
     let scaled = |x: S| S::select(reciprocal, x * inv, x / scale);
     // nalgebra is column-major: column c of J is the contiguous slice [6c, 6c + 6).
     let entries = j.as_slice();
-    let columns: [[S; 6]; 6] = std::array::from_fn(|c| std::array::from_fn(|r| scaled(entries[6 * c + r])));
+    let mut columns = [[S::zero(); 6]; 6];
+    for (c, column) in columns.iter_mut().enumerate() {
+        for (r, x) in column.iter_mut().enumerate() {
+            *x = scaled(entries[6 * c + r]);
+        }
+    }
     let mut a = [[S::zero(); 6]; 6];
     unroll_six!(r => {
         for c in r..6 {

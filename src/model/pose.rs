@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, Vector3, Vector6};
 
-use super::lane::{mat_vec, Lane};
+use super::lane::{mat_vec, zeros6, Lane};
 use super::math::EulerTrig;
 
 /// Names of the six pose coordinates, in order; used in field paths and column names.
@@ -32,10 +32,13 @@ impl<S: Lane> PoseState<S> {
     #[inline(always)]
     pub fn gather(lanes: &[PoseState]) -> Self {
         debug_assert_eq!(lanes.len(), S::LANES);
-        let column = |pick: fn(&PoseState) -> &Vector6<f64>| {
-            Vector6::from_fn(|r, _| S::from_lanes(|j| pick(&lanes[j])[r]))
-        };
-        Self { q: column(|s| &s.q), q_dot: column(|s| &s.q_dot), q_ddot: column(|s| &s.q_ddot) }
+        let (mut q, mut q_dot, mut q_ddot) = (zeros6(), zeros6(), zeros6());
+        for r in 0..6 {
+            q[r] = S::from_lanes(|j| lanes[j].q[r]);
+            q_dot[r] = S::from_lanes(|j| lanes[j].q_dot[r]);
+            q_ddot[r] = S::from_lanes(|j| lanes[j].q_ddot[r]);
+        }
+        Self { q, q_dot, q_ddot }
     }
 
     #[inline(always)]

@@ -31,12 +31,10 @@
 //! `H`, `T_m`, `M_p` equals the response of `τ` to unit `q̈`, and the power balance
 //! `Σ f_i l̇_i = d/dt(½ q̇ᵀ M_ek q̇ + E_p)` holds along random trajectories.
 
-use nalgebra::Vector6;
-
 use super::{mantle_wrench, wrench_at, DrivingForces, Wrench};
 use crate::model::design::Design;
 use crate::model::kinematics::Kinematics;
-use crate::model::lane::{splat3, Lane};
+use crate::model::lane::{splat3, zeros6, Lane};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 
@@ -66,5 +64,5 @@ pub fn lagrange<S: Lane>(
             rhs += wrench_at(&leg.arm, &g_i);
         }
     }
-    DrivingForces::solve(kin, &rhs, Vector6::zeros())
+    DrivingForces::solve(kin, &rhs, zeros6())
 }

@@ -1,11 +1,9 @@
 //! `massless` leg model: the legs are two-force members, `f = J_x^{-T} [F; N]` (MODEL.md §4).
 
-use nalgebra::Vector6;
-
 use super::{mantle_wrench, DrivingForces, Wrench};
 use crate::model::design::Design;
 use crate::model::kinematics::Kinematics;
-use crate::model::lane::Lane;
+use crate::model::lane::{zeros6, Lane};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 
@@ -20,5 +18,5 @@ pub fn massless<S: Lane>(
     external: &Wrench<S>,
 ) -> DrivingForces<S> {
     let wrench = mantle_wrench(design, state, kin, gravity, external);
-    DrivingForces::solve(kin, &wrench, Vector6::zeros())
+    DrivingForces::solve(kin, &wrench, zeros6())
 }

@@ -17,7 +17,7 @@ use nalgebra::{Vector3, Vector6};
 
 use super::design::Design;
 use super::kinematics::Kinematics;
-use super::lane::{mat_mat, mat_vec, splat3, splat33, Lane};
+use super::lane::{mat_mat, mat_vec, splat3, splat33, zeros3, Lane};
 use super::math::{self, Vec3};
 use super::pose::PoseState;
 
@@ -58,10 +58,12 @@ impl<S: Lane> Wrench<S> {
     #[inline(always)]
     pub fn gather(lanes: &[&Wrench]) -> Self {
         debug_assert_eq!(lanes.len(), S::LANES);
-        Self {
-            force: Vector3::from_fn(|r, _| S::from_lanes(|j| lanes[j].force[r])),
-            moment: Vector3::from_fn(|r, _| S::from_lanes(|j| lanes[j].moment[r])),
+        let (mut force, mut moment) = (zeros3(), zeros3());
+        for r in 0..3 {
+            force[r] = S::from_lanes(|j| lanes[j].force[r]);
+            moment[r] = S::from_lanes(|j| lanes[j].moment[r]);
         }
+        Self { force, moment }
     }
 }
 

@@ -6,12 +6,10 @@
 //! the transverse force it applies to the mantle; the mantle's Newton–Euler equations about O1
 //! give the axial forces `φ_i`; the piston's axial balance turns `φ_i` into the actuator force.
 
-use nalgebra::Vector6;
-
 use super::{mantle_wrench, wrench_at, DrivingForces, Wrench};
 use crate::model::design::Design;
 use crate::model::kinematics::Kinematics;
-use crate::model::lane::{splat3, Lane};
+use crate::model::lane::{splat3, zeros6, Lane};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 
@@ -30,7 +28,7 @@ pub fn newton_euler<S: Lane>(
     let g = splat3::<S>(gravity);
     let mut rhs = mantle_wrench(design, state, kin, gravity, external);
     // m2 (a2_i − g)·u_i per leg: the piston's axial inertia and weight (added after the solve).
-    let mut piston_axial = Vector6::zeros();
+    let mut piston_axial = zeros6();
 
     for (i, leg) in kin.legs.iter().enumerate() {
         let (u, l, l_dot) = (&leg.unit, leg.length, leg.velocity);

@@ -1,0 +1,125 @@
+//! Reductions over finished columns (extremes, finiteness), written for the vector units.
+//!
+//! A plain `fold` is one dependent chain, one element per latency of the operation; these keep
+//! [`WAYS`] independent accumulators and combine them at the end, so the compiler vectorises
+//! them. Minimum and maximum are exact whatever the order, so the results equal the plain folds
+//! (columns are checked finite first; on equal values the sample reported is the earliest).
+
+/// Independent accumulators per reduction.
+const WAYS: usize = 8;
+
+/// `f` folded over `xs` from `init` with [`WAYS`] interleaved accumulators (`f` associative
+/// and commutative: min, max, and).
+#[inline(always)]
+fn fold_wide<T: Copy>(xs: &[f64], init: T, f: impl Fn(T, f64) -> T, combine: impl Fn(T, T) -> T) -> T {
+    let mut acc = [init; WAYS];
+    let chunks = xs.chunks_exact(WAYS);
+    let rest = chunks.remainder().iter().fold(init, |a, &x| f(a, x));
+    for chunk in chunks {
+        for (a, &x) in acc.iter_mut().zip(chunk) {
+            *a = f(*a, x);
+        }
+    }
+    acc.into_iter().fold(rest, combine)
+}
+
+// `if x < a` selects as the vector min/max instructions do (no NaN handling: columns are finite).
+#[inline(always)]
+fn smaller(a: f64, x: f64) -> f64 {
+    if x < a { x } else { a }
+}
+#[inline(always)]
+fn larger(a: f64, x: f64) -> f64 {
+    if x > a { x } else { a }
+}
+
+/// Index of the first value of `xs` that is not finite.
+pub(super) fn first_non_finite(xs: &[f64]) -> Option<usize> {
+    let finite = fold_wide(xs, true, |ok, x| ok & x.is_finite(), |a, b| a & b);
+    if finite { None } else { xs.iter().position(|x| !x.is_finite()) }
+}
+
+/// Smallest value (`+∞` when empty).
+pub(super) fn min(xs: &[f64]) -> f64 {
+    fold_wide(xs, f64::INFINITY, smaller, smaller)
+}
+
+/// Largest value (`−∞` when empty).
+pub(super) fn max(xs: &[f64]) -> f64 {
+    fold_wide(xs, f64::NEG_INFINITY, larger, larger)
+}
+
+/// Largest `|x|` (0 when empty).
+pub(super) fn max_abs(xs: &[f64]) -> f64 {
+    fold_wide(xs, 0.0, |a, x| larger(a, x.abs()), larger)
+}
+
+/// Smallest value among the samples where `keep` is true (`+∞` when none).
+pub(super) fn min_where(xs: &[f64], keep: &[bool]) -> f64 {
+    -max_where_by(xs, keep, |x| -x)
+}
+
+/// Largest value among the samples where `keep` is true (`−∞` when none).
+pub(super) fn max_where(xs: &[f64], keep: &[bool]) -> f64 {
+    max_where_by(xs, keep, |x| x)
+}
+
+/// Largest `|x|` among the samples where `keep` is true (`−∞` when none).
+pub(super) fn max_abs_where(xs: &[f64], keep: &[bool]) -> f64 {
+    max_where_by(xs, keep, f64::abs)
+}
+
+/// The first kept sample whose `value(x)` is `target` (the sample of an extreme found above).
+pub(super) fn first_index_of(xs: &[f64], keep: &[bool], target: f64, value: impl Fn(f64) -> f64) -> Option<usize> {
+    xs.iter().zip(keep).position(|(&x, &k)| k && value(x) == target)
+}
+
+/// Largest `value(x)` over the kept samples, in chunks of [`WAYS`] with the mask applied as a select.
+#[inline(always)]
+fn max_where_by(xs: &[f64], keep: &[bool], value: impl Fn(f64) -> f64) -> f64 {
+    let masked = |x: f64, k: bool| if k { value(x) } else { f64::NEG_INFINITY };
+    let mut acc = [f64::NEG_INFINITY; WAYS];
+    let (chunks, kept) = (xs.chunks_exact(WAYS), keep.chunks_exact(WAYS));
+    let rest = chunks.remainder().iter().zip(kept.remainder()).fold(f64::NEG_INFINITY, |a, (&x, &k)| larger(a, masked(x, k)));
+    for (chunk, kept) in chunks.zip(kept) {
+        for ((a, &x), &k) in acc.iter_mut().zip(chunk).zip(kept) {
+            *a = larger(*a, masked(x, k));
+        }
+    }
+    acc.into_iter().fold(rest, larger)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The wide reductions equal the plain one-chain folds, for every length (remainders).
+        #[test]
+        fn wide_reductions_equal_the_plain_folds(
+            xs in proptest::collection::vec(-1e6..1e6_f64, 0..40),
+            mask in proptest::collection::vec(any::<bool>(), 40),
+        ) {
+            let keep = &mask[..xs.len()];
+            let kept = || xs.iter().zip(keep).filter(|(_, k)| **k).map(|(x, _)| *x);
+            prop_assert_eq!(min(&xs), xs.iter().copied().fold(f64::INFINITY, f64::min));
+            prop_assert_eq!(max(&xs), xs.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+            prop_assert_eq!(max_abs(&xs), xs.iter().fold(0.0_f64, |m, x| m.max(x.abs())));
+            prop_assert_eq!(min_where(&xs, keep), kept().fold(f64::INFINITY, f64::min));
+            prop_assert_eq!(max_where(&xs, keep), kept().fold(f64::NEG_INFINITY, f64::max));
+            prop_assert_eq!(max_abs_where(&xs, keep), kept().map(f64::abs).fold(f64::NEG_INFINITY, f64::max));
+        }
+    }
+
+    #[test]
+    fn first_non_finite_finds_the_earliest() {
+        let mut xs = vec![1.0; 37];
+        assert_eq!(first_non_finite(&xs), None);
+        xs[30] = f64::NAN;
+        xs[33] = f64::INFINITY;
+        assert_eq!(first_non_finite(&xs), Some(30));
+        xs[2] = f64::NEG_INFINITY;
+        assert_eq!(first_non_finite(&xs), Some(2));
+    }
+}
