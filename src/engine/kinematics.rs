@@ -3,8 +3,6 @@
 use super::{check_finite, columns, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
-use nalgebra::Vector6;
-
 use crate::model::lane::{with_widest_lanes, F64x4, BATCH};
 use crate::model::math::{ConditionTracker, CONDITION_CAP};
 use crate::model::pose::{PoseState, POSE_COORDINATES};
@@ -273,12 +271,7 @@ pub(super) fn for_each_batch(
         let batch = Batch::at(step, run, count);
         let t = batch.index.map(|k| input.time.time(k));
         super::progress::samples(batch.samples().count() as u64, t[0])?;
-        // A plain loop, not `array::map`: that one is not inlined and copies the states through memmove.
-        let mut states = [PoseState::at_rest(Vector6::zeros()); BATCH];
-        for (state, &t) in states.iter_mut().zip(&t) {
-            *state = input.trajectory.state(t);
-        }
-        let state = PoseState::<F64x4>::gather(&states);
+        let state = input.trajectory.state_batch(F64x4(t));
         if inverse_kinematics_into(&input.design, &state, &mut kin).is_err() {
             return Err(first_degenerate_leg(input));
         }

@@ -52,7 +52,7 @@ pub trait Lane:
     fn abs(self) -> Self;
     /// Lane-wise maximum (as `f64::max`).
     fn max(self, other: Self) -> Self;
-    /// `(sin, cos)`, lane by lane, with the same routine as `f64::sin_cos`.
+    /// `(sin, cos)` of every lane by [`crate::model::sincos::sin_cos`] (the same routine for every `Lane`).
     fn sin_cos(self) -> (Self, Self);
 
     fn lt(self, other: Self) -> Self::Mask;
@@ -120,7 +120,7 @@ impl Lane for f64 {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        f64::sin_cos(self)
+        super::sincos::sin_cos(self)
     }
     #[inline(always)]
     fn lt(self, other: Self) -> bool {
@@ -311,8 +311,7 @@ impl Lane for F64x4 {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        let pairs = self.0.map(f64::sin_cos);
-        (F64x4(pairs.map(|p| p.0)), F64x4(pairs.map(|p| p.1)))
+        super::sincos::sin_cos(self)
     }
     #[inline(always)]
     fn lt(self, other: Self) -> Mask4 {

@@ -27,5 +27,6 @@ pub mod kinematics;
 pub mod lane;
 pub mod math;
 pub mod pose;
+pub mod sincos;
 pub mod trajectory;
 pub mod validation;

@@ -1,5 +1,6 @@
 //! Harmonic (Fourier) trajectory, MODEL.md §2; seed eq. 51 is a first-order one.
 
+use crate::model::lane::{zeros6, Lane};
 use crate::model::math::Vec6;
 use crate::model::pose::{PoseState, POSE_COORDINATES};
 use crate::model::validation::{finite_slice, non_negative, ValidationError};
@@ -47,20 +48,33 @@ impl Harmonic {
 
     /// Analytic pose, velocity and acceleration at `t`.
     pub fn state(&self, t: f64) -> PoseState {
-        let mut q = self.mean;
-        let mut q_dot = Vec6::zeros();
-        let mut q_ddot = Vec6::zeros();
-        let harmonics = self.cos.len().max(self.sin.len());
-        for k in 0..harmonics {
+        self.state_lanes(t)
+    }
+
+    /// [`Harmonic::state`] of every lane's time.
+    ///
+    /// One `sin_cos(ωt)`; the higher harmonics by the angle-addition recurrence
+    /// `e^{i(k+1)ωt} = e^{ikωt} e^{iωt}` (a rotation: rounding errors grow by ~1 ulp per
+    /// harmonic, never multiply).
+    #[inline(always)]
+    pub fn state_lanes<S: Lane>(&self, t: S) -> PoseState<S> {
+        let mut state = PoseState { q: self.mean.map(S::splat), q_dot: zeros6(), q_ddot: zeros6() };
+        let (s1, c1) = (t * self.omega).sin_cos();
+        let (mut s, mut c) = (s1, c1);
+        for k in 0..self.cos.len().max(self.sin.len()) {
             let w = (k + 1) as f64 * self.omega;
-            let (s, c) = (w * t).sin_cos();
             let a = self.cos.get(k).copied().unwrap_or_else(Vec6::zeros);
             let b = self.sin.get(k).copied().unwrap_or_else(Vec6::zeros);
-            q += a * c + b * s;
-            q_dot += (b * c - a * s) * w;
-            q_ddot -= (a * c + b * s) * (w * w);
+            for r in 0..6 {
+                let (a, b) = (S::splat(a[r]), S::splat(b[r]));
+                let value = a * c + b * s;
+                state.q[r] += value;
+                state.q_dot[r] += (b * c - a * s) * w;
+                state.q_ddot[r] -= value * (w * w);
+            }
+            (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
         }
-        PoseState { q, q_dot, q_ddot }
+        state
     }
 }
 

@@ -15,6 +15,9 @@ pub use sampled::{Periodicity, SampleConversion, Sampled, PERIODIC_CLOSURE_ABS, 
 pub use spline::{CubicSpline6, SplineEnds, MIN_KNOTS};
 pub use time_grid::TimeGrid;
 
+use nalgebra::Vector6;
+
+use super::lane::{F64x4, BATCH};
 use super::pose::PoseState;
 use super::validation::ValidationError;
 
@@ -39,6 +42,20 @@ impl Trajectory {
             Trajectory::Sampled(s) => s.state(t),
             Trajectory::Gyration(g) => g.state(t),
         }
+    }
+
+    /// [`Trajectory::state`] of a batch of times: a harmonic in lockstep, the others time by time.
+    #[inline(always)]
+    pub fn state_batch(&self, t: F64x4) -> PoseState<F64x4> {
+        if let Trajectory::Harmonic(h) = self {
+            return h.state_lanes(t);
+        }
+        // A plain loop, not `array::map`: that one is not inlined and copies the states through memmove.
+        let mut states = [PoseState::at_rest(Vector6::zeros()); BATCH];
+        for (state, &t) in states.iter_mut().zip(&t.0) {
+            *state = self.state(t);
+        }
+        PoseState::gather(&states)
     }
 
     /// Fundamental angular frequency ω (rad/s) when the motion is periodic: the harmonic's ω,
