@@ -141,15 +141,10 @@ pub fn solve_transposed(j: &Mat6, b: &Vec6) -> Option<Vec6> {
 /// nearby samples rarely differs) is then solved again on its own, with its own pivoting.
 #[inline(always)]
 pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vector6<S>, S::Mask) {
-    // Jᵀ's rows are J's columns, contiguous in nalgebra's column-major storage.
-    let entries = j.as_slice();
-    // Plain loops, not `array::from_fn`: nested builders are not inlined and copy through memmove.
-    let mut m = [[S::zero(); 6]; 6];
-    let mut y = [S::zero(); 6];
-    for r in 0..6 {
-        m[r].copy_from_slice(&entries[6 * r..6 * r + 6]);
-        y[r] = b[r];
-    }
+    // Jᵀ's rows are J's columns: nalgebra's column-major storage `[[_; 6]; 6]` is Jᵀ row by row.
+    // Copied whole, not built entry by entry (a zero-filled array then filled costs a memset).
+    let mut m: [[S; 6]; 6] = j.data.0;
+    let mut y: [S; 6] = b.data.0[0];
     let mut regular = S::mask_splat(true);
     let mut pivoted = S::mask_splat(true);
     unroll_six!(k => {
@@ -397,15 +392,12 @@ fn scaled_gram<S: Lane>(j: &Matrix6<S>, scale: S) -> Sym6<S> {
     let inv = S::one() / scale;
     let reciprocal = inv.is_finite();
     let scaled = |x: S| S::select(reciprocal, x * inv, x / scale);
-    // nalgebra is column-major: column c of J is the contiguous slice [6c, 6c + 6).
-    let entries = j.as_slice();
-    let mut columns = [[S::zero(); 6]; 6];
-    for (c, column) in columns.iter_mut().enumerate() {
-        for (r, x) in column.iter_mut().enumerate() {
-            *x = scaled(entries[6 * c + r]);
-        }
+    // nalgebra is column-major: `data.0[c]` is column c of J.
+    let mut columns: [[S; 6]; 6] = j.data.0;
+    for x in columns.iter_mut().flatten() {
+        *x = scaled(*x);
     }
-    let mut a = [[S::zero(); 6]; 6];
+    let mut a = columns; // every entry is overwritten below (no zero fill)
     unroll_six!(r => {
         for c in r..6 {
             let mut v = columns[r][0] * columns[c][0];
