@@ -35,25 +35,34 @@ pub struct NoLoadEnergy {
     pub integrated_time: f64,
 }
 
-/// Trapezoid rule of `y(k)` over the grid `t`, skipping intervals with an invalid end sample.
-pub fn trapezoid(t: &[f64], valid: &[bool], y: impl Fn(usize) -> f64) -> f64 {
-    let n = t.len().min(valid.len());
-    (1..n).filter(|&k| valid[k - 1] && valid[k]).fold(0.0, |sum, k| sum + 0.5 * (t[k] - t[k - 1]) * (y(k - 1) + y(k)))
-}
-
-/// No-load energies of the per-leg power columns `P_i(t_k)` (W) with efficiency η.
+/// No-load energies of the per-leg power columns `P_i(t_k)` (W) with efficiency η: one pass,
+/// the trapezoid rule on every interval whose two end samples carry forces. A leg column
+/// shorter than `t` counts as zero power past its end.
 pub fn no_load_energy(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], eta: f64) -> NoLoadEnergy {
-    // Σ_i f(P_i(t_k)) per sample, once per integrand (each trapezoid reads every sample twice).
-    // Generic, not `fn(f64) -> f64`: a function pointer is called, not inlined, per value.
-    fn integral(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], f: impl Fn(f64) -> f64) -> f64 {
-        let y: Vec<f64> =
-            (0..t.len()).map(|k| leg_power.iter().map(|p| p.get(k).copied().map_or(0.0, &f)).fold(0.0, |s, x| s + x)).collect();
-        trapezoid(t, valid, |k| y[k])
+    let n = t.len().min(valid.len());
+    // Integrands at sample k: [Σ P_i, Σ max(P_i, 0), Σ max(−P_i, 0), 1].
+    let integrands = |k: usize| {
+        let mut y = [0.0, 0.0, 0.0, 1.0];
+        for p in leg_power.iter().map(|p| p.get(k).copied().unwrap_or(0.0)) {
+            y[0] += p;
+            y[1] += p.max(0.0);
+            y[2] += (-p).max(0.0);
+        }
+        y
+    };
+    let mut integrals = [0.0; 4];
+    let mut previous = if n > 0 { integrands(0) } else { [0.0; 4] };
+    for k in 1..n {
+        let current = integrands(k);
+        if valid[k - 1] && valid[k] {
+            let half_step = 0.5 * (t[k] - t[k - 1]);
+            for (integral, (a, b)) in integrals.iter_mut().zip(previous.iter().zip(&current)) {
+                *integral += half_step * (a + b);
+            }
+        }
+        previous = current;
     }
-    let net = integral(t, valid, leg_power, |p| p);
-    let motoring = integral(t, valid, leg_power, |p| p.max(0.0));
-    let braking = integral(t, valid, leg_power, |p| (-p).max(0.0));
-    let integrated_time = trapezoid(t, valid, |_| 1.0);
+    let [net, motoring, braking, integrated_time] = integrals;
     NoLoadEnergy { net, motoring, braking, no_load: motoring - eta * braking, regeneration_efficiency: eta, integrated_time }
 }
 
@@ -65,11 +74,19 @@ mod tests {
     #[test]
     fn trapezoid_is_exact_for_linear_and_skips_invalid_intervals() {
         let t: Vec<f64> = (0..11).map(|k| k as f64 * 0.1).collect();
+        let mut p: [Vec<f64>; LEG_COUNT] = Default::default();
+        p.iter_mut().for_each(|p| *p = vec![0.0; t.len()]);
+        p[2] = t.iter().map(|t| 3.0 * t + 1.0).collect();
         let all = vec![true; t.len()];
-        assert_relative_eq!(trapezoid(&t, &all, |k| 3.0 * t[k] + 1.0), 2.5, epsilon = 1e-12);
+        let e = no_load_energy(&t, &all, &p, 0.0);
+        assert_relative_eq!(e.net, 2.5, epsilon = 1e-12);
+        assert_relative_eq!(e.integrated_time, 1.0, epsilon = 1e-12);
         let mut gap = all.clone();
         gap[5] = false; // removes [0.4, 0.5] and [0.5, 0.6]
-        assert_relative_eq!(trapezoid(&t, &gap, |_| 1.0), 0.8, epsilon = 1e-12);
+        let e = no_load_energy(&t, &gap, &p, 0.0);
+        assert_relative_eq!(e.integrated_time, 0.8, epsilon = 1e-12);
+        // ∫ (3t + 1) dt over [0, 0.4] ∪ [0.6, 1]: 0.64 + 1.36.
+        assert_relative_eq!(e.net, 2.0, epsilon = 1e-12);
     }
 
     #[test]
