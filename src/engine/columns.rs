@@ -9,7 +9,7 @@
 const WAYS: usize = 8;
 
 /// `f` folded over `xs` from `init` with [`WAYS`] interleaved accumulators (`f` associative
-/// and commutative: min, max, and).
+/// and commutative: min, max, and sums of zeros).
 #[inline(always)]
 fn fold_wide<T: Copy>(xs: &[f64], init: T, f: impl Fn(T, f64) -> T, combine: impl Fn(T, T) -> T) -> T {
     let mut acc = [init; WAYS];
@@ -35,7 +35,8 @@ fn larger(a: f64, x: f64) -> f64 {
 
 /// Index of the first value of `xs` that is not finite.
 pub(super) fn first_non_finite(xs: &[f64]) -> Option<usize> {
-    let finite = fold_wide(xs, true, |ok, x| ok & x.is_finite(), |a, b| a & b);
+    // x − x is 0 for every finite x and NaN for ±∞ and NaN: the sum is 0 iff all are finite.
+    let finite = fold_wide(xs, 0.0, |sum, x| sum + (x - x), |a, b| a + b) == 0.0;
     if finite { None } else { xs.iter().position(|x| !x.is_finite()) }
 }
 
@@ -77,6 +78,10 @@ pub(super) fn first_index_of(xs: &[f64], keep: &[bool], target: f64, value: impl
 /// Largest `value(x)` over the kept samples, in chunks of [`WAYS`] with the mask applied as a select.
 #[inline(always)]
 fn max_where_by(xs: &[f64], keep: &[bool], value: impl Fn(f64) -> f64) -> f64 {
+    // Usually every sample is kept: then no mask (the selects do not vectorise as well).
+    if xs.len() == keep.len() && keep.iter().all(|k| *k) {
+        return fold_wide(xs, f64::NEG_INFINITY, |a, x| larger(a, value(x)), larger);
+    }
     let masked = |x: f64, k: bool| if k { value(x) } else { f64::NEG_INFINITY };
     let mut acc = [f64::NEG_INFINITY; WAYS];
     let (chunks, kept) = (xs.chunks_exact(WAYS), keep.chunks_exact(WAYS));
