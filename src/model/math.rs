@@ -147,6 +147,8 @@ pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vecto
     let mut y: [S; 6] = b.data.0[0];
     let mut regular = S::mask_splat(true);
     let mut pivoted = S::mask_splat(true);
+    // 1/U_kk, reused by the back substitution (divisions are the slowest vector operation).
+    let mut inv_pivot = [S::zero(); 6];
     unroll_six!(k => {
         // Partial pivoting by compare-and-swap into row k, decided by lane 0: the indexes stay
         // compile-time constants and, along a cycle, the branches repeat from one sample to the
@@ -163,6 +165,7 @@ pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vecto
         }
         regular = S::mask_and(regular, S::mask_not(m[k][k].equal(S::zero())));
         let inv = S::one() / m[k][k];
+        inv_pivot[k] = inv;
         let pivot_row = m[k];
         for i in k + 1..6 {
             let f = m[i][k] * inv;
@@ -177,7 +180,7 @@ pub fn solve_transposed_lanes<S: Lane>(j: &Matrix6<S>, b: &Vector6<S>) -> (Vecto
         for c in k + 1..6 {
             y[k] -= m[k][c] * y[c];
         }
-        y[k] /= m[k][k];
+        y[k] *= inv_pivot[k];
     });
     let mut x = Vector6::from_column_slice(&y);
     // Lane 0 always passes its own pivoting, so the one-lane instance never gets here.
@@ -309,6 +312,7 @@ impl<S: Lane> ConditionTracker<S> {
             // pivot of their LDLᵀ (backward stable on definite matrices) has that sign.
             let mut bracket = shifted(&a, [max * (1.0 + TRACKER_BRACKET), min * (1.0 - TRACKER_BRACKET)]);
             let certified = ldlt_in_place(&mut bracket)
+                .0
                 .iter()
                 .fold(active, |all, d| S::mask_and(all, S::mask_and(d[0].lt(S::zero()), d[1].gt(S::zero()))));
             result = S::select(certified, (max / min).sqrt(), result);
@@ -391,7 +395,9 @@ fn scaled_gram<S: Lane>(j: &Matrix6<S>, scale: S) -> Sym6<S> {
     // Multiply by the reciprocal unless it overflows (a subnormal `scale`).
     let inv = S::one() / scale;
     let reciprocal = inv.is_finite();
-    let scaled = |x: S| S::select(reciprocal, x * inv, x / scale);
+    // The select computes both sides: divide only when some lane needs it.
+    let divide = !S::all(reciprocal);
+    let scaled = |x: S| if divide { S::select(reciprocal, x * inv, x / scale) } else { x * inv };
     // nalgebra is column-major: `data.0[c]` is column c of J.
     let mut columns: [[S; 6]; 6] = j.data.0;
     for x in columns.iter_mut().flatten() {
@@ -464,8 +470,8 @@ fn rayleigh_quotient_steps<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> (Pair<S>, P
     let (xx, xax) = (dot(x, x), quadratic_form(a, x));
     let rho = [xax[0] / xx[0], xax[1] / xx[1]];
     let mut factors = shifted(a, rho);
-    let pivots = ldlt_in_place(&mut factors);
-    let mut y = ldlt_solve(&factors, &pivots, x);
+    let (pivots, inv_pivots) = ldlt_in_place(&mut factors);
+    let mut y = ldlt_solve(&factors, &inv_pivots, x);
     let (yy, yay) = (dot(&y, &y), quadratic_form(a, &y));
     let mut refined = [S::zero(); 2];
     for p in 0..2 {
@@ -488,37 +494,36 @@ fn rayleigh_quotient_steps<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> (Pair<S>, P
 }
 
 /// `m = L D Lᵀ` of both symmetric matrices, without pivoting, in place: on return the strictly
-/// lower part of `m` holds the unit lower-triangular `L`s; the pivots `D` are returned.
+/// lower part of `m` holds the unit lower-triangular `L`s; the pivots `D` are returned, with
+/// their reciprocals (for [`ldlt_solve`]: divisions are the slowest vector operation).
 #[inline(always)]
-fn ldlt_in_place<S: Lane>(l: &mut PairSym6<S>) -> PairVec6<S> {
+fn ldlt_in_place<S: Lane>(l: &mut PairSym6<S>) -> (PairVec6<S>, PairVec6<S>) {
     let mut d = [[S::zero(); 2]; 6];
+    let mut inv_d = [[S::zero(); 2]; 6];
     // Unrolled over the pivot index: every inner loop then has constant bounds and is unrolled
     // too (the rolled triangular loops cost more in branches than in arithmetic).
     unroll_six!(k => {
         d[k] = l[k][k];
         let inv = [S::one() / d[k][0], S::one() / d[k][1]];
-        // Schur complement of the pivot on the lower triangle, from the unscaled column k…
-        for i in k + 1..6 {
+        inv_d[k] = inv;
+        // Schur complement of the pivot on the lower triangle, from the unscaled column k, bottom
+        // row first: row i reads column k of rows k+1..=i only, so its own entry can then become L's.
+        for i in (k + 1..6).rev() {
             let f = [l[i][k][0] * inv[0], l[i][k][1] * inv[1]];
             for c in k + 1..=i {
                 for p in 0..2 {
                     l[i][c][p] -= f[p] * l[c][k][p];
                 }
             }
-        }
-        // …then column k becomes L's.
-        for row in l.iter_mut().skip(k + 1) {
-            for p in 0..2 {
-                row[k][p] *= inv[p];
-            }
+            l[i][k] = f;
         }
     });
-    d
+    (d, inv_d)
 }
 
-/// `y` with `L D Lᵀ y = x` per lane, from [`ldlt_in_place`]'s factors.
+/// `y` with `L D Lᵀ y = x` per lane, from [`ldlt_in_place`]'s factors and reciprocal pivots.
 #[inline(always)]
-fn ldlt_solve<S: Lane>(l: &PairSym6<S>, d: &PairVec6<S>, x: &PairVec6<S>) -> PairVec6<S> {
+fn ldlt_solve<S: Lane>(l: &PairSym6<S>, inv_d: &PairVec6<S>, x: &PairVec6<S>) -> PairVec6<S> {
     let mut y = *x;
     unroll_six!(i => {
         for c in 0..i {
@@ -529,7 +534,7 @@ fn ldlt_solve<S: Lane>(l: &PairSym6<S>, d: &PairVec6<S>, x: &PairVec6<S>) -> Pai
     });
     for i in 0..6 {
         for p in 0..2 {
-            y[i][p] /= d[i][p];
+            y[i][p] *= inv_d[i][p];
         }
     }
     unroll_six!(k => {
