@@ -247,30 +247,37 @@ pub const TRACKER_CONDITION_LIMIT: f64 = 1e3;
 /// Rayleigh-quotient steps per extreme eigenvalue before the cold path (cubic convergence: 1 suffices when warm).
 const RQI_MAX_STEPS: usize = 3;
 
+/// Eigenvectors kept per extreme and lane: the prediction is the quadratic through the last three.
+const HISTORY: usize = 3;
+
 /// Exact `cond = σ_max/σ_min` along a sequence of nearby matrices (a sampled trajectory),
-/// warm-started from the previous sample.
+/// warm-started from the previous samples.
 ///
-/// `σ²` are the eigenvalues of `A = JᵀJ`; only the extreme two matter. From the previous
-/// sample's extreme eigenvectors, Rayleigh-quotient iteration gives Rayleigh quotients
-/// `ρ_max ≤ λ_max` and `ρ_min ≥ λ_min`; then two Cholesky-type factorisations *certify* them:
-/// `A − ρ_max(1+δ) I` negative definite and `A − ρ_min(1−δ) I` positive definite (every pivot of
-/// their `LDLᵀ` of that sign) prove that every eigenvalue lies in
-/// `(ρ_min(1−δ), ρ_max(1+δ))`, δ = [`TRACKER_BRACKET`]. If the warm start does not certify (first
+/// `σ²` are the eigenvalues of `A = JᵀJ`; only the extreme two matter. Their eigenvectors are
+/// predicted from the last three samples' (quadratic extrapolation, error O(h³)), and the
+/// prediction's Rayleigh quotients `ρ_max ≤ λ_max`, `ρ_min ≥ λ_min` (error O(h⁶)) are *certified*
+/// by two Cholesky-type factorisations: `A − ρ_max(1+δ) I` negative definite and
+/// `A − ρ_min(1−δ) I` positive definite (every pivot of their `LDLᵀ` of that sign) prove that
+/// every eigenvalue lies in `(ρ_min(1−δ), ρ_max(1+δ))`, δ = [`TRACKER_BRACKET`]. One solve with
+/// those factors (inverse iteration shifted to within δ of the eigenvalue) then refines the
+/// vectors for the next prediction. Where the prediction does not certify, Rayleigh-quotient
+/// iteration refines it first (cubic convergence); where that does not certify either (first
 /// sample, a jump, a crossing of eigenvalues) a full symmetric eigendecomposition decides and
 /// re-seeds the vectors; beyond [`TRACKER_CONDITION_LIMIT`] the SVD. Same clamping at
 /// [`CONDITION_CAP`] as [`condition_number`]; never `NaN` or `inf`.
 #[derive(Debug, Clone)]
 pub struct ConditionTracker<S: Lane = f64> {
-    /// Unit eigenvectors of `JᵀJ` for λ_max and λ_min at the previous sample, per lane; valid
-    /// in the lanes of `seeded`. Entry `[r][0]`: λ_max's, `[r][1]`: λ_min's (see [`Pair`]).
-    vectors: PairVec6<S>,
-    seeded: S::Mask,
+    /// Unit eigenvectors of `JᵀJ` for λ_max and λ_min at the previous samples, newest first,
+    /// per lane, of consistent sign. Entry `[h][r][0]`: λ_max's, `[h][r][1]`: λ_min's (see [`Pair`]).
+    history: [PairVec6<S>; HISTORY],
+    /// `depth[h]`: the lane holds at least `h + 1` vectors of history.
+    depth: [S::Mask; HISTORY],
     warm: S::Mask,
 }
 
 impl<S: Lane> Default for ConditionTracker<S> {
     fn default() -> Self {
-        Self { vectors: [[S::zero(); 2]; 6], seeded: S::mask_splat(false), warm: S::mask_splat(false) }
+        Self { history: [[[S::zero(); 2]; 6]; HISTORY], depth: [S::mask_splat(false); HISTORY], warm: S::mask_splat(false) }
     }
 }
 
@@ -285,7 +292,7 @@ impl<S: Lane> ConditionTracker<S> {
         self.warm
     }
 
-    /// `cond(m)` of every lane, each warm-started from the same lane of the previous call.
+    /// `cond(m)` of every lane, each warm-started from the same lane of the previous calls.
     #[inline(always)]
     pub fn condition(&mut self, m: &Matrix6<S>) -> S {
         // cond is scale-invariant: scale the largest entry to 1 (no over- or underflow in JᵀJ).
@@ -295,43 +302,55 @@ impl<S: Lane> ConditionTracker<S> {
         let mut result = S::splat(CONDITION_CAP);
         // `done`: lanes answered; `active`: lanes still refining their warm start.
         let mut done = S::mask_not(usable);
-        let mut active = S::mask_and(self.seeded, usable);
-        let mut vectors = self.vectors;
+        let mut active = S::mask_and(self.depth[0], usable);
+        let mut vectors = self.predicted();
         self.warm = S::mask_splat(false);
-        // One Rayleigh-quotient step per extreme, then try to certify; cubic convergence makes
-        // one step enough along a smooth trajectory.
-        for _ in 0..RQI_MAX_STEPS {
+        // First the prediction itself; then Rayleigh-quotient steps from it.
+        for step in 0..=RQI_MAX_STEPS {
             if !S::any(active) {
                 break;
             }
-            let [max, min];
-            ([max, min], vectors) = rayleigh_quotient_steps(&a, &vectors);
+            let [max, min] = if step == 0 {
+                let (xx, xax) = (dot(&vectors, &vectors), quadratic_form(&a, &vectors));
+                [xax[0] / xx[0], xax[1] / xx[1]]
+            } else {
+                let quotients;
+                (quotients, vectors) = rayleigh_quotient_steps(&a, &vectors);
+                quotients
+            };
             // A lane whose extremes are not moderate goes to the cold path.
             active = S::mask_and(active, moderate(max, min));
             // A − ρ_max(1+δ)I negative definite and A − ρ_min(1−δ)I positive definite ⇔ every
             // pivot of their LDLᵀ (backward stable on definite matrices) has that sign.
             let mut bracket = shifted(&a, [max * (1.0 + TRACKER_BRACKET), min * (1.0 - TRACKER_BRACKET)]);
-            let certified = ldlt_in_place(&mut bracket)
-                .0
+            let (pivots, inv_pivots) = ldlt_in_place(&mut bracket);
+            let certified = pivots
                 .iter()
                 .fold(active, |all, d| S::mask_and(all, S::mask_and(d[0].lt(S::zero()), d[1].gt(S::zero()))));
-            result = S::select(certified, (max / min).sqrt(), result);
-            for (kept, refined) in self.vectors.iter_mut().zip(&vectors) {
-                for p in 0..2 {
-                    kept[p] = S::select(certified, refined[p], kept[p]);
-                }
+            if !S::any(certified) {
+                continue;
             }
+            result = S::select(certified, (max / min).sqrt(), result);
+            // The certifying matrices are within δ of singular along the extreme eigenvectors:
+            // one solve with them is inverse iteration that leaves no other component.
+            let refined = unit_or_kept(ldlt_solve(&bracket, &inv_pivots, &vectors), &vectors);
+            self.record(certified, &refined);
             self.warm = S::mask_or(self.warm, certified);
             done = S::mask_or(done, certified);
             active = S::mask_and(active, S::mask_not(certified));
         }
-        self.seeded = S::mask_and(self.seeded, usable);
+        for depth in self.depth.iter_mut() {
+            *depth = S::mask_and(*depth, usable);
+        }
         for j in (0..S::LANES).filter(|j| !S::mask_lane(done, *j)) {
             let (condition, seed) = cold_condition(&a, m, j);
             result = result.with_lane(j, condition);
-            self.seeded = S::mask_with_lane(self.seeded, j, seed.is_some());
+            // The history restarts from the decomposition's vectors (none past the SVD limit).
+            for (h, depth) in self.depth.iter_mut().enumerate() {
+                *depth = S::mask_with_lane(*depth, j, h == 0 && seed.is_some());
+            }
             if let Some(seed) = seed {
-                for (kept, fresh) in self.vectors.iter_mut().zip(seed) {
+                for (kept, fresh) in self.history[0].iter_mut().zip(seed) {
                     for p in 0..2 {
                         kept[p] = kept[p].with_lane(j, fresh[p]);
                     }
@@ -340,6 +359,56 @@ impl<S: Lane> ConditionTracker<S> {
         }
         result
     }
+
+    /// The eigenvectors expected at this sample: the quadratic through the last three
+    /// (`3h₀ − 3h₁ + h₂`), the line through two, or the last one.
+    #[inline(always)]
+    fn predicted(&self) -> PairVec6<S> {
+        let [h0, h1, h2] = &self.history;
+        let mut x = *h0;
+        for r in 0..6 {
+            for p in 0..2 {
+                let linear = h0[r][p] * 2.0 - h1[r][p];
+                let quadratic = (h0[r][p] - h1[r][p]) * 3.0 + h2[r][p];
+                x[r][p] = S::select(self.depth[2], quadratic, S::select(self.depth[1], linear, h0[r][p]));
+            }
+        }
+        x
+    }
+
+    /// Push `vectors` (unit) onto the history of the lanes in `mask`, signed like the previous
+    /// ones (eigenvectors are defined up to sign; the extrapolation needs one).
+    #[inline(always)]
+    fn record(&mut self, mask: S::Mask, vectors: &PairVec6<S>) {
+        let alignment = dot(vectors, &self.history[0]);
+        let mask_select = |m: S::Mask, yes: S::Mask, no: S::Mask| S::mask_or(S::mask_and(m, yes), S::mask_and(S::mask_not(m), no));
+        for p in 0..2 {
+            let flip = S::mask_and(self.depth[0], alignment[p].lt(S::zero()));
+            for r in 0..6 {
+                let v = S::select(flip, -vectors[r][p], vectors[r][p]);
+                let [h0, h1, h2] = &mut self.history;
+                h2[r][p] = S::select(mask, h1[r][p], h2[r][p]);
+                h1[r][p] = S::select(mask, h0[r][p], h1[r][p]);
+                h0[r][p] = S::select(mask, v, h0[r][p]);
+            }
+        }
+        let [d0, d1, d2] = self.depth;
+        self.depth = [S::mask_or(d0, mask), mask_select(mask, d0, d1), mask_select(mask, d1, d2)];
+    }
+}
+
+/// `y` scaled to unit length, per extreme; where `y` is not usable (not finite, zero) `x` scaled.
+#[inline(always)]
+fn unit_or_kept<S: Lane>(mut y: PairVec6<S>, x: &PairVec6<S>) -> PairVec6<S> {
+    let (yy, xx) = (dot(&y, &y), dot(x, x));
+    for p in 0..2 {
+        let usable = S::mask_and(yy[p].is_finite(), yy[p].gt(S::zero()));
+        let inv_norm = S::one() / S::select(usable, yy[p], xx[p]).sqrt();
+        for (row, kept) in y.iter_mut().zip(x) {
+            row[p] = S::select(usable, row[p], kept[p]) * inv_norm;
+        }
+    }
+    y
 }
 
 /// cond of lane `j` from a full symmetric eigendecomposition of its `JᵀJ` (`a`), with the
