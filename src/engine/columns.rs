@@ -5,6 +5,49 @@
 //! them. Minimum and maximum are exact whatever the order, so the results equal the plain folds
 //! (columns are checked finite first; on equal values the sample reported is the earliest).
 
+use crate::model::lane::{F64x4, Mask4, BATCH};
+
+/// One quantity of a cycle as the lockstep batches produce it: entry `s` holds step `s` of every
+/// lane (lane `j` walks the `j`-th run of the grid). Appending a whole batch is one vector store;
+/// scattering its lanes into a time-ordered column would be four, each after a lane extraction.
+pub(super) struct Steps<E>(Vec<E>);
+
+impl<E: Copy> Steps<E> {
+    /// Room for `steps` batches: nothing is zero-filled first.
+    pub(super) fn with_capacity(steps: usize) -> Self {
+        Self(Vec::with_capacity(steps))
+    }
+
+    #[inline(always)]
+    pub(super) fn push(&mut self, batch: E) {
+        self.0.push(batch);
+    }
+
+    /// The `count` samples in time order: lane 0's run, then lane 1's, …; lanes past the end of
+    /// the grid (repeats of the last sample) are dropped.
+    fn into_samples<T>(self, count: usize, lane: impl Fn(&E, usize) -> T) -> Vec<T> {
+        let run = self.0.len();
+        let mut samples = Vec::with_capacity(count);
+        for j in 0..BATCH {
+            let own = count.saturating_sub(j * run).min(run);
+            samples.extend(self.0[..own].iter().map(|e| lane(e, j)));
+        }
+        samples
+    }
+}
+
+impl Steps<F64x4> {
+    pub(super) fn into_column(self, count: usize) -> Vec<f64> {
+        self.into_samples(count, |v, j| v.0[j])
+    }
+}
+
+impl Steps<Mask4> {
+    pub(super) fn into_column(self, count: usize) -> Vec<bool> {
+        self.into_samples(count, |m, j| m.0[j] != 0)
+    }
+}
+
 /// Independent accumulators per reduction.
 const WAYS: usize = 8;
 

@@ -2,12 +2,13 @@
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
 use super::kinematics::{for_each_batch, Batch, Occurrences};
-use super::{check_finite, columns, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
+use super::columns::{self, Steps};
+use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics_lanes, LegModel, Wrench};
 use crate::model::energy::{no_load_energy, NoLoadEnergy};
 use crate::model::kinematics::Kinematics;
-use crate::model::lane::{with_widest_lanes, F64x4, Lane};
+use crate::model::lane::{with_widest_lanes, F64x4, Lane, Mask4, BATCH};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 use crate::model::validation::ValidationError;
@@ -66,9 +67,9 @@ impl<'d> DynamicsCollector<'d> {
     /// Record one batch under the external wrenches `external` (zero for the no-load cycle).
     /// Poses above the condition bound, or with a singular `J_x`, get no forces.
     #[inline(always)]
-    pub fn push(&mut self, batch: &Batch, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>, external: &Wrench<F64x4>) {
-        let condition = self.kinematics.push(batch, state, kin);
-        self.forces.push(batch, state, kin, condition, external);
+    pub fn push(&mut self, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>, external: &Wrench<F64x4>) {
+        let condition = self.kinematics.push(state, kin);
+        self.forces.push(state, kin, condition, external);
     }
 
     pub fn finish(self) -> Result<DynamicsSeries, EngineError> {
@@ -84,15 +85,15 @@ struct ForceCollector<'d> {
     gravity: Vec3,
     max_condition: f64,
     regeneration_efficiency: f64,
-    force: [Vec<f64>; LEG_COUNT],
-    leg_power: [Vec<f64>; LEG_COUNT],
-    power: Vec<f64>,
-    valid: Vec<bool>,
+    force: [Steps<F64x4>; LEG_COUNT],
+    leg_power: [Steps<F64x4>; LEG_COUNT],
+    power: Steps<F64x4>,
+    valid: Steps<Mask4>,
 }
 
 impl<'d> ForceCollector<'d> {
     fn new(input: &'d CycleInput) -> Self {
-        let column = || vec![0.0; input.time.count];
+        let column = || Steps::with_capacity(input.time.count.div_ceil(BATCH));
         Self {
             design: &input.design,
             model: input.leg_model,
@@ -102,72 +103,76 @@ impl<'d> ForceCollector<'d> {
             force: std::array::from_fn(|_| column()),
             leg_power: std::array::from_fn(|_| column()),
             power: column(),
-            valid: vec![false; input.time.count],
+            valid: Steps::with_capacity(input.time.count.div_ceil(BATCH)),
         }
     }
 
     /// Forces where `condition` is within the bound and `J_x` regular; elsewhere force and
     /// power stay 0 and the sample is not valid.
     #[inline(always)]
-    fn push(&mut self, batch: &Batch, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>, condition: F64x4, external: &Wrench<F64x4>) {
+    fn push(&mut self, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>, condition: F64x4, external: &Wrench<F64x4>) {
         let forces = inverse_dynamics_lanes(self.model, self.design, state, kin, &self.gravity, external);
         let leg_power = forces.power(kin);
-        for (j, k) in batch.samples() {
-            if !(condition.0[j] <= self.max_condition && F64x4::mask_lane(forces.regular, j)) {
-                continue;
-            }
-            let mut power = 0.0;
-            for i in 0..LEG_COUNT {
-                self.force[i][k] = forces.force[i].0[j];
-                self.leg_power[i][k] = leg_power[i].0[j];
-                power += leg_power[i].0[j];
-            }
-            self.power[k] = power;
-            self.valid[k] = true;
+        // cond(J_x) is never NaN: within the bound ⇔ not above it.
+        let within = F64x4::mask_not(condition.gt(F64x4::splat(self.max_condition)));
+        let valid = F64x4::mask_and(within, forces.regular);
+        let zero = F64x4::splat(0.0);
+        let mut power = zero;
+        for i in 0..LEG_COUNT {
+            let p = F64x4::select(valid, leg_power[i], zero);
+            self.force[i].push(F64x4::select(valid, forces.force[i], zero));
+            self.leg_power[i].push(p);
+            power += p;
         }
+        self.power.push(power);
+        self.valid.push(valid);
     }
 
     /// The dynamics series over `kinematics`, the finished columns of the same samples; the
     /// dynamics warnings are appended to its summary's.
     fn finish(self, mut kinematics: KinematicsSeries) -> Result<DynamicsSeries, EngineError> {
-        if !self.valid.iter().any(|v| *v) {
+        let count = kinematics.t.len();
+        let force = self.force.map(|c| c.into_column(count));
+        let leg_power = self.leg_power.map(|c| c.into_column(count));
+        let power = self.power.into_column(count);
+        let valid = self.valid.into_column(count);
+        if !valid.iter().any(|v| *v) {
             return Err(EngineError::Singular { max_condition: self.max_condition });
         }
         let t = &kinematics.t;
         for i in 0..LEG_COUNT {
-            check_finite(&format!("legs[{i}].force"), &self.force[i], t)?;
-            check_finite(&format!("legs[{i}].power"), &self.leg_power[i], t)?;
+            check_finite(&format!("legs[{i}].force"), &force[i], t)?;
+            check_finite(&format!("legs[{i}].power"), &leg_power[i], t)?;
         }
-        check_finite("power", &self.power, t)?;
-        let energy = no_load_energy(t, &self.valid, &self.leg_power, self.regeneration_efficiency);
+        check_finite("power", &power, t)?;
+        let energy = no_load_energy(t, &valid, &leg_power, self.regeneration_efficiency);
         let last = t.last().copied().unwrap_or(0.0);
         check_finite("energy", &[energy.net, energy.motoring, energy.braking, energy.no_load], &[last])?;
 
-        let valid = &self.valid;
-        let force_min = std::array::from_fn(|i| columns::min_where(&self.force[i], valid));
-        let force_max = std::array::from_fn(|i| columns::max_where(&self.force[i], valid));
-        let leg_power_max = std::array::from_fn(|i| columns::max_where(&self.leg_power[i], valid));
+        let force_min = std::array::from_fn(|i| columns::min_where(&force[i], &valid));
+        let force_max = std::array::from_fn(|i| columns::max_where(&force[i], &valid));
+        let leg_power_max = std::array::from_fn(|i| columns::max_where(&leg_power[i], &valid));
         // The largest |f| over all legs, at its earliest sample (on ties there, the lowest leg);
         // then the largest P, at its earliest sample. Some sample is valid (checked above).
-        let leg_peak: [f64; LEG_COUNT] = std::array::from_fn(|i| columns::max_abs_where(&self.force[i], valid));
+        let leg_peak: [f64; LEG_COUNT] = std::array::from_fn(|i| columns::max_abs_where(&force[i], &valid));
         let force_peak = leg_peak.into_iter().fold(f64::NEG_INFINITY, f64::max);
         let (force_peak_sample, force_peak_leg) = (0..LEG_COUNT)
             .filter(|&i| leg_peak[i] == force_peak)
-            .filter_map(|i| Some((columns::first_index_of(&self.force[i], valid, force_peak, f64::abs)?, i)))
+            .filter_map(|i| Some((columns::first_index_of(&force[i], &valid, force_peak, f64::abs)?, i)))
             .min()
             .unwrap_or((0, 0));
-        let power_peak = columns::max_where(&self.power, valid);
-        let power_peak_sample = columns::first_index_of(&self.power, valid, power_peak, |p| p).unwrap_or(0);
+        let power_peak = columns::max_where(&power, &valid);
+        let power_peak_sample = columns::first_index_of(&power, &valid, power_peak, |p| p).unwrap_or(0);
 
         let warnings = &mut kinematics.summary.warnings;
         let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
         // The scans only run when an extreme shows there is something to report.
         let above_rating: [Occurrences; LEG_COUNT] = std::array::from_fn(|i| {
-            let force = &self.force[i];
+            let force = &force[i];
             if force_min[i].abs().max(force_max[i].abs()) <= rating {
                 return Occurrences::default();
             }
-            Occurrences::scan(t, |k| (self.valid[k] && force[k].abs() > rating).then_some(force[k].abs()), |a, b| a > b)
+            Occurrences::scan(t, |k| (valid[k] && force[k].abs() > rating).then_some(force[k].abs()), |a, b| a > b)
         });
         for (i, over) in above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
             warnings.push(over.warning(
@@ -179,10 +184,10 @@ impl<'d> ForceCollector<'d> {
                 ),
             ));
         }
-        let omitted = &if self.valid.iter().all(|v| *v) {
+        let omitted = &if valid.iter().all(|v| *v) {
             Occurrences::default()
         } else {
-            Occurrences::scan(t, |k| (!self.valid[k]).then_some(kinematics.jacobian_condition[k]), |a, b| a > b)
+            Occurrences::scan(t, |k| (!valid[k]).then_some(kinematics.jacobian_condition[k]), |a, b| a > b)
         };
         if omitted.count > 0 {
             warnings.push(omitted.warning(
@@ -207,10 +212,10 @@ impl<'d> ForceCollector<'d> {
         };
         Ok(DynamicsSeries {
             kinematics,
-            force: self.force,
-            leg_power: self.leg_power,
-            power: self.power,
-            force_valid: self.valid,
+            force: force,
+            leg_power: leg_power,
+            power: power,
+            force_valid: valid,
             energy,
             summary,
         })
@@ -226,7 +231,7 @@ pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<D
     let mut collector = DynamicsCollector::new(input);
     with_widest_lanes(#[inline(always)] || {
         for_each_batch(input, #[inline(always)] |batch, state, kin| {
-            collector.push(batch, state, kin, &batch_wrench(batch, external));
+            collector.push(state, kin, &batch_wrench(batch, external));
         })
     })?;
     collector.finish()
@@ -241,9 +246,9 @@ pub fn run_loaded_dynamics(input: &CycleInput, load: &[Wrench]) -> Result<(Dynam
     let (mut loaded, mut no_load) = (ForceCollector::new(input), ForceCollector::new(input));
     with_widest_lanes(#[inline(always)] || {
         for_each_batch(input, #[inline(always)] |batch, state, kin| {
-            let condition = kinematics.push(batch, state, kin);
-            loaded.push(batch, state, kin, condition, &batch_wrench(batch, Some(load)));
-            no_load.push(batch, state, kin, condition, &Wrench::default());
+            let condition = kinematics.push(state, kin);
+            loaded.push(state, kin, condition, &batch_wrench(batch, Some(load)));
+            no_load.push(state, kin, condition, &Wrench::default());
         })
     })?;
     let kinematics = kinematics.finish()?;

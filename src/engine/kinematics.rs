@@ -1,6 +1,7 @@
 //! Kinematics of a whole cycle (MODEL.md §3): columns, extremes and warnings.
 
-use super::{check_finite, columns, CycleInput, EngineError, Warning, WarningCode};
+use super::columns::{self, Steps};
+use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
 use crate::model::lane::{with_widest_lanes, F64x4, BATCH};
@@ -81,16 +82,16 @@ pub struct KinematicsSeries {
     pub summary: KinematicsSummary,
 }
 
-/// The kinematic columns of a cycle, filled batch by batch ([`for_each_batch`]) at each
-/// sample's index (pre-sized, no reallocation); extremes and warnings come from the finished
-/// columns.
+/// The kinematic columns of a cycle, appended batch by batch ([`for_each_batch`]) and put in
+/// time order by [`Self::finish`]; extremes and warnings come from the finished columns.
 pub struct KinematicsCollector<'d> {
     design: &'d Design,
     max_condition: f64,
     t: Vec<f64>,
-    pose: [Vec<f64>; 6],
-    legs: [LegSeries; LEG_COUNT],
-    condition: Vec<f64>,
+    pose: [Steps<F64x4>; 6],
+    /// Per leg: length, velocity, acceleration.
+    legs: [[Steps<F64x4>; 3]; LEG_COUNT],
+    condition: Steps<F64x4>,
     /// Warm start of cond(J_x) from the previous sample of the same lane (cold on its first).
     condition_tracker: ConditionTracker<F64x4>,
 }
@@ -99,66 +100,72 @@ impl<'d> KinematicsCollector<'d> {
     /// A collector for the input's design, condition bound and grid.
     pub fn for_input(input: &'d CycleInput) -> Self {
         let (design, max_condition) = (&input.design, input.max_condition);
-        let column = || vec![0.0; input.time.count];
-        let leg = || LegSeries { length: column(), velocity: column(), acceleration: column() };
+        let column = || Steps::with_capacity(input.time.count.div_ceil(BATCH));
         Self {
             design,
             max_condition,
             t: input.time.times().collect(),
             pose: std::array::from_fn(|_| column()),
-            legs: std::array::from_fn(|_| leg()),
+            legs: std::array::from_fn(|_| std::array::from_fn(|_| column())),
             condition: column(),
             condition_tracker: ConditionTracker::new(),
         }
     }
 
-    /// Record one batch; returns its lanes' `cond(J_x)`.
+    /// Record the next batch of [`for_each_batch`] (every lane: the repeats past the end of the
+    /// grid are dropped by [`Self::finish`]); returns its lanes' `cond(J_x)`.
     #[inline(always)]
-    pub fn push(&mut self, batch: &Batch, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>) -> F64x4 {
+    pub fn push(&mut self, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>) -> F64x4 {
         // Exact σ_max/σ_min (as `Kinematics::condition`), warm-started from each lane's previous sample.
         let condition = self.condition_tracker.condition(&kin.twist_jacobian);
-        for (j, k) in batch.samples() {
-            for (column, q) in self.pose.iter_mut().zip(state.q.iter()) {
-                column[k] = q.0[j];
-            }
-            for (series, leg) in self.legs.iter_mut().zip(kin.legs.iter()) {
-                series.length[k] = leg.length.0[j];
-                series.velocity[k] = leg.velocity.0[j];
-                series.acceleration[k] = leg.acceleration.0[j];
-            }
-            self.condition[k] = condition.0[j];
+        for (column, q) in self.pose.iter_mut().zip(state.q.iter()) {
+            column.push(*q);
         }
+        for (series, leg) in self.legs.iter_mut().zip(kin.legs.iter()) {
+            series[0].push(leg.length);
+            series[1].push(leg.velocity);
+            series[2].push(leg.acceleration);
+        }
+        self.condition.push(condition);
         condition
     }
 
     pub fn finish(self) -> Result<KinematicsSeries, EngineError> {
-        if self.condition.iter().all(|c| *c >= CONDITION_CAP) {
+        let count = self.t.len();
+        let pose = self.pose.map(|c| c.into_column(count));
+        let legs = self.legs.map(|[length, velocity, acceleration]| LegSeries {
+            length: length.into_column(count),
+            velocity: velocity.into_column(count),
+            acceleration: acceleration.into_column(count),
+        });
+        let condition = self.condition.into_column(count);
+        if condition.iter().all(|c| *c >= CONDITION_CAP) {
             return Err(EngineError::Singular { max_condition: CONDITION_CAP });
         }
-        for (k, column) in self.pose.iter().enumerate() {
+        for (k, column) in pose.iter().enumerate() {
             check_finite(&format!("pose.{}", POSE_COORDINATES[k]), column, &self.t)?;
         }
-        for (i, leg) in self.legs.iter().enumerate() {
+        for (i, leg) in legs.iter().enumerate() {
             check_finite(&format!("legs[{i}].length"), &leg.length, &self.t)?;
             check_finite(&format!("legs[{i}].velocity"), &leg.velocity, &self.t)?;
             check_finite(&format!("legs[{i}].acceleration"), &leg.acceleration, &self.t)?;
         }
         let actuator = &self.design.actuator;
-        let length_min = std::array::from_fn(|i| columns::min(&self.legs[i].length));
-        let length_max = std::array::from_fn(|i| columns::max(&self.legs[i].length));
-        let velocity_max_abs = std::array::from_fn(|i| columns::max_abs(&self.legs[i].velocity));
-        let acceleration_max_abs = std::array::from_fn(|i| columns::max_abs(&self.legs[i].acceleration));
+        let length_min = std::array::from_fn(|i| columns::min(&legs[i].length));
+        let length_max = std::array::from_fn(|i| columns::max(&legs[i].length));
+        let velocity_max_abs = std::array::from_fn(|i| columns::max_abs(&legs[i].velocity));
+        let acceleration_max_abs = std::array::from_fn(|i| columns::max_abs(&legs[i].acceleration));
         let range = actuator.stroke_max - actuator.stroke_min;
         let stroke_used = std::array::from_fn(|i: usize| (length_max[i] - length_min[i]) / range);
         let stroke_margin = std::array::from_fn(|i: usize| {
             (length_min[i] - actuator.stroke_min).min(actuator.stroke_max - length_max[i])
         });
-        let jacobian_condition_max = columns::max(&self.condition);
-        let worst_index = self.condition.iter().position(|c| *c == jacobian_condition_max).unwrap_or(0);
+        let jacobian_condition_max = columns::max(&condition);
+        let worst_index = condition.iter().position(|c| *c == jacobian_condition_max).unwrap_or(0);
 
         let mut warnings = Vec::new();
         for i in 0..LEG_COUNT {
-            let length = &self.legs[i].length;
+            let length = &legs[i].length;
             // The scans only run when the extremes show there is something to report.
             let below_min = if length_min[i] < actuator.stroke_min {
                 Occurrences::scan(&self.t, |k| (length[k] < actuator.stroke_min).then_some(length[k]), |a, b| a < b)
@@ -182,7 +189,6 @@ impl<'d> KinematicsCollector<'d> {
                 warnings.push(seen.warning(code, Some(i), message));
             }
         }
-        let condition = &self.condition;
         let ns = &if jacobian_condition_max > self.max_condition {
             Occurrences::scan(&self.t, |k| (condition[k] > self.max_condition).then_some(condition[k]), |a, b| a > b)
         } else {
@@ -210,9 +216,9 @@ impl<'d> KinematicsCollector<'d> {
                 warnings,
             },
             t: self.t,
-            pose: self.pose,
-            legs: self.legs,
-            jacobian_condition: self.condition,
+            pose: pose,
+            legs: legs,
+            jacobian_condition: condition,
         })
     }
 }
@@ -221,8 +227,8 @@ impl<'d> KinematicsCollector<'d> {
 pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
     let mut collector = KinematicsCollector::for_input(input);
     with_widest_lanes(#[inline(always)] || {
-        for_each_batch(input, #[inline(always)] |batch, state, kin| {
-            collector.push(batch, state, kin);
+        for_each_batch(input, #[inline(always)] |_, state, kin| {
+            collector.push(state, kin);
         })
     })?;
     collector.finish()
