@@ -98,6 +98,31 @@ mod tests {
         assert_relative_eq!(s.q_ddot, (p.q_dot - m.q_dot) / (2.0 * dt), epsilon = 1e-8);
     }
 
+    /// The angle-addition recurrence against `sin_cos(kωt)` term by term, with every harmonic
+    /// allowed and times up to a thousand periods: the sum's error stays at rounding level.
+    #[test]
+    fn recurrence_equals_the_direct_series() {
+        let coefficient = |k: usize, r: usize| 0.01 / (1 + k) as f64 * ((k * 7 + r * 3) % 5) as f64;
+        let cos: Vec<Vec6> = (0..MAX_HARMONICS).map(|k| Vec6::from_fn(|r, _| coefficient(k, r))).collect();
+        let sin: Vec<Vec6> = (0..MAX_HARMONICS).map(|k| Vec6::from_fn(|r, _| coefficient(k + 1, r))).collect();
+        let omega = 1.483;
+        let h = Harmonic::new(omega, Vec6::repeat(0.1), cos.clone(), sin.clone()).unwrap();
+        for t in [0.0, 0.37, 4.2, 1000.0 * std::f64::consts::TAU / omega + 0.11] {
+            let (mut q, mut q_dot) = (Vec6::repeat(0.1), Vec6::zeros());
+            for k in 0..MAX_HARMONICS {
+                let w = (k + 1) as f64 * omega;
+                let (s, c) = (w * t).sin_cos();
+                q += cos[k] * c + sin[k] * s;
+                q_dot += (sin[k] * c - cos[k] * s) * w;
+            }
+            let state = h.state(t);
+            // Both sides round: the direct series' arguments k ω t carry ~k ε ω t each, so the
+            // bound grows with ω t (measured: 1.6e-13 and 6.8e-12 after a thousand periods).
+            assert_relative_eq!(state.q, q, epsilon = 1e-15 * (1.0 + omega * t));
+            assert_relative_eq!(state.q_dot, q_dot, epsilon = 1e-14 * (1.0 + omega * t));
+        }
+    }
+
     #[test]
     fn names_the_bad_coefficient() {
         let e = Harmonic::new(1.0, Vec6::zeros(), vec![Vec6::new(0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0)], vec![])
