@@ -4,8 +4,8 @@
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion};
 use criterion::measurement::WallTime;
+use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion};
 use crusher_cycle::api::analysis;
 use crusher_cycle::api::dto::{CycleRequest, OutputDto};
 use crusher_cycle::api::output::render;
@@ -64,9 +64,7 @@ fn per_sample(c: &mut Criterion) {
             inverse_kinematics_into(black_box(&input.design), black_box(&samples[k].0), &mut workspace)
         })
     });
-    bench_samples(&mut group, "condition_number_gram", &input, &samples, |_, _, k| {
-        condition_number(&k.twist_jacobian)
-    });
+    bench_samples(&mut group, "condition_number_gram", &input, &samples, |_, _, k| condition_number(&k.twist_jacobian));
     // Baseline in the same run: the SVD-based condition number used before.
     bench_samples(&mut group, "condition_number_svd", &input, &samples, |_, _, k| {
         condition_number_svd(&k.twist_jacobian)

@@ -46,7 +46,11 @@ pub fn run(args: &RunArgs) -> i32 {
         Err(e) => {
             let problem = serde_json::to_string_pretty(&e.problem()).unwrap_or_default();
             eprintln!("{problem}");
-            if e.status().is_client_error() { 2 } else { 1 }
+            if e.status().is_client_error() {
+                2
+            } else {
+                1
+            }
         }
     }
 }

@@ -90,8 +90,8 @@ pub fn parse_origin(s: &str) -> Result<CorsOrigin, String> {
         .strip_prefix("https://")
         .or_else(|| s.strip_prefix("http://"))
         .ok_or_else(|| format!("CORS origin `{s}` must be `*` or start with http:// or https://"))?;
-    let host_ok = !rest.is_empty()
-        && rest.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | ':' | '[' | ']'));
+    let host_ok =
+        !rest.is_empty() && rest.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | ':' | '[' | ']'));
     if !host_ok {
         return Err(format!("CORS origin `{s}` must be scheme://host[:port] with no path or trailing slash"));
     }
@@ -123,7 +123,11 @@ impl Cors {
                 CorsOrigin::Any | CorsOrigin::Empty => None,
             })
             .collect();
-        if list.is_empty() { Cors::None } else { Cors::List(list) }
+        if list.is_empty() {
+            Cors::None
+        } else {
+            Cors::List(list)
+        }
     }
 }
 

@@ -121,21 +121,55 @@ async fn malformed_json_is_400() {
 async fn invalid_requests_name_the_field() {
     let cases: Vec<(&str, Box<dyn Fn(&mut Value)>, &str)> = vec![
         ("wrong array length", Box::new(|r| r["design"]["base_joints"] = json!([[0, 0, 0]])), "design.base_joints"),
-        ("wrong inner length", Box::new(|r| r["design"]["platform_joints"][2] = json!([0, 0])), "design.platform_joints[2]"),
+        (
+            "wrong inner length",
+            Box::new(|r| r["design"]["platform_joints"][2] = json!([0, 0])),
+            "design.platform_joints[2]",
+        ),
         ("wrong type", Box::new(|r| r["design"]["mantle"]["mass"] = json!("heavy")), "design.mantle.mass"),
-        ("missing field", Box::new(|r| { r["design"]["mantle"].as_object_mut().unwrap().remove("mass"); }), "design.mantle"),
+        (
+            "missing field",
+            Box::new(|r| {
+                r["design"]["mantle"].as_object_mut().unwrap().remove("mass");
+            }),
+            "design.mantle",
+        ),
         ("zero mass", Box::new(|r| r["design"]["mantle"]["mass"] = json!(0.0)), "design.mantle.mass"),
-        ("negative leg mass", Box::new(|r| r["design"]["actuator"]["piston_mass"] = json!(-1.0)), "design.actuator.piston_mass"),
-        ("non-SPD inertia", Box::new(|r| r["design"]["mantle"]["inertia"][0][0] = json!(-3.0)), "design.mantle.inertia"),
-        ("stroke reversed", Box::new(|r| r["design"]["actuator"]["stroke"] = json!([0.6, 0.45])), "design.actuator.stroke"),
+        (
+            "negative leg mass",
+            Box::new(|r| r["design"]["actuator"]["piston_mass"] = json!(-1.0)),
+            "design.actuator.piston_mass",
+        ),
+        (
+            "non-SPD inertia",
+            Box::new(|r| r["design"]["mantle"]["inertia"][0][0] = json!(-3.0)),
+            "design.mantle.inertia",
+        ),
+        (
+            "stroke reversed",
+            Box::new(|r| r["design"]["actuator"]["stroke"] = json!([0.6, 0.45])),
+            "design.actuator.stroke",
+        ),
         ("zero step", Box::new(|r| r["time"]["step"] = json!(0.0)), "time.step"),
         ("negative step", Box::new(|r| r["time"]["step"] = json!(-0.01)), "time.step"),
         ("end before start", Box::new(|r| r["time"]["end"] = json!(-1.0)), "time.end"),
         ("too many samples", Box::new(|r| r["time"]["step"] = json!(1e-6)), "time.step"),
-        ("negative omega", Box::new(|r| r["trajectory"]["harmonic"]["omega"] = json!(-1.0)), "trajectory.harmonic.omega"),
+        (
+            "negative omega",
+            Box::new(|r| r["trajectory"]["harmonic"]["omega"] = json!(-1.0)),
+            "trajectory.harmonic.omega",
+        ),
         ("no trajectory", Box::new(|r| r["trajectory"] = json!({})), "trajectory"),
-        ("bad harmonic row", Box::new(|r| r["trajectory"]["harmonic"]["cos"] = json!([[0, 0, 0]])), "trajectory.harmonic.cos[0]"),
-        ("coincident joints", Box::new(|r| r["design"]["base_joints"][1] = r["design"]["base_joints"][0].clone()), "design.base_joints[1]"),
+        (
+            "bad harmonic row",
+            Box::new(|r| r["trajectory"]["harmonic"]["cos"] = json!([[0, 0, 0]])),
+            "trajectory.harmonic.cos[0]",
+        ),
+        (
+            "coincident joints",
+            Box::new(|r| r["design"]["base_joints"][1] = r["design"]["base_joints"][0].clone()),
+            "design.base_joints[1]",
+        ),
         ("bad condition bound", Box::new(|r| r["max_jacobian_condition"] = json!(0)), "max_jacobian_condition"),
         ("overflowing number", Box::new(|_| {}), "time.end"),
     ];
@@ -185,10 +219,9 @@ async fn curl_default_content_type_is_accepted_and_csv_is_refused() {
     )
     .await;
     assert_eq!(form.status, 200);
-    let csv = send(
-        Request::post("/v1/kinematics").header(header::CONTENT_TYPE, "text/csv").body(Body::from(body)).unwrap(),
-    )
-    .await;
+    let csv =
+        send(Request::post("/v1/kinematics").header(header::CONTENT_TYPE, "text/csv").body(Body::from(body)).unwrap())
+            .await;
     assert_problem(&csv, 415, None);
 }
 

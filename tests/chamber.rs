@@ -120,7 +120,12 @@ fn first_harmonic(gaps: &[f64]) -> (f64, f64, f64, f64) {
     let mean = gaps.iter().sum::<f64>() / n;
     let a1 = 2.0 / n * gaps.iter().enumerate().map(|(k, g)| g * angle(k).cos()).sum::<f64>();
     let b1 = 2.0 / n * gaps.iter().enumerate().map(|(k, g)| g * angle(k).sin()).sum::<f64>();
-    let rms = (gaps.iter().enumerate().map(|(k, g)| (g - mean - a1 * angle(k).cos() - b1 * angle(k).sin()).powi(2)).sum::<f64>() / n)
+    let rms = (gaps
+        .iter()
+        .enumerate()
+        .map(|(k, g)| (g - mean - a1 * angle(k).cos() - b1 * angle(k).sin()).powi(2))
+        .sum::<f64>()
+        / n)
         .sqrt();
     (mean, a1, b1, rms)
 }
@@ -185,7 +190,8 @@ fn slower_gyration_stacks_fewer_zones_and_the_seed_speed_falls_through() {
 #[test]
 fn larger_eccentric_angle_compresses_more() {
     let chamber = cone_chamber(12, 2);
-    let zones = |theta: f64| ChamberCycle::new(&chamber, &gyration_cycle(30.0, theta, 24), STANDARD_GRAVITY, 5).unwrap();
+    let zones =
+        |theta: f64| ChamberCycle::new(&chamber, &gyration_cycle(30.0, theta, 24), STANDARD_GRAVITY, 5).unwrap();
     let (small, large) = (zones(0.006), zones(0.012));
     assert_eq!(small.zone_count(), large.zone_count()); // zones depend on ω only
     for (a, b) in small.zones.iter().zip(&large.zones) {
@@ -352,10 +358,16 @@ fn bad_chambers_name_the_field() {
     // (a mantle starting at ζ = 0 puts the discharge at its rim, ≈ 0.45 m, above the concave bottom)
     let short_mantle = LinerProfile::new(&[(0.0, 0.27), (0.40, 0.11)]).unwrap();
     let low = Chamber::new(concave.clone(), short_mantle, 0.44, 12, 2).unwrap();
-    assert_eq!(ChamberCycle::new(&low, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field, "feed_level");
+    assert_eq!(
+        ChamberCycle::new(&low, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field,
+        "feed_level"
+    );
     assert_eq!(Chamber::new(concave.clone(), mantle.clone(), 0.30, 12, 2).unwrap_err().field, "feed_level");
     let high = Chamber::new(concave.clone(), mantle.clone(), 0.95, 12, 2).unwrap();
-    assert_eq!(ChamberCycle::new(&high, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field, "feed_level");
+    assert_eq!(
+        ChamberCycle::new(&high, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field,
+        "feed_level"
+    );
     // A mantle at rest compresses nothing.
     let rest = PoseState::at_rest(Vec6::new(0.0, 0.0, HOME[2], 0.0, 0.0, 0.0));
     let still = CycleMotion::new(&[0.0, 0.1, 0.2], &[rest; 3], 0.2).unwrap();

@@ -239,7 +239,8 @@ async fn loaded_example_reports_loaded_forces_chamber_and_energy() {
     assert!(c["warnings"].as_array().unwrap().is_empty());
     // A finer product, and the legs inside their stroke.
     assert!(num(&r["size_reduction"]["p80"]) < num(&r["size_reduction"]["f80"]));
-    let codes: Vec<&str> = r["summary"]["warnings"].as_array().unwrap().iter().map(|w| w["code"].as_str().unwrap()).collect();
+    let codes: Vec<&str> =
+        r["summary"]["warnings"].as_array().unwrap().iter().map(|w| w["code"].as_str().unwrap()).collect();
     assert!(codes.is_empty(), "{codes:?}");
 }
 
@@ -255,12 +256,21 @@ async fn rejects(edit: impl FnOnce(&mut Value), field: &str) -> String {
 #[tokio::test]
 async fn bad_crushing_sections_are_422_naming_the_field() {
     // Liners that touch: an eccentric angle whose throw exceeds the gap; the detail says when and where.
-    let detail = rejects(|r| r["trajectory"]["gyration"]["eccentric_angle"] = json!(0.08), "crushing.chamber.mantle").await;
+    let detail =
+        rejects(|r| r["trajectory"]["gyration"]["eccentric_angle"] = json!(0.08), "crushing.chamber.mantle").await;
     assert!(detail.contains("touches or crosses") && detail.contains("t = ") && detail.contains("z = "), "{detail}");
     // Degenerate profiles.
-    rejects(|r| r["crushing"]["chamber"]["concave"] = json!([[0.42, 0.33], [0.62, 0.26], [0.62, 0.19]]), "crushing.chamber.concave[2].z").await;
+    rejects(
+        |r| r["crushing"]["chamber"]["concave"] = json!([[0.42, 0.33], [0.62, 0.26], [0.62, 0.19]]),
+        "crushing.chamber.concave[2].z",
+    )
+    .await;
     rejects(|r| r["crushing"]["chamber"]["mantle"] = json!([[0.0, 0.2]]), "crushing.chamber.mantle").await;
-    rejects(|r| r["crushing"]["chamber"]["mantle"] = json!([[-0.05, 0.29], [0.40, -0.11]]), "crushing.chamber.mantle[1].r").await;
+    rejects(
+        |r| r["crushing"]["chamber"]["mantle"] = json!([[-0.05, 0.29], [0.40, -0.11]]),
+        "crushing.chamber.mantle[1].r",
+    )
+    .await;
     // Empty chambers: feed at or below the discharge; above the liners.
     rejects(|r| r["crushing"]["chamber"]["feed_level"] = json!(0.40), "crushing.chamber.feed_level").await;
     rejects(|r| r["crushing"]["chamber"]["feed_level"] = json!(0.95), "crushing.chamber.feed_level").await;

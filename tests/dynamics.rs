@@ -167,8 +167,9 @@ fn random_design(
     let inertia = turn * Mat3::from_diagonal(&Vec3::new(i1, i2, i3)) * turn.transpose();
     let inertia = 0.5 * (inertia + inertia.transpose());
     let mantle = Mantle::new(masses[0], inertia, Vec3::from(com)).expect("valid mantle");
-    let actuator = Actuator::new(masses[1], 0.12, masses[3] * 0.02, masses[2], 0.1, masses[3] * 0.01, [0.05, 5.0], None)
-        .expect("valid actuator");
+    let actuator =
+        Actuator::new(masses[1], 0.12, masses[3] * 0.02, masses[2], 0.1, masses[3] * 0.01, [0.05, 5.0], None)
+            .expect("valid actuator");
     Design::new(base, platform, Vec3::new(0.0, 0.0, height), mantle, actuator).expect("valid design")
 }
 
@@ -476,18 +477,23 @@ fn statics_with_leg_weights_full_equals_paper_and_balances() {
         for (leg, f_i) in kin.legs.iter().zip(f.iter()) {
             let u = leg.unit;
             let com_distance = (a.m1 * a.s1 + a.m2 * (leg.length - a.s2)) / leg_mass;
-            let on_mantle = (f_i + a.m2 * G.dot(&u)) * u
-                + leg_mass * com_distance / leg.length * (G - G.dot(&u) * u);
+            let on_mantle = (f_i + a.m2 * G.dot(&u)) * u + leg_mass * com_distance / leg.length * (G - G.dot(&u) * u);
             force += on_mantle;
             moment += leg.arm.cross(&on_mantle);
         }
         assert!(force.amax() < STATICS_TOL * scale && moment.amax() < STATICS_TOL * scale, "{force} {moment}");
         // Virtual work: J_qᵀ f = ∂V/∂q of the potential energy (central differences).
-        let grad = Vec6::from_fn(|j, _| derivative(|x| {
-            let mut q = s.q;
-            q[j] = x;
-            paper_potential(&design, &q, &G)
-        }, s.q[j], 1e-5));
+        let grad = Vec6::from_fn(|j, _| {
+            derivative(
+                |x| {
+                    let mut q = s.q;
+                    q[j] = x;
+                    paper_potential(&design, &q, &G)
+                },
+                s.q[j],
+                1e-5,
+            )
+        });
         let tau = kin.euler_rate_jacobian().transpose() * f;
         assert!((tau - grad).amax() < 1e-6 * grad.amax(), "{tau} vs {grad}");
     }
@@ -589,7 +595,9 @@ async fn dynamics_response_is_a_superset_of_kinematics_with_consistent_new_field
     assert_eq!(s["power_peak"].as_f64().unwrap(), total.iter().copied().fold(f64::NEG_INFINITY, f64::max));
     assert_eq!(s["force_within_rating"], true);
     let e = &b["energy"];
-    for key in ["no_load_net", "no_load_motoring", "no_load_braking", "no_load", "regeneration_efficiency", "integrated_time"] {
+    for key in
+        ["no_load_net", "no_load_motoring", "no_load_braking", "no_load", "regeneration_efficiency", "integrated_time"]
+    {
         assert!(e[key].is_number(), "energy.{key}");
     }
     assert_eq!(e["no_load"], e["no_load_motoring"], "η defaults to 0");

@@ -51,8 +51,14 @@ async fn examples_answer_byte_for_byte_as_recorded() {
             .read_to_end(&mut recorded)
             .unwrap();
         if reply.raw != recorded {
-            let at = reply.raw.iter().zip(&recorded).position(|(a, b)| a != b).unwrap_or(recorded.len().min(reply.raw.len()));
-            let window = |b: &[u8]| String::from_utf8_lossy(&b[at.saturating_sub(80)..(at + 80).min(b.len())]).into_owned();
+            let at = reply
+                .raw
+                .iter()
+                .zip(&recorded)
+                .position(|(a, b)| a != b)
+                .unwrap_or(recorded.len().min(reply.raw.len()));
+            let window =
+                |b: &[u8]| String::from_utf8_lossy(&b[at.saturating_sub(80)..(at + 80).min(b.len())]).into_owned();
             panic!(
                 "{name} {endpoint}: answer differs from {} at byte {at} (lengths {} vs {}):\n now: …{}…\n was: …{}…",
                 path.display(),

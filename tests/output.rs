@@ -42,7 +42,12 @@ async fn field_selection_returns_only_what_is_asked() {
     let keys: Vec<&String> = reply.body.as_object().unwrap().keys().collect();
     assert_eq!(keys, ["energy", "summary"]);
     assert_eq!(reply.body["summary"], full.body["summary"]);
-    assert!(reply.raw.len() * 50 < full.raw.len(), "summary-only is small: {} vs {} bytes", reply.raw.len(), full.raw.len());
+    assert!(
+        reply.raw.len() * 50 < full.raw.len(),
+        "summary-only is small: {} vs {} bytes",
+        reply.raw.len(),
+        full.raw.len()
+    );
 }
 
 #[tokio::test]

@@ -8,16 +8,15 @@ use crusher_cycle::api::routes::PAPER_EXAMPLE;
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics};
 use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
-use crusher_cycle::model::math::Vec3;
 use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::lane::BATCH;
+use crusher_cycle::model::math::Vec3;
 use crusher_cycle::model::math::{condition_number_svd, ConditionTracker};
 use serde_json::{json, Map, Value};
 
 /// cond(J_x) of the paper cycle is moderate (≈ 10), where ~1e-10 relative is asked; the SVD is
 /// itself accurate to a few ε·cond there.
 const CONDITION_TOLERANCE: f64 = 1e-10;
-
 
 fn paper_request() -> CycleRequest {
     serde_json::from_str(PAPER_EXAMPLE).expect("example parses")
@@ -38,7 +37,11 @@ fn collector_condition_equals_the_svd_over_the_paper_cycle() {
         let kin = inverse_kinematics(&input.design, &input.trajectory.state(t)).expect("regular");
         let svd = condition_number_svd(&kin.twist_jacobian);
         assert!((cond - svd).abs() <= CONDITION_TOLERANCE * svd, "t = {t}: collector {cond} vs SVD {svd}");
-        assert_eq!(tracker.condition(&kin.twist_jacobian).to_bits(), cond.to_bits(), "t = {t}: the lane equals the scalar tracker");
+        assert_eq!(
+            tracker.condition(&kin.twist_jacobian).to_bits(),
+            cond.to_bits(),
+            "t = {t}: the lane equals the scalar tracker"
+        );
         // Cold on the first sample of a run; along the smooth paper trajectory every later one
         // is certified from the warm start (the fast path is the one in use).
         assert_eq!(tracker.warm_started(), k % run > 0, "t = {t}");
@@ -56,7 +59,8 @@ fn lockstep_cycle_equals_the_one_sample_kernels_bit_for_bit() {
         for (k, t) in input.time.times().enumerate() {
             let state = input.trajectory.state(t);
             let kin = inverse_kinematics(&input.design, &state).expect("regular");
-            let forces = inverse_dynamics(model, &input.design, &state, &kin, &input.gravity, &Wrench::ZERO).expect("regular");
+            let forces =
+                inverse_dynamics(model, &input.design, &state, &kin, &input.gravity, &Wrench::ZERO).expect("regular");
             for i in 0..6 {
                 let leg = &series.kinematics.legs[i];
                 let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
@@ -97,9 +101,13 @@ fn shaped_reference(full: &Value, every: usize, fields: Option<&[&str]>) -> Valu
     let samples = map["t"].as_array().expect("t").len();
     fn decimate(v: &Value, samples: usize, every: usize) -> Value {
         match v {
-            Value::Array(items) if items.len() == samples => Value::Array(items.iter().step_by(every).cloned().collect()),
+            Value::Array(items) if items.len() == samples => {
+                Value::Array(items.iter().step_by(every).cloned().collect())
+            }
             Value::Array(items) => Value::Array(items.iter().map(|x| decimate(x, samples, every)).collect()),
-            Value::Object(m) => Value::Object(m.iter().map(|(k, x)| (k.clone(), decimate(x, samples, every))).collect()),
+            Value::Object(m) => {
+                Value::Object(m.iter().map(|(k, x)| (k.clone(), decimate(x, samples, every))).collect())
+            }
             other => other.clone(),
         }
     }
@@ -107,7 +115,9 @@ fn shaped_reference(full: &Value, every: usize, fields: Option<&[&str]>) -> Valu
     let shaped: Map<String, Value> = map
         .iter()
         .filter(|(k, _)| fields.is_none_or(|f| f.contains(&k.as_str())))
-        .map(|(k, v)| (k.clone(), if not_series.contains(&k.as_str()) { v.clone() } else { decimate(v, samples, every) }))
+        .map(|(k, v)| {
+            (k.clone(), if not_series.contains(&k.as_str()) { v.clone() } else { decimate(v, samples, every) })
+        })
         .collect();
     Value::Object(shaped)
 }
@@ -124,7 +134,8 @@ fn shaped_output_equals_the_filtered_full_response() {
         (10, Some(&["t", "legs"])),
     ];
     for (every, fields) in cases {
-        let output: OutputDto = serde_json::from_value(json!({"every": every, "fields": fields})).expect("valid output");
+        let output: OutputDto =
+            serde_json::from_value(json!({"every": every, "fields": fields})).expect("valid output");
         let bytes = render(&response, Some(&output), false).expect("renders");
         let shaped: Value = serde_json::from_slice(&bytes).expect("JSON");
         assert_eq!(shaped, shaped_reference(&full, every, fields), "every {every}, fields {fields:?}");

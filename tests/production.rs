@@ -79,7 +79,11 @@ async fn too_many_samples_is_422_naming_the_time_grid() {
     let limits = Limits { max_samples: 100, ..Limits::default() };
     let reply = send_with(limits, post_request("/v1/kinematics", &example_with_samples(101))).await;
     assert_problem(&reply, 422, Some("time.step"));
-    let ok = send_with(Limits { max_samples: 101, ..Limits::default() }, post_request("/v1/kinematics", &example_with_samples(101))).await;
+    let ok = send_with(
+        Limits { max_samples: 101, ..Limits::default() },
+        post_request("/v1/kinematics", &example_with_samples(101)),
+    )
+    .await;
     assert_eq!(ok.status, StatusCode::OK, "{}", ok.body);
     assert_eq!(ok.body["t"].as_array().map(Vec::len), Some(101));
 }
@@ -102,7 +106,9 @@ async fn compute_timeout_is_504_and_cancels_the_computation() {
 
 #[tokio::test]
 async fn concurrency_zero_refuses_every_analysis_with_503_and_retry_after() {
-    let reply = send_with(Limits { max_concurrent: 0, ..Limits::default() }, post_request("/v1/kinematics", &paper_example())).await;
+    let reply =
+        send_with(Limits { max_concurrent: 0, ..Limits::default() }, post_request("/v1/kinematics", &paper_example()))
+            .await;
     assert_problem(&reply, 503, None);
     let retry: u64 = reply.headers[header::RETRY_AFTER].to_str().unwrap().parse().unwrap();
     assert!(retry >= 1);
@@ -136,15 +142,33 @@ fn limits_and_options_are_flags_and_env_vars() {
     use clap::Parser;
     use crusher_cycle::config::Cli;
     let cli = Cli::try_parse_from([
-        "crusher-cycle", "--timeout-ms", "1500", "--max-concurrent", "3", "--max-body-bytes", "1000",
-        "--max-samples", "77", "--cors-origins", "https://a.example,http://b.example:8080", "--log-format", "json",
-        "--drain-timeout-s", "7",
+        "crusher-cycle",
+        "--timeout-ms",
+        "1500",
+        "--max-concurrent",
+        "3",
+        "--max-body-bytes",
+        "1000",
+        "--max-samples",
+        "77",
+        "--cors-origins",
+        "https://a.example,http://b.example:8080",
+        "--log-format",
+        "json",
+        "--drain-timeout-s",
+        "7",
     ])
     .unwrap();
     let s = cli.serve;
-    assert_eq!((s.limits.timeout_ms, s.limits.max_concurrent, s.limits.max_body_bytes, s.limits.max_samples), (1500, 3, 1000, 77));
+    assert_eq!(
+        (s.limits.timeout_ms, s.limits.max_concurrent, s.limits.max_body_bytes, s.limits.max_samples),
+        (1500, 3, 1000, 77)
+    );
     assert_eq!(s.drain_timeout_s, 7);
-    assert_eq!(s.app_config().cors, Cors::List(vec!["https://a.example".parse().unwrap(), "http://b.example:8080".parse().unwrap()]));
+    assert_eq!(
+        s.app_config().cors,
+        Cors::List(vec!["https://a.example".parse().unwrap(), "http://b.example:8080".parse().unwrap()])
+    );
     // Environment variables (unique to this test; clap reads them when the flag is absent).
     std::env::set_var("CRUSHER_TIMEOUT_MS", "250");
     std::env::set_var("CRUSHER_MAX_CONCURRENT", "2");
@@ -251,9 +275,15 @@ async fn metrics_count_requests_by_route_template_and_samples_computed() {
     assert_eq!(metric(&text, &format!("crusher_http_requests_total{{{}}}", kin(200))), Some(1.0));
     assert_eq!(metric(&text, &format!("crusher_http_requests_total{{{}}}", kin(422))), Some(1.0));
     assert_eq!(metric(&text, &format!("crusher_http_request_duration_seconds_count{{{}}}", kin(200))), Some(1.0));
-    assert_eq!(metric(&text, &format!("crusher_http_request_duration_seconds_bucket{{{},le=\"+Inf\"}}", kin(200))), Some(1.0));
+    assert_eq!(
+        metric(&text, &format!("crusher_http_request_duration_seconds_bucket{{{},le=\"+Inf\"}}", kin(200))),
+        Some(1.0)
+    );
     // Unmatched paths share one label: the raw URI never becomes a label.
-    assert_eq!(metric(&text, "crusher_http_requests_total{method=\"GET\",route=\"unmatched\",status=\"404\"}"), Some(1.0));
+    assert_eq!(
+        metric(&text, "crusher_http_requests_total{method=\"GET\",route=\"unmatched\",status=\"404\"}"),
+        Some(1.0)
+    );
     assert!(!text.contains("12345"));
     // Samples computed: exactly the samples the one successful analysis returned.
     let returned = ok.body["t"].as_array().unwrap().len() as f64;
@@ -353,9 +383,14 @@ async fn drain_is_bounded_when_a_request_never_finishes() {
     let addr = listener.local_addr().unwrap();
     let (trigger, shutdown) = tokio::sync::oneshot::channel::<()>();
     let drain = Duration::from_millis(200);
-    let server = tokio::spawn(crusher_cycle::server::serve_with(listener, app(Limits::default()), async move {
-        let _ = shutdown.await;
-    }, drain));
+    let server = tokio::spawn(crusher_cycle::server::serve_with(
+        listener,
+        app(Limits::default()),
+        async move {
+            let _ = shutdown.await;
+        },
+        drain,
+    ));
     let body = serde_json::to_vec(&paper_example()).unwrap();
     let _stuck = start_half_sent_request(addr, &body).await;
     wait_for_in_flight(addr, 2.0).await;
@@ -394,7 +429,10 @@ fn binary_logs_json_with_request_ids_and_exits_cleanly_on_sigterm() {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     runtime.block_on(async {
         let mut stream = TcpStream::connect(addr).await.unwrap();
-        stream.write_all(b"GET /healthz HTTP/1.1\r\nhost: t\r\nx-request-id: sigterm-test-1\r\nconnection: close\r\n\r\n").await.unwrap();
+        stream
+            .write_all(b"GET /healthz HTTP/1.1\r\nhost: t\r\nx-request-id: sigterm-test-1\r\nconnection: close\r\n\r\n")
+            .await
+            .unwrap();
         assert_eq!(read_response(&mut stream).await.0, 200);
     });
     // The access log line of that request carries its id.

@@ -30,13 +30,7 @@ fn example() -> Value {
     serde_json::from_str(EXAMPLE).expect("example parses")
 }
 
-fn problem(
-    sieves: &[f64],
-    feed: &[f64],
-    zones: Vec<Zone>,
-    breakage: Breakage,
-    pressure: PressureLaw,
-) -> SizeReduction {
+fn problem(sieves: &[f64], feed: &[f64], zones: Vec<Zone>, breakage: Breakage, pressure: PressureLaw) -> SizeReduction {
     let classes = SizeClasses::new(sieves, None).unwrap();
     let feed = Distribution::from_retained(&classes, feed, FractionUnit::Fraction).unwrap();
     SizeReduction::new(classes, feed, zones, Selection::default(), breakage, pressure).unwrap()
@@ -60,10 +54,10 @@ fn arb_problem() -> impl Strategy<Value = SizeReduction> {
         .prop_flat_map(|n| {
             (
                 Just(n),
-                prop::collection::vec(1.05f64..2.5, n),   // ratios between consecutive sieves
+                prop::collection::vec(1.05f64..2.5, n), // ratios between consecutive sieves
                 prop::collection::vec(0.0f64..1.0, n + 1), // unnormalised fractions
                 prop::collection::vec((-0.05f64..0.29, 0.002f64..0.2), 1..8),
-                0.001f64..0.05,                           // finest sieve (m)
+                0.001f64..0.05, // finest sieve (m)
             )
         })
         .prop_map(|(_n, ratios, raw, zones, finest)| {
@@ -167,7 +161,13 @@ fn one_zone_by_hand() {
 fn uncompressed_zones_leave_the_feed_unchanged() {
     let feed = [0.2, 0.3, 0.1, 0.4];
     for eps in [0.0, -0.2] {
-        let p = problem(&[0.05, 0.03, 0.01], &feed, vec![zone(eps, 0.001), zone(eps, 0.02)], Breakage::default(), PressureLaw::default());
+        let p = problem(
+            &[0.05, 0.03, 0.01],
+            &feed,
+            vec![zone(eps, 0.001), zone(eps, 0.02)],
+            Breakage::default(),
+            PressureLaw::default(),
+        );
         let r = p.run().unwrap();
         assert_eq!(r.product.retained(), p.feed.retained());
         assert_eq!(r.energy_per_cycle, 0.0);
@@ -181,10 +181,17 @@ fn more_zones_give_a_finer_product() {
     let feed = SizeLaw::rosin_rammler(0.04, 1.2).unwrap().sample(&classes).unwrap();
     let run = |n: usize| {
         let zones = vec![zone(0.2, 0.02); n];
-        SizeReduction::new(classes.clone(), feed.clone(), zones, Selection::default(), Breakage::default(), PressureLaw::default())
-            .unwrap()
-            .run()
-            .unwrap()
+        SizeReduction::new(
+            classes.clone(),
+            feed.clone(),
+            zones,
+            Selection::default(),
+            Breakage::default(),
+            PressureLaw::default(),
+        )
+        .unwrap()
+        .run()
+        .unwrap()
     };
     let mut previous = run(1);
     for n in 2..6 {
@@ -320,8 +327,11 @@ async fn example_request_is_consistent() {
     let mut total = 0.0;
     for (k, z) in zones.iter().enumerate() {
         let zin = &request["zones"][k];
-        let (eps, bed, area) =
-            (zin["compression_ratio"].as_f64().unwrap(), zin["bed_height"].as_f64().unwrap(), zin["area"].as_f64().unwrap());
+        let (eps, bed, area) = (
+            zin["compression_ratio"].as_f64().unwrap(),
+            zin["bed_height"].as_f64().unwrap(),
+            zin["area"].as_f64().unwrap(),
+        );
         let sigma = spread(&zone_feed, &sizes);
         let e = area * bed * (2.0e6 * eps * eps / 2.0 + 2.5e8 * eps.powi(3) / 3.0) * (1.0 + 0.3 * sigma);
         assert!((z["energy"].as_f64().unwrap() - e).abs() < ARITHMETIC * e, "zone {k}");
@@ -337,7 +347,9 @@ async fn example_request_is_consistent() {
     assert!((b["power"].as_f64().unwrap() - power).abs() < ARITHMETIC * power);
     let kwh_per_t = power / 2.0 * 1000.0 / 3.6e6;
     assert!((b["specific_energy"].as_f64().unwrap() - kwh_per_t).abs() < ARITHMETIC * kwh_per_t);
-    assert!((b["sigma"]["feed"].as_f64().unwrap() - spread(&column(&b["feed"]["retained"]), &sizes)).abs() < ARITHMETIC);
+    assert!(
+        (b["sigma"]["feed"].as_f64().unwrap() - spread(&column(&b["feed"]["retained"]), &sizes)).abs() < ARITHMETIC
+    );
 }
 
 #[test]
@@ -377,7 +389,8 @@ async fn percent_and_fraction_inputs_agree() {
     let zones = json!([{ "compression_ratio": 0.2, "closed_gap": 0.016, "bed_height": 0.02, "area": 0.1 }]);
     let frac = json!({ "feed": { "sieves": sieves, "retained": [0.1, 0.4, 0.3, 0.2] }, "zones": zones });
     let pct = json!({ "feed": { "sieves": sieves, "retained": [10.0, 40.0, 30.0, 20.0], "unit": "percent" }, "zones": zones });
-    let passing = json!({ "feed": { "sieves": sieves, "passing": [90.0, 50.0, 20.0], "unit": "percent" }, "zones": zones });
+    let passing =
+        json!({ "feed": { "sieves": sieves, "passing": [90.0, 50.0, 20.0], "unit": "percent" }, "zones": zones });
     let a = post_json("/v1/size-reduction", &frac).await;
     let b = post_json("/v1/size-reduction", &pct).await;
     let c = post_json("/v1/size-reduction", &passing).await;
@@ -416,7 +429,8 @@ async fn unknown_fields_and_pan_quantiles_are_warnings() {
     });
     let reply = post_json("/v1/size-reduction", &body).await;
     assert_eq!(reply.status, 200, "{}", reply.body);
-    let codes: Vec<&str> = reply.body["warnings"].as_array().unwrap().iter().map(|w| w["code"].as_str().unwrap()).collect();
+    let codes: Vec<&str> =
+        reply.body["warnings"].as_array().unwrap().iter().map(|w| w["code"].as_str().unwrap()).collect();
     assert!(codes.contains(&"unknown_field"), "{codes:?}");
     assert!(codes.contains(&"quantile_below_finest_sieve"), "{codes:?}");
 }
@@ -495,7 +509,8 @@ async fn bad_bodies_are_problems() {
     assert_problem(&reply, 422, Some("feed.sieves"));
     let reply = post_json("/v1/size-reduction", &json!({ "feed": { "sieves": [0.1], "retained": [0.5, 0.5] } })).await;
     assert_problem(&reply, 422, None);
-    let csv = Request::post("/v1/size-reduction").header(header::CONTENT_TYPE, "text/csv").body(Body::from("a,b")).unwrap();
+    let csv =
+        Request::post("/v1/size-reduction").header(header::CONTENT_TYPE, "text/csv").body(Body::from("a,b")).unwrap();
     assert_problem(&send(csv).await, 415, None);
     let small = Limits { max_body_bytes: 64, ..Limits::default() };
     let big = Request::post("/v1/size-reduction")

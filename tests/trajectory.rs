@@ -204,7 +204,8 @@ async fn sampled_input_errors_name_the_field() {
     assert_problem(&post_json("/v1/kinematics", &request).await, 422, Some("time.end"));
     request["time"]["end"] = json!(0.4);
     assert_eq!(post_json("/v1/kinematics", &request).await.status, 200);
-    request["trajectory"] = json!({"samples": {"t": [0.0, 0.1, 0.2], "pose": vec![[0.0, 0.0, 0.45, 0.0, 0.0, 0.0]; 3]}});
+    request["trajectory"] =
+        json!({"samples": {"t": [0.0, 0.1, 0.2], "pose": vec![[0.0, 0.0, 0.45, 0.0, 0.0, 0.0]; 3]}});
     assert_problem(&post_json("/v1/kinematics", &request).await, 422, Some("trajectory.samples.t"));
     request["trajectory"] = json!({"samples": {"csv": "Time,AX,AY,AZ,DX,DY,DZ\n0,0,0,0,oops,0,0\n"}});
     assert_problem(&post_json("/v1/kinematics", &request).await, 422, Some("trajectory.samples.csv"));
@@ -395,7 +396,8 @@ async fn fit_takes_a_table2_csv_body() {
         .unwrap();
     assert_problem(&send(bad).await, 422, Some("query"));
     // Other endpoints still refuse CSV.
-    let csv_kin = Request::post("/v1/kinematics").header(header::CONTENT_TYPE, "text/csv").body(Body::from(TABLE2)).unwrap();
+    let csv_kin =
+        Request::post("/v1/kinematics").header(header::CONTENT_TYPE, "text/csv").body(Body::from(TABLE2)).unwrap();
     assert_problem(&send(csv_kin).await, 415, None);
 }
 
@@ -460,26 +462,26 @@ async fn forward_kinematics_follows_a_measured_series() {
 async fn unreachable_lengths_are_a_422_not_a_hang() {
     let design = paper_example()["design"].clone();
     // Legs 1 and 2 share nearby joints: |l1 − l2| ≤ |b1 − b2| + |a1 − a2| < 0.6 m, so 0.1 / 2.0 m is impossible.
-    let reply = post_json("/v1/forward-kinematics", &json!({"design": design, "lengths": [0.1, 2.0, 0.5, 0.5, 0.5, 0.5]})).await;
+    let reply =
+        post_json("/v1/forward-kinematics", &json!({"design": design, "lengths": [0.1, 2.0, 0.5, 0.5, 0.5, 0.5]}))
+            .await;
     assert_problem(&reply, 422, Some("lengths"));
     // A reachable pose far from the start with too few iterations: not converged, named by sample.
     let far = leg_lengths(&paper_design(), Vec6::new(0.03, 0.0, 0.5, 0.15, -0.1, 0.3));
-    let reply = post_json(
-        "/v1/forward-kinematics",
-        &json!({"design": design, "lengths": [far, far], "max_iterations": 1}),
-    )
-    .await;
+    let reply =
+        post_json("/v1/forward-kinematics", &json!({"design": design, "lengths": [far, far], "max_iterations": 1}))
+            .await;
     assert_problem(&reply, 422, Some("lengths[0]"));
     assert!(reply.body["detail"].as_str().unwrap().contains("did not converge"));
     // A solution above the condition bound is refused as singular (every cond(J_x) is ≥ 1).
-    let reply = post_json(
-        "/v1/forward-kinematics",
-        &json!({"design": design, "lengths": far, "max_jacobian_condition": 1.0}),
-    )
-    .await;
+    let reply =
+        post_json("/v1/forward-kinematics", &json!({"design": design, "lengths": far, "max_jacobian_condition": 1.0}))
+            .await;
     assert_problem(&reply, 422, Some("lengths"));
     assert!(reply.body["detail"].as_str().unwrap().contains("singular"));
-    let reply = post_json("/v1/forward-kinematics", &json!({"design": design, "lengths": [0.5, 0.5, -0.5, 0.5, 0.5, 0.5]})).await;
+    let reply =
+        post_json("/v1/forward-kinematics", &json!({"design": design, "lengths": [0.5, 0.5, -0.5, 0.5, 0.5, 0.5]}))
+            .await;
     assert_problem(&reply, 422, Some("lengths[2]"));
 }
 

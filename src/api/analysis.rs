@@ -2,13 +2,15 @@
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
 use super::dto::{
-    CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse,
-    LegLengthsDto, PoseSeriesDto, SizeReductionRequest, SizeReductionResponse, WarningDto, WorkspaceResponse,
-    CycleResponse, DynamicsResponse, chamber_zones, ChamberReportDto,
+    chamber_zones, ChamberReportDto, CycleRequest, CycleResponse, DynamicsResponse, FitRequest, FitResponse,
+    ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse, LegLengthsDto, PoseSeriesDto,
+    SizeReductionRequest, SizeReductionResponse, WarningDto, WorkspaceResponse,
 };
 use super::error::ApiError;
 use crate::config::Limits;
-use crate::engine::{check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError};
+use crate::engine::{
+    check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError,
+};
 use crate::model::chamber::Capacity;
 use crate::model::forward_kinematics::forward_kinematics_series;
 use crate::model::math::Vec3;
@@ -16,7 +18,11 @@ use crate::model::trajectory::{fit_harmonic, OmegaChoice};
 use crate::model::validation::{finite_slice, ValidationError};
 
 /// `POST /v1/kinematics`.
-pub fn kinematics(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<KinematicsResponse, ApiError> {
+pub fn kinematics(
+    request: &CycleRequest,
+    ignored_fields: &[String],
+    limits: &Limits,
+) -> Result<KinematicsResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;
     let mut response = KinematicsResponse::from(run_kinematics(&input)?);
     response.summary.warnings.extend(ignored_field_warnings(ignored_fields));
@@ -25,7 +31,11 @@ pub fn kinematics(request: &CycleRequest, ignored_fields: &[String], limits: &Li
 
 /// `POST /v1/workspace`: leg ranges against the stroke and the worst cond(J_x), from the
 /// kinematics summary of the cycle.
-pub fn workspace(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<WorkspaceResponse, ApiError> {
+pub fn workspace(
+    request: &CycleRequest,
+    ignored_fields: &[String],
+    limits: &Limits,
+) -> Result<WorkspaceResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;
     let series = run_kinematics(&input)?;
     let mut response = WorkspaceResponse::new(&series, &input.design, input.max_condition);
@@ -34,7 +44,11 @@ pub fn workspace(request: &CycleRequest, ignored_fields: &[String], limits: &Lim
 }
 
 /// `POST /v1/trajectory/fit`: harmonic least-squares fit of sampled poses (MODEL.md §2).
-pub fn trajectory_fit(request: &FitRequest, ignored_fields: &[String], limits: &Limits) -> Result<FitResponse, ApiError> {
+pub fn trajectory_fit(
+    request: &FitRequest,
+    ignored_fields: &[String],
+    limits: &Limits,
+) -> Result<FitResponse, ApiError> {
     let home = match &request.home {
         Some(h) => {
             finite_slice("home", h)?;
@@ -49,10 +63,17 @@ pub fn trajectory_fit(request: &FitRequest, ignored_fields: &[String], limits: &
     let choice = match (request.omega, request.omega_range) {
         (Some(w), None) => OmegaChoice::Given(w),
         (None, range) => OmegaChoice::Estimate(range.map(|[a, b]| (a, b))),
-        (Some(_), Some(_)) => return Err(ValidationError::new("omega_range", "give `omega` or `omega_range`, not both").into()),
+        (Some(_), Some(_)) => {
+            return Err(ValidationError::new("omega_range", "give `omega` or `omega_range`, not both").into())
+        }
     };
-    let fit = fit_harmonic(&t, &pose, request.order, choice)
-        .map_err(|e| if e.field.starts_with('t') { e.at("samples") } else { e })?;
+    let fit = fit_harmonic(&t, &pose, request.order, choice).map_err(|e| {
+        if e.field.starts_with('t') {
+            e.at("samples")
+        } else {
+            e
+        }
+    })?;
     let mut response = FitResponse::new(fit, t.len(), relative);
     for (name, column) in [("residual_rms", &response.residual_rms), ("r_squared", &response.r_squared)] {
         check_finite(name, column, &[])?;
@@ -80,11 +101,20 @@ pub fn forward_kinematics(
         None => (0..rows.len()).map(|k| k as f64).collect(),
     };
     let column = |j: usize| solutions.iter().map(|s| s.pose[j]).collect::<Vec<f64>>();
-    let pose = PoseSeriesDto { x: column(0), y: column(1), z: column(2), alpha: column(3), beta: column(4), gamma: column(5) };
-    for (name, c) in [("pose.x", &pose.x), ("pose.y", &pose.y), ("pose.z", &pose.z), ("pose.alpha", &pose.alpha), ("pose.beta", &pose.beta), ("pose.gamma", &pose.gamma)] {
+    let pose =
+        PoseSeriesDto { x: column(0), y: column(1), z: column(2), alpha: column(3), beta: column(4), gamma: column(5) };
+    for (name, c) in [
+        ("pose.x", &pose.x),
+        ("pose.y", &pose.y),
+        ("pose.z", &pose.z),
+        ("pose.alpha", &pose.alpha),
+        ("pose.beta", &pose.beta),
+        ("pose.gamma", &pose.gamma),
+    ] {
         check_finite(name, c, &times)?;
     }
-    let mut warnings = stroke_warnings(&rows, design.actuator.stroke_min, design.actuator.stroke_max, request.t.as_deref());
+    let mut warnings =
+        stroke_warnings(&rows, design.actuator.stroke_min, design.actuator.stroke_max, request.t.as_deref());
     warnings.extend(ignored_field_warnings(ignored_fields));
     Ok(ForwardKinematicsResponse {
         t: request.t.clone(),
@@ -102,8 +132,9 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
     let when = |k: usize| t.and_then(|t| t.get(k).copied());
     for leg in 0..6 {
         for (code, outside, bound) in [("stroke_below_min", true, min), ("stroke_above_max", false, max)] {
-            let hits: Vec<usize> =
-                (0..rows.len()).filter(|&k| if outside { rows[k][leg] < bound } else { rows[k][leg] > bound }).collect();
+            let hits: Vec<usize> = (0..rows.len())
+                .filter(|&k| if outside { rows[k][leg] < bound } else { rows[k][leg] > bound })
+                .collect();
             if let (Some(&first), Some(&last)) = (hits.first(), hits.last()) {
                 out.push(WarningDto {
                     code: code.to_string(),
@@ -124,7 +155,11 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
 }
 
 /// `POST /v1/dynamics`: the kinematics plus driving forces, power and no-load energy.
-pub fn dynamics(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<DynamicsResponse, ApiError> {
+pub fn dynamics(
+    request: &CycleRequest,
+    ignored_fields: &[String],
+    limits: &Limits,
+) -> Result<DynamicsResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;
     let mut response = DynamicsResponse::from(run_dynamics(&input, None)?);
     response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
@@ -163,12 +198,17 @@ pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits)
             .into())
         }
         (None, None) => {
-            return Err(ValidationError::new("crushing.zones", "give the zones (`zones`) or a crushing chamber (`chamber`)").into())
+            return Err(ValidationError::new(
+                "crushing.zones",
+                "give the zones (`zones`) or a crushing chamber (`chamber`)",
+            )
+            .into())
         }
         (Some(zones), None) => {
             let sr = size_reduction(&crushing.size_reduction_request(zones.clone()), Some(frequency))
                 .map_err(|e| prefix(e, "crushing"))?;
-            let mut response = CycleResponse::new(DynamicsResponse::from(run_dynamics(&input, None)?), None, period.into());
+            let mut response =
+                CycleResponse::new(DynamicsResponse::from(run_dynamics(&input, None)?), None, period.into());
             response.set_crushing_energy(sr.energy.crushing_per_cycle, crushing.throughput);
             response.size_reduction = Some(sr);
             response
@@ -176,16 +216,18 @@ pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits)
         (None, Some(dto)) => {
             let at_chamber = |e: ValidationError| e.at("crushing.chamber");
             let chamber = dto.to_model().map_err(at_chamber)?;
-            let chamber_period = ChamberPeriod::new(&input, &chamber, period, dto.gravity, dto.profile_levels).map_err(at_chamber)?;
+            let chamber_period =
+                ChamberPeriod::new(&input, &chamber, period, dto.gravity, dto.profile_levels).map_err(at_chamber)?;
             let zones = chamber_zones(&chamber_period, &mut remarks);
-            let mut sr = size_reduction(&crushing.size_reduction_request(zones), Some(frequency)).map_err(|e| match e {
-                // Errors of a geometry-derived zone name the chamber (there is no `zones` field).
-                ApiError::Invalid(v) if v.field.starts_with("zones") => ApiError::Invalid(ValidationError::new(
-                    "crushing.chamber",
-                    format!("geometry-derived {}: {}", v.field, v.reason),
-                )),
-                other => prefix(other, "crushing"),
-            })?;
+            let mut sr =
+                size_reduction(&crushing.size_reduction_request(zones), Some(frequency)).map_err(|e| match e {
+                    // Errors of a geometry-derived zone name the chamber (there is no `zones` field).
+                    ApiError::Invalid(v) if v.field.starts_with("zones") => ApiError::Invalid(ValidationError::new(
+                        "crushing.chamber",
+                        format!("geometry-derived {}: {}", v.field, v.reason),
+                    )),
+                    other => prefix(other, "crushing"),
+                })?;
             sr.warnings.append(&mut remarks);
             let law = crushing.pressure.to_model().map_err(|e| e.at("crushing.pressure"))?;
             let spreads: Vec<f64> = sr.zones.iter().map(|z| z.feed_sigma).collect();
@@ -199,7 +241,8 @@ pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits)
             let mut response = CycleResponse::new(DynamicsResponse::from(loaded), Some(no_load), period.into());
             response.set_crushing_energy(load.energy, crushing.throughput);
             response.set_wrench(&load);
-            response.chamber = Some(ChamberReportDto::new(&chamber, &chamber_period, &load, &capacity, dto.bulk_density));
+            response.chamber =
+                Some(ChamberReportDto::new(&chamber, &chamber_period, &load, &capacity, dto.bulk_density));
             response.size_reduction = Some(sr);
             response
         }
@@ -234,7 +277,10 @@ pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item =
 /// (MODEL.md §6–7). `cycle_frequency_hz` (Hz), when given (the cycle passes its trajectory's
 /// ω/2π), takes precedence over the request's `cycle_frequency`/`omega` and gives the power.
 /// Validation errors name fields relative to the `SizeReductionRequest`.
-pub fn size_reduction(request: &SizeReductionRequest, cycle_frequency_hz: Option<f64>) -> Result<SizeReductionResponse, ApiError> {
+pub fn size_reduction(
+    request: &SizeReductionRequest,
+    cycle_frequency_hz: Option<f64>,
+) -> Result<SizeReductionResponse, ApiError> {
     use super::dto::{quantile_size, remark, CrushingEnergyDto, SizeDistributionDto, SpreadDto, ZoneOutcomeDto};
     let model = request.to_model()?;
     let result = model.run()?;
@@ -257,8 +303,15 @@ pub fn size_reduction(request: &SizeReductionRequest, cycle_frequency_hz: Option
     let mut zones = Vec::with_capacity(result.zones.len());
     for (k, z) in result.zones.iter().enumerate() {
         let dist = SizeDistributionDto::from(&z.product);
-        let p80 = quantile_size(z.product.quantile(classes, 0.8), &format!("zone {} P80", k + 1), finest, &mut Vec::new());
-        zones.push(ZoneOutcomeDto { retained: dist.retained, passing: dist.passing, energy: z.energy, feed_sigma: z.feed_spread, p80 });
+        let p80 =
+            quantile_size(z.product.quantile(classes, 0.8), &format!("zone {} P80", k + 1), finest, &mut Vec::new());
+        zones.push(ZoneOutcomeDto {
+            retained: dist.retained,
+            passing: dist.passing,
+            energy: z.energy,
+            feed_sigma: z.feed_spread,
+            p80,
+        });
     }
     let f80 = quantile_size(model.feed.quantile(classes, 0.8), "F80", finest, &mut warnings);
     let f50 = quantile_size(model.feed.quantile(classes, 0.5), "F50", finest, &mut warnings);
@@ -282,7 +335,10 @@ pub fn size_reduction(request: &SizeReductionRequest, cycle_frequency_hz: Option
         reduction_ratio: f80 / p80,
         sigma: SpreadDto { feed: model.feed.spread(classes), product: result.product.spread(classes) },
         mass_balance_error: result.mass_balance_error,
-        energy: CrushingEnergyDto { crushing_per_cycle: energy, per_zone: result.zones.iter().map(|z| z.energy).collect() },
+        energy: CrushingEnergyDto {
+            crushing_per_cycle: energy,
+            per_zone: result.zones.iter().map(|z| z.energy).collect(),
+        },
         cycle_frequency: frequency,
         power,
         specific_energy,
@@ -294,7 +350,17 @@ pub fn size_reduction(request: &SizeReductionRequest, cycle_frequency_hz: Option
 
 /// Every number of the response finite (JSON never carries null), via `engine::check_finite`.
 fn check_size_reduction_finite(r: &SizeReductionResponse) -> Result<(), ApiError> {
-    let scalars = [r.f80, r.f50, r.p80, r.p50, r.reduction_ratio, r.sigma.feed, r.sigma.product, r.mass_balance_error, r.energy.crushing_per_cycle];
+    let scalars = [
+        r.f80,
+        r.f50,
+        r.p80,
+        r.p50,
+        r.reduction_ratio,
+        r.sigma.feed,
+        r.sigma.product,
+        r.mass_balance_error,
+        r.energy.crushing_per_cycle,
+    ];
     let optional: Vec<f64> = [r.power, r.specific_energy].into_iter().flatten().collect();
     check_finite("size-reduction summary", &scalars, &[])?;
     check_finite("crushing power", &optional, &[])?;

@@ -40,19 +40,28 @@ pub enum ApiError {
     /// The body is not JSON at all (syntax error, truncated).
     MalformedJson(String),
     /// The body is JSON but of the wrong shape (missing field, wrong type or array length).
-    Shape { field: String, reason: String },
+    Shape {
+        field: String,
+        reason: String,
+    },
     /// A value violates a physical or documented bound.
     Invalid(ValidationError),
     /// Valid input the physics cannot analyse (degenerate or singular pose …).
     Unanalysable(EngineError),
     UnsupportedMediaType(String),
-    PayloadTooLarge { limit: usize },
+    PayloadTooLarge {
+        limit: usize,
+    },
     NotFound(String),
     MethodNotAllowed(String),
     /// Too many heavy requests in flight; retry after the given seconds.
-    Overloaded { retry_after_s: u64 },
+    Overloaded {
+        retry_after_s: u64,
+    },
     /// The computation took longer than the configured bound.
-    Timeout { limit_ms: u64 },
+    Timeout {
+        limit_ms: u64,
+    },
     /// A bug: logged, not detailed to the client.
     Internal(String),
 }
@@ -112,12 +121,12 @@ impl ApiError {
             }
             ApiError::NotFound(path) => format!("no route for {path}; see /openapi.json or /docs/"),
             ApiError::MethodNotAllowed(m) => m.clone(),
-            ApiError::Overloaded { retry_after_s } => format!(
-                "too many analyses in progress; retry after {retry_after_s} s"
-            ),
-            ApiError::Timeout { limit_ms } => format!(
-                "the analysis did not finish within {limit_ms} ms; ask for fewer samples"
-            ),
+            ApiError::Overloaded { retry_after_s } => {
+                format!("too many analyses in progress; retry after {retry_after_s} s")
+            }
+            ApiError::Timeout { limit_ms } => {
+                format!("the analysis did not finish within {limit_ms} ms; ask for fewer samples")
+            }
             ApiError::Internal(_) => "an internal error occurred; it has been logged".to_string(),
         };
         Problem {

@@ -27,9 +27,7 @@ where
             // Lenient on purpose: `curl -d` sends form-urlencoded by default; only media types
             // that are clearly something else are refused.
             if ct.starts_with("text/csv") || ct.starts_with("multipart/") || ct.starts_with("application/xml") {
-                return Err(ApiError::UnsupportedMediaType(format!(
-                    "this endpoint takes application/json, got {ct}"
-                )));
+                return Err(ApiError::UnsupportedMediaType(format!("this endpoint takes application/json, got {ct}")));
             }
         }
         let limit = state.limits.max_body_bytes;

@@ -19,7 +19,8 @@ use axum::response::{IntoResponse, Response};
 use super::state::AppState;
 
 /// Upper bounds of the latency histogram buckets (s): 1 ms to 30 s (the default timeout).
-pub const LATENCY_BUCKETS_S: [f64; 14] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0];
+pub const LATENCY_BUCKETS_S: [f64; 14] =
+    [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0];
 
 /// Label of requests that match no route.
 pub const UNMATCHED_ROUTE: &str = "unmatched";
@@ -83,19 +84,24 @@ impl Metrics {
     pub fn render(&self, heavy_in_flight: usize, heavy_limit: usize) -> String {
         let mut out = String::with_capacity(4096);
         let http = self.http.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).clone();
-        out.push_str("# HELP crusher_http_requests_total HTTP requests answered, by method, route template and status.\n");
+        out.push_str(
+            "# HELP crusher_http_requests_total HTTP requests answered, by method, route template and status.\n",
+        );
         out.push_str("# TYPE crusher_http_requests_total counter\n");
         for (k, h) in &http {
             let _ = writeln!(out, "crusher_http_requests_total{{{}}} {}", labels(k), h.count);
         }
-        out.push_str("# HELP crusher_http_request_duration_seconds Time from request received to response headers (s).\n");
+        out.push_str(
+            "# HELP crusher_http_request_duration_seconds Time from request received to response headers (s).\n",
+        );
         out.push_str("# TYPE crusher_http_request_duration_seconds histogram\n");
         for (k, h) in &http {
             let labels = labels(k);
             let mut cumulative = 0;
             for (le, n) in LATENCY_BUCKETS_S.iter().zip(h.buckets.iter()) {
                 cumulative += n;
-                let _ = writeln!(out, "crusher_http_request_duration_seconds_bucket{{{labels},le=\"{le}\"}} {cumulative}");
+                let _ =
+                    writeln!(out, "crusher_http_request_duration_seconds_bucket{{{labels},le=\"{le}\"}} {cumulative}");
             }
             let _ = writeln!(out, "crusher_http_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}", h.count);
             let _ = writeln!(out, "crusher_http_request_duration_seconds_sum{{{labels}}} {}", h.sum_s);
@@ -104,12 +110,48 @@ impl Metrics {
         let gauge = |out: &mut String, name: &str, kind: &str, help: &str, value: String| {
             let _ = write!(out, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n");
         };
-        gauge(&mut out, "crusher_http_requests_in_flight", "gauge", "HTTP requests being handled, this scrape included.", self.http_in_flight.load(Ordering::Relaxed).to_string());
-        gauge(&mut out, "crusher_samples_computed_total", "counter", "Time samples computed by the engine's sample loops.", self.samples.load(Ordering::Relaxed).to_string());
-        gauge(&mut out, "crusher_heavy_requests_in_flight", "gauge", "Analysis computations running now (a timed-out one counts until it stops).", heavy_in_flight.to_string());
-        gauge(&mut out, "crusher_heavy_requests_limit", "gauge", "Most analysis computations allowed at once (--max-concurrent).", heavy_limit.to_string());
-        gauge(&mut out, "crusher_heavy_requests_rejected_total", "counter", "Analysis requests refused with 503 because the concurrency limit was reached.", self.heavy_rejected.load(Ordering::Relaxed).to_string());
-        gauge(&mut out, "crusher_heavy_requests_timed_out_total", "counter", "Analysis requests answered 504 because the computation exceeded --timeout-ms.", self.heavy_timeouts.load(Ordering::Relaxed).to_string());
+        gauge(
+            &mut out,
+            "crusher_http_requests_in_flight",
+            "gauge",
+            "HTTP requests being handled, this scrape included.",
+            self.http_in_flight.load(Ordering::Relaxed).to_string(),
+        );
+        gauge(
+            &mut out,
+            "crusher_samples_computed_total",
+            "counter",
+            "Time samples computed by the engine's sample loops.",
+            self.samples.load(Ordering::Relaxed).to_string(),
+        );
+        gauge(
+            &mut out,
+            "crusher_heavy_requests_in_flight",
+            "gauge",
+            "Analysis computations running now (a timed-out one counts until it stops).",
+            heavy_in_flight.to_string(),
+        );
+        gauge(
+            &mut out,
+            "crusher_heavy_requests_limit",
+            "gauge",
+            "Most analysis computations allowed at once (--max-concurrent).",
+            heavy_limit.to_string(),
+        );
+        gauge(
+            &mut out,
+            "crusher_heavy_requests_rejected_total",
+            "counter",
+            "Analysis requests refused with 503 because the concurrency limit was reached.",
+            self.heavy_rejected.load(Ordering::Relaxed).to_string(),
+        );
+        gauge(
+            &mut out,
+            "crusher_heavy_requests_timed_out_total",
+            "counter",
+            "Analysis requests answered 504 because the computation exceeded --timeout-ms.",
+            self.heavy_timeouts.load(Ordering::Relaxed).to_string(),
+        );
         out
     }
 }
@@ -166,7 +208,13 @@ mod tests {
         m.observe("POST", "/v1/kinematics", 200, Duration::from_secs(60));
         let text = m.render(0, 8);
         let line = |needle: &str| {
-            text.lines().find(|l| l.starts_with(needle)).unwrap_or_else(|| panic!("no {needle} in\n{text}")).rsplit(' ').next().unwrap().to_string()
+            text.lines()
+                .find(|l| l.starts_with(needle))
+                .unwrap_or_else(|| panic!("no {needle} in\n{text}"))
+                .rsplit(' ')
+                .next()
+                .unwrap()
+                .to_string()
         };
         let labels = "method=\"POST\",route=\"/v1/kinematics\",status=\"200\"";
         assert_eq!(line(&format!("crusher_http_request_duration_seconds_bucket{{{labels},le=\"0.001\"}}")), "1");

@@ -39,13 +39,15 @@ impl Modify for PaperExample {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
         let Ok(example) = serde_json::from_str::<serde_json::Value>(routes::PAPER_EXAMPLE) else { return };
         for item in openapi.paths.paths.values_mut() {
-            let bodies = [&mut item.post, &mut item.put].into_iter().flatten().filter_map(|op| match op.request_body.as_mut() {
-                Some(RefOr::T(body)) => Some(body),
-                _ => None,
-            });
+            let bodies =
+                [&mut item.post, &mut item.put].into_iter().flatten().filter_map(|op| match op.request_body.as_mut() {
+                    Some(RefOr::T(body)) => Some(body),
+                    _ => None,
+                });
             for content in bodies.flat_map(|body| body.content.values_mut()) {
                 if let RefOr::T(content) = content {
-                    let is_cycle = matches!(&content.schema, Some(RefOr::Ref(r)) if r.ref_location.ends_with("/CycleRequest"));
+                    let is_cycle =
+                        matches!(&content.schema, Some(RefOr::Ref(r)) if r.ref_location.ends_with("/CycleRequest"));
                     if is_cycle {
                         content.example = Some(example.clone());
                     }
@@ -60,7 +62,8 @@ impl Modify for PaperExample {
 struct ShapeableResponses;
 
 /// The response schemas `output.fields` applies to, and the series structs flattened into them.
-const SHAPEABLE: [&str; 5] = ["KinematicsResponse", "DynamicsResponse", "CycleResponse", "DynamicsSeries", "CycleSeries"];
+const SHAPEABLE: [&str; 5] =
+    ["KinematicsResponse", "DynamicsResponse", "CycleResponse", "DynamicsSeries", "CycleSeries"];
 
 impl Modify for ShapeableResponses {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {

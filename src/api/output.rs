@@ -29,7 +29,8 @@ pub fn render<T: Serialize>(response: &T, output: Option<&OutputDto>, pretty: bo
     let Sections { mut map, known } = response
         .serialize(SectionSerializer { keep: &keep })
         .map_err(|e| ApiError::Internal(format!("serialising the response: {e}")))?;
-    if let Some((i, unknown)) = fields.into_iter().flatten().enumerate().find(|(_, f)| !known.contains_key(f.as_str())) {
+    if let Some((i, unknown)) = fields.into_iter().flatten().enumerate().find(|(_, f)| !known.contains_key(f.as_str()))
+    {
         let known: Vec<&str> = known.keys().map(String::as_str).collect();
         return Err(ValidationError::new(
             format!("output.fields[{i}]"),
@@ -134,10 +135,23 @@ impl<'k> serde::Serializer for SectionSerializer<'k> {
     type SerializeStructVariant = Impossible<Sections, serde_json::Error>;
 
     not_an_object!(
-        serialize_bool(bool), serialize_i8(i8), serialize_i16(i16), serialize_i32(i32), serialize_i64(i64),
-        serialize_u8(u8), serialize_u16(u16), serialize_u32(u32), serialize_u64(u64), serialize_f32(f32),
-        serialize_f64(f64), serialize_char(char), serialize_str(&str), serialize_bytes(&[u8]),
-        serialize_none(), serialize_unit(), serialize_unit_struct(&'static str),
+        serialize_bool(bool),
+        serialize_i8(i8),
+        serialize_i16(i16),
+        serialize_i32(i32),
+        serialize_i64(i64),
+        serialize_u8(u8),
+        serialize_u16(u16),
+        serialize_u32(u32),
+        serialize_u64(u64),
+        serialize_f32(f32),
+        serialize_f64(f64),
+        serialize_char(char),
+        serialize_str(&str),
+        serialize_bytes(&[u8]),
+        serialize_none(),
+        serialize_unit(),
+        serialize_unit_struct(&'static str),
         serialize_unit_variant(&'static str, u32, &'static str),
     );
 

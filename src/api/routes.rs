@@ -10,8 +10,8 @@ use utoipa::ToSchema;
 
 use super::analysis;
 use super::dto::{
-    CycleRequest, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse,
-    SizeReductionRequest, SizeReductionResponse, WorkspaceResponse, CycleResponse, DynamicsResponse,
+    CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest,
+    ForwardKinematicsResponse, KinematicsResponse, SizeReductionRequest, SizeReductionResponse, WorkspaceResponse,
 };
 use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, JsonOrCsv};
@@ -71,10 +71,7 @@ pub async fn loaded_example() -> impl IntoResponse {
         (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
-pub async fn kinematics(
-    State(state): State<AppState>,
-    body: ApiJson<CycleRequest>,
-) -> Result<Response, ApiError> {
+pub async fn kinematics(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
     shaped_analysis(state, body, analysis::kinematics).await
 }
 
@@ -115,7 +112,8 @@ pub async fn trajectory_fit(
     let (request, ignored) = match body {
         JsonOrCsv::Json(json) => (json.value, json.ignored_fields),
         JsonOrCsv::Csv(csv) => {
-            let Query(query) = query.map_err(|e| ApiError::Shape { field: "query".to_string(), reason: e.body_text() })?;
+            let Query(query) =
+                query.map_err(|e| ApiError::Shape { field: "query".to_string(), reason: e.body_text() })?;
             (query.into_request(csv)?, Vec::new())
         }
     };
@@ -134,7 +132,9 @@ pub async fn forward_kinematics(
     body: ApiJson<ForwardKinematicsRequest>,
 ) -> Result<Json<ForwardKinematicsResponse>, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(&state, move || analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+    run_blocking(&state, move || analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits))
+        .await
+        .map(Json)
 }
 
 /// Size reduction over n crushing zones and the crushing energy (MODEL.md §6–7).
@@ -165,10 +165,7 @@ pub async fn size_reduction(
         (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
-pub async fn dynamics(
-    State(state): State<AppState>,
-    body: ApiJson<CycleRequest>,
-) -> Result<Response, ApiError> {
+pub async fn dynamics(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
     shaped_analysis(state, body, analysis::dynamics).await
 }
 

@@ -69,18 +69,30 @@ fn fold_wide<T: Copy>(xs: &[f64], init: T, f: impl Fn(T, f64) -> T, combine: imp
 // `if x < a` selects as the vector min/max instructions do (no NaN handling: columns are finite).
 #[inline(always)]
 fn smaller(a: f64, x: f64) -> f64 {
-    if x < a { x } else { a }
+    if x < a {
+        x
+    } else {
+        a
+    }
 }
 #[inline(always)]
 fn larger(a: f64, x: f64) -> f64 {
-    if x > a { x } else { a }
+    if x > a {
+        x
+    } else {
+        a
+    }
 }
 
 /// Index of the first value of `xs` that is not finite.
 pub(super) fn first_non_finite(xs: &[f64]) -> Option<usize> {
     // x − x is 0 for every finite x and NaN for ±∞ and NaN: the sum is 0 iff all are finite.
     let finite = fold_wide(xs, 0.0, |sum, x| sum + (x - x), |a, b| a + b) == 0.0;
-    if finite { None } else { xs.iter().position(|x| !x.is_finite()) }
+    if finite {
+        None
+    } else {
+        xs.iter().position(|x| !x.is_finite())
+    }
 }
 
 /// Smallest value (`+∞` when empty).
@@ -128,7 +140,8 @@ fn max_where_by(xs: &[f64], keep: &[bool], value: impl Fn(f64) -> f64) -> f64 {
     let masked = |x: f64, k: bool| if k { value(x) } else { f64::NEG_INFINITY };
     let mut acc = [f64::NEG_INFINITY; WAYS];
     let (chunks, kept) = (xs.chunks_exact(WAYS), keep.chunks_exact(WAYS));
-    let rest = chunks.remainder().iter().zip(kept.remainder()).fold(f64::NEG_INFINITY, |a, (&x, &k)| larger(a, masked(x, k)));
+    let rest =
+        chunks.remainder().iter().zip(kept.remainder()).fold(f64::NEG_INFINITY, |a, (&x, &k)| larger(a, masked(x, k)));
     for (chunk, kept) in chunks.zip(kept) {
         for ((a, &x), &k) in acc.iter_mut().zip(chunk).zip(kept) {
             *a = larger(*a, masked(x, k));

@@ -14,8 +14,8 @@
 use std::f64::consts::TAU;
 
 use super::CycleInput;
-use crate::model::chamber::zones::{MAX_NODE_EVALUATIONS, MAX_ZONES};
 use crate::model::chamber::gap::MAX_CYCLE_SAMPLES;
+use crate::model::chamber::zones::{MAX_NODE_EVALUATIONS, MAX_ZONES};
 use crate::model::chamber::{Chamber, ChamberCycle, CrushingLoad, CycleMotion, PressureLaw};
 use crate::model::dynamics::Wrench;
 use crate::model::pose::PoseState;
@@ -50,7 +50,11 @@ impl ChamberPeriod {
         profile_levels: usize,
     ) -> Result<Self, ValidationError> {
         let intervals = ((period / input.time.step) * (1.0 - 1e-9)).ceil();
-        let m = if intervals.is_finite() { (intervals as usize).clamp(MIN_PERIOD_INTERVALS, MAX_PERIOD_INTERVALS) } else { MAX_PERIOD_INTERVALS };
+        let m = if intervals.is_finite() {
+            (intervals as usize).clamp(MIN_PERIOD_INTERVALS, MAX_PERIOD_INTERVALS)
+        } else {
+            MAX_PERIOD_INTERVALS
+        };
         // Stacking evaluates up to 2·MAX_ZONES heights and the profile its levels, each over every
         // sector and sample; refuse up front what would exceed the chamber's work cap.
         let work = (m + 1) as f64 * chamber.sectors as f64 * (profile_levels + 2 * MAX_ZONES) as f64;
@@ -77,7 +81,13 @@ impl ChamberPeriod {
     /// The crushing wrench at every sample of the analysis grid (and E1), the beds pressed by
     /// `law` at the zones' feed spreads `spreads` (one per zone, or empty). Field paths relative
     /// to the chamber; the time grid's size error names `step` under `time` (see [`LoadError`]).
-    pub fn load(&self, input: &CycleInput, chamber: &Chamber, law: &PressureLaw, spreads: &[f64]) -> Result<CrushingLoad, LoadError> {
+    pub fn load(
+        &self,
+        input: &CycleInput,
+        chamber: &Chamber,
+        law: &PressureLaw,
+        spreads: &[f64],
+    ) -> Result<CrushingLoad, LoadError> {
         let n = input.time.count;
         if n + 2 > MAX_CYCLE_SAMPLES {
             return Err(LoadError::Grid(ValidationError::new(

@@ -1,8 +1,8 @@
 //! Driving forces, power and no-load energy of a whole cycle (MODEL.md §4–5), built on the
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
-use super::kinematics::{for_each_batch, Batch, Occurrences};
 use super::columns::{self, Steps};
+use super::kinematics::{for_each_batch, Batch, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics_lanes, LegModel, Wrench};
@@ -58,10 +58,7 @@ pub struct DynamicsCollector<'d> {
 
 impl<'d> DynamicsCollector<'d> {
     pub fn new(input: &'d CycleInput) -> Self {
-        Self {
-            kinematics: KinematicsCollector::for_input(input),
-            forces: ForceCollector::new(input),
-        }
+        Self { kinematics: KinematicsCollector::for_input(input), forces: ForceCollector::new(input) }
     }
 
     /// Record one batch under the external wrenches `external` (zero for the no-load cycle).
@@ -229,28 +226,45 @@ pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<D
         check_wrench_count(input, w)?;
     }
     let mut collector = DynamicsCollector::new(input);
-    with_widest_lanes(#[inline(always)] || {
-        for_each_batch(input, #[inline(always)] |batch, state, kin| {
-            collector.push(state, kin, &batch_wrench(batch, external));
-        })
-    })?;
+    with_widest_lanes(
+        #[inline(always)]
+        || {
+            for_each_batch(
+                input,
+                #[inline(always)]
+                |batch, state, kin| {
+                    collector.push(state, kin, &batch_wrench(batch, external));
+                },
+            )
+        },
+    )?;
     collector.finish()
 }
 
 /// Loaded and no-load dynamics of the cycle in one pass over the grid: the kinematics and
 /// cond(J_x) are computed once, the forces twice, with the crushing wrench `load` (one per
 /// sample) and without it. Both series carry the same kinematic columns.
-pub fn run_loaded_dynamics(input: &CycleInput, load: &[Wrench]) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
+pub fn run_loaded_dynamics(
+    input: &CycleInput,
+    load: &[Wrench],
+) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
     check_wrench_count(input, load)?;
     let mut kinematics = KinematicsCollector::for_input(input);
     let (mut loaded, mut no_load) = (ForceCollector::new(input), ForceCollector::new(input));
-    with_widest_lanes(#[inline(always)] || {
-        for_each_batch(input, #[inline(always)] |batch, state, kin| {
-            let condition = kinematics.push(state, kin);
-            loaded.push(state, kin, condition, &batch_wrench(batch, Some(load)));
-            no_load.push(state, kin, condition, &Wrench::default());
-        })
-    })?;
+    with_widest_lanes(
+        #[inline(always)]
+        || {
+            for_each_batch(
+                input,
+                #[inline(always)]
+                |batch, state, kin| {
+                    let condition = kinematics.push(state, kin);
+                    loaded.push(state, kin, condition, &batch_wrench(batch, Some(load)));
+                    no_load.push(state, kin, condition, &Wrench::default());
+                },
+            )
+        },
+    )?;
     let kinematics = kinematics.finish()?;
     Ok((loaded.finish(kinematics.clone())?, no_load.finish(kinematics)?))
 }

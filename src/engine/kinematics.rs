@@ -178,11 +178,24 @@ impl<'d> KinematicsCollector<'d> {
                 Occurrences::default()
             };
             let sides = [
-                (&below_min, WarningCode::StrokeBelowMin, "shorter than the stroke minimum", actuator.stroke_min, "shortest"),
-                (&above_max, WarningCode::StrokeAboveMax, "longer than the stroke maximum", actuator.stroke_max, "longest"),
+                (
+                    &below_min,
+                    WarningCode::StrokeBelowMin,
+                    "shorter than the stroke minimum",
+                    actuator.stroke_min,
+                    "shortest",
+                ),
+                (
+                    &above_max,
+                    WarningCode::StrokeAboveMax,
+                    "longer than the stroke maximum",
+                    actuator.stroke_max,
+                    "longest",
+                ),
             ];
             for (seen, code, what, bound, extreme) in sides.into_iter().filter(|side| side.0.count > 0) {
-                let message = format!(
+                let message =
+                    format!(
                     "leg {} is {what} {bound} m at {} samples from t = {} s to t = {} s; {extreme} {:.6} m at t = {} s",
                     i + 1, seen.count, seen.first, seen.last, seen.worst, seen.worst_time
                 );
@@ -226,11 +239,18 @@ impl<'d> KinematicsCollector<'d> {
 /// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid.
 pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
     let mut collector = KinematicsCollector::for_input(input);
-    with_widest_lanes(#[inline(always)] || {
-        for_each_batch(input, #[inline(always)] |_, state, kin| {
-            collector.push(state, kin);
-        })
-    })?;
+    with_widest_lanes(
+        #[inline(always)]
+        || {
+            for_each_batch(
+                input,
+                #[inline(always)]
+                |_, state, kin| {
+                    collector.push(state, kin);
+                },
+            )
+        },
+    )?;
     collector.finish()
 }
 
@@ -292,5 +312,8 @@ fn first_degenerate_leg(input: &CycleInput) -> EngineError {
         .time
         .times()
         .find_map(|t| inverse_kinematics(&input.design, &input.trajectory.state(t)).err().map(|d| (t, d.leg)))
-        .map_or(EngineError::DegenerateLeg { t: input.time.start, leg: 0 }, |(t, leg)| EngineError::DegenerateLeg { t, leg })
+        .map_or(EngineError::DegenerateLeg { t: input.time.start, leg: 0 }, |(t, leg)| EngineError::DegenerateLeg {
+            t,
+            leg,
+        })
 }

@@ -47,13 +47,23 @@ pub struct CycleInput {
 pub enum EngineError {
     Invalid(ValidationError),
     /// A leg has zero length at time `t`.
-    DegenerateLeg { t: f64, leg: usize },
+    DegenerateLeg {
+        t: f64,
+        leg: usize,
+    },
     /// Every sample is singular (cond(J_x) at the numerical cap): nothing meaningful to return.
-    Singular { max_condition: f64 },
+    Singular {
+        max_condition: f64,
+    },
     /// A computed quantity overflowed (inputs so extreme that the result is not a number).
-    NonFinite { quantity: String, t: Option<f64> },
+    NonFinite {
+        quantity: String,
+        t: Option<f64>,
+    },
     /// The computation was cancelled at time `t` (request timed out or abandoned); see [`progress`].
-    Cancelled { t: f64 },
+    Cancelled {
+        t: f64,
+    },
 }
 
 impl fmt::Display for EngineError {
@@ -130,7 +140,6 @@ pub struct Warning {
     pub first_time: Option<f64>,
     pub last_time: Option<f64>,
 }
-
 
 /// Every value of `column` finite, else [`EngineError::NonFinite`] naming the quantity and, when
 /// `t` holds the sample times of the column, the time.

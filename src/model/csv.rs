@@ -39,8 +39,9 @@ pub struct SampleTable {
 pub fn parse_sample_table(text: &str, max_rows: usize) -> Result<SampleTable, ValidationError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (header_index, header) =
-        lines.next().ok_or_else(|| ValidationError::new("", "the CSV is empty: expected a header row Time, AX, AY, AZ, DX, DY, DZ"))?;
+    let (header_index, header) = lines.next().ok_or_else(|| {
+        ValidationError::new("", "the CSV is empty: expected a header row Time, AX, AY, AZ, DX, DY, DZ")
+    })?;
     let separator = [',', ';', '\t'].into_iter().find(|s| header.contains(*s)).unwrap_or(',');
 
     // slot[c] = index in COLUMNS of the file's column c.
@@ -78,7 +79,10 @@ pub fn parse_sample_table(text: &str, max_rows: usize) -> Result<SampleTable, Va
     let mut table = SampleTable { t: Vec::new(), pose: Vec::new() };
     for (index, line) in lines {
         if table.t.len() >= max_rows {
-            return Err(ValidationError::new("", format!("more than {max_rows} rows: at most {max_rows} samples are allowed per request")));
+            return Err(ValidationError::new(
+                "",
+                format!("more than {max_rows} rows: at most {max_rows} samples are allowed per request"),
+            ));
         }
         let mut time = f64::NAN;
         let mut pose = Vec6::zeros();
@@ -90,7 +94,12 @@ pub fn parse_sample_table(text: &str, max_rows: usize) -> Result<SampleTable, Va
             let value = parse_number(field).ok_or_else(|| {
                 ValidationError::new(
                     "",
-                    format!("line {}, column {}: `{}` is not a finite number", index + 1, display_name(i), field.trim()),
+                    format!(
+                        "line {}, column {}: `{}` is not a finite number",
+                        index + 1,
+                        display_name(i),
+                        field.trim()
+                    ),
                 )
             })?;
             match COLUMNS[i].1 {
@@ -100,7 +109,10 @@ pub fn parse_sample_table(text: &str, max_rows: usize) -> Result<SampleTable, Va
             count += 1;
         }
         if count != slot.len() {
-            return Err(ValidationError::new("", format!("line {}: {count} values, expected {}", index + 1, slot.len())));
+            return Err(ValidationError::new(
+                "",
+                format!("line {}: {count} values, expected {}", index + 1, slot.len()),
+            ));
         }
         table.t.push(time);
         table.pose.push(pose);
@@ -147,7 +159,10 @@ mod tests {
         let e = parse_sample_table("Time,AX,AY,AZ,DX,DY,DZ\n0,0,0,0,x,0,0\n", 10).unwrap_err();
         assert!(e.reason.contains("line 2, column DX"), "{}", e.reason);
         assert!(parse_sample_table("Time,AX,AY,AZ,DX,DY\n", 10).unwrap_err().reason.contains("DZ"));
-        assert!(parse_sample_table("Time,AX,AY,AZ,DX,DY,DZ\n0,0,0,0,0,0\n", 10).unwrap_err().reason.contains("6 values"));
+        assert!(parse_sample_table("Time,AX,AY,AZ,DX,DY,DZ\n0,0,0,0,0,0\n", 10)
+            .unwrap_err()
+            .reason
+            .contains("6 values"));
         assert!(parse_sample_table("Time,AX,AY,AZ,DX,DY,DZ\n0,0,0,0,0,0,inf\n", 10).is_err());
         assert!(parse_sample_table("Time,AX,AY,AZ,DX,DY,DZ\n0,0,0,0,0,0,0\n1,0,0,0,0,0,0\n", 1).is_err());
     }

@@ -63,7 +63,14 @@ pub fn no_load_energy(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUN
         previous = current;
     }
     let [net, motoring, braking, integrated_time] = integrals;
-    NoLoadEnergy { net, motoring, braking, no_load: motoring - eta * braking, regeneration_efficiency: eta, integrated_time }
+    NoLoadEnergy {
+        net,
+        motoring,
+        braking,
+        no_load: motoring - eta * braking,
+        regeneration_efficiency: eta,
+        integrated_time,
+    }
 }
 
 #[cfg(test)]

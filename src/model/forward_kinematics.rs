@@ -46,10 +46,16 @@ impl FkOptions {
     pub fn new(tolerance: f64, max_iterations: usize, max_condition: f64) -> Result<Self, ValidationError> {
         positive("tolerance", tolerance)?;
         if tolerance < MIN_FK_TOLERANCE {
-            return Err(ValidationError::new("tolerance", format!("must be ≥ {MIN_FK_TOLERANCE:e} m (rounding), got {tolerance:e} m")));
+            return Err(ValidationError::new(
+                "tolerance",
+                format!("must be ≥ {MIN_FK_TOLERANCE:e} m (rounding), got {tolerance:e} m"),
+            ));
         }
         if max_iterations == 0 || max_iterations > MAX_FK_ITERATIONS {
-            return Err(ValidationError::new("max_iterations", format!("must be 1 … {MAX_FK_ITERATIONS}, got {max_iterations}")));
+            return Err(ValidationError::new(
+                "max_iterations",
+                format!("must be 1 … {MAX_FK_ITERATIONS}, got {max_iterations}"),
+            ));
         }
         positive("max_condition", max_condition)?;
         Ok(Self { tolerance, max_iterations, max_condition })

@@ -148,7 +148,11 @@ impl Lane for f64 {
     }
     #[inline(always)]
     fn select(mask: bool, yes: Self, no: Self) -> Self {
-        if mask { yes } else { no }
+        if mask {
+            yes
+        } else {
+            no
+        }
     }
     #[inline(always)]
     fn mask_and(a: bool, b: bool) -> bool {

@@ -18,12 +18,30 @@ pub type Mat6 = Matrix6<f64>;
 /// `body` six times, with `$k` the constant 0, 1, …, 5.
 macro_rules! unroll_six {
     ($k:ident => $body:block) => {{
-        { let $k: usize = 0; $body }
-        { let $k: usize = 1; $body }
-        { let $k: usize = 2; $body }
-        { let $k: usize = 3; $body }
-        { let $k: usize = 4; $body }
-        { let $k: usize = 5; $body }
+        {
+            let $k: usize = 0;
+            $body
+        }
+        {
+            let $k: usize = 1;
+            $body
+        }
+        {
+            let $k: usize = 2;
+            $body
+        }
+        {
+            let $k: usize = 3;
+            $body
+        }
+        {
+            let $k: usize = 4;
+            $body
+        }
+        {
+            let $k: usize = 5;
+            $body
+        }
     }};
 }
 
@@ -277,7 +295,11 @@ pub struct ConditionTracker<S: Lane = f64> {
 
 impl<S: Lane> Default for ConditionTracker<S> {
     fn default() -> Self {
-        Self { history: [[[S::zero(); 2]; 6]; HISTORY], depth: [S::mask_splat(false); HISTORY], warm: S::mask_splat(false) }
+        Self {
+            history: [[[S::zero(); 2]; 6]; HISTORY],
+            depth: [S::mask_splat(false); HISTORY],
+            warm: S::mask_splat(false),
+        }
     }
 }
 
@@ -381,7 +403,8 @@ impl<S: Lane> ConditionTracker<S> {
     #[inline(always)]
     fn record(&mut self, mask: S::Mask, vectors: &PairVec6<S>) {
         let alignment = dot(vectors, &self.history[0]);
-        let mask_select = |m: S::Mask, yes: S::Mask, no: S::Mask| S::mask_or(S::mask_and(m, yes), S::mask_and(S::mask_not(m), no));
+        let mask_select =
+            |m: S::Mask, yes: S::Mask, no: S::Mask| S::mask_or(S::mask_and(m, yes), S::mask_and(S::mask_not(m), no));
         for p in 0..2 {
             let flip = S::mask_and(self.depth[0], alignment[p].lt(S::zero()));
             for r in 0..6 {
@@ -643,8 +666,7 @@ mod tests {
     fn euler_rate_matrix_dot_matches_finite_difference() {
         let (b, g, bd, gd) = (0.4, -1.1, 0.7, -2.3);
         let h = 1e-6;
-        let fd = (euler_rate_matrix(b + bd * h, g + gd * h) - euler_rate_matrix(b - bd * h, g - gd * h))
-            / (2.0 * h);
+        let fd = (euler_rate_matrix(b + bd * h, g + gd * h) - euler_rate_matrix(b - bd * h, g - gd * h)) / (2.0 * h);
         assert_relative_eq!(euler_rate_matrix_dot(b, g, bd, gd), fd, epsilon = 1e-8);
     }
 
@@ -724,7 +746,11 @@ mod tests {
             0.0
         };
         assert!(ours.is_finite() && ours >= 1.0, "cond {ours}");
-        assert!((ours - svd).abs() <= tol * svd, "tracker {ours} vs SVD {svd}: relative {:e} > {tol:e}", (ours - svd).abs() / svd);
+        assert!(
+            (ours - svd).abs() <= tol * svd,
+            "tracker {ours} vs SVD {svd}: relative {:e} > {tol:e}",
+            (ours - svd).abs() / svd
+        );
     }
 
     /// Singular values from log-uniform draws in [0, 1] scaled to span `10^decades`, optionally in

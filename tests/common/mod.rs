@@ -58,22 +58,13 @@ pub async fn post_json(path: &str, body: &Value) -> Reply {
 }
 
 pub async fn post_raw(path: &str, body: Vec<u8>) -> Reply {
-    send(
-        Request::post(path)
-            .header(header::CONTENT_TYPE, "application/json")
-            .body(Body::from(body))
-            .unwrap(),
-    )
-    .await
+    send(Request::post(path).header(header::CONTENT_TYPE, "application/json").body(Body::from(body)).unwrap()).await
 }
 
 /// Assert an RFC 9457 problem response with the given status, naming `field` when given.
 pub fn assert_problem(reply: &Reply, status: u16, field: Option<&str>) {
     assert_eq!(reply.status.as_u16(), status, "body: {}", reply.short());
-    assert_eq!(
-        reply.headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()),
-        Some("application/problem+json")
-    );
+    assert_eq!(reply.headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()), Some("application/problem+json"));
     assert_eq!(reply.body["status"], status);
     assert!(reply.body["type"].is_string() && reply.body["title"].is_string());
     assert!(reply.body["detail"].as_str().is_some_and(|d| !d.is_empty()));

@@ -303,7 +303,13 @@ pub struct ChamberReportDto {
 }
 
 impl ChamberReportDto {
-    pub fn new(chamber: &Chamber, period: &ChamberPeriod, load: &CrushingLoad, capacity: &Capacity, bulk_density: f64) -> Self {
+    pub fn new(
+        chamber: &Chamber,
+        period: &ChamberPeriod,
+        load: &CrushingLoad,
+        capacity: &Capacity,
+        bulk_density: f64,
+    ) -> Self {
         let c = &period.cycle;
         let col = |f: &dyn Fn(&crate::model::chamber::Zone) -> f64| c.zones.iter().map(f).collect::<Vec<f64>>();
         let warnings = c
@@ -361,7 +367,19 @@ impl ChamberReportDto {
         let k = &self.capacity;
         let mut out = vec![self.discharge_level, self.top_level, self.css, self.oss];
         out.extend([k.volume_per_cycle, k.mass_flow, k.specific_energy_kwh_per_t]);
-        for c in [&z.top, &z.bottom, &z.fall_time, &z.epsilon, &z.closed_gap, &z.open_gap, &z.area, &z.bed_height, &z.energy, &p.open_gap, &p.closed_gap] {
+        for c in [
+            &z.top,
+            &z.bottom,
+            &z.fall_time,
+            &z.epsilon,
+            &z.closed_gap,
+            &z.open_gap,
+            &z.area,
+            &z.bed_height,
+            &z.energy,
+            &p.open_gap,
+            &p.closed_gap,
+        ] {
             out.extend_from_slice(c);
         }
         out
@@ -475,8 +493,17 @@ impl CycleResponse {
     pub fn added_numbers(&self) -> Vec<f64> {
         let e = &self.energy;
         let mut out: Vec<f64> = [
-            e.period, e.no_load_per_cycle, e.crushing, e.total, e.crushing_power, e.total_power, e.specific_energy,
-            e.loaded_net, e.loaded_motoring, e.loaded_braking, e.loaded,
+            e.period,
+            e.no_load_per_cycle,
+            e.crushing,
+            e.total,
+            e.crushing_power,
+            e.total_power,
+            e.specific_energy,
+            e.loaded_net,
+            e.loaded_motoring,
+            e.loaded_braking,
+            e.loaded,
         ]
         .into_iter()
         .flatten()

@@ -78,7 +78,10 @@ impl OutputDto {
             return Err(ValidationError::new("every", "must be ≥ 1 (1 returns every sample)"));
         }
         if self.fields.as_ref().is_some_and(|f| f.is_empty()) {
-            return Err(ValidationError::new("fields", "name at least one field, or leave `fields` out to get them all"));
+            return Err(ValidationError::new(
+                "fields",
+                "name at least one field, or leave `fields` out to get them all",
+            ));
         }
         if self.fields.as_ref().is_some_and(|f| f.len() > MAX_OUTPUT_FIELDS) {
             return Err(ValidationError::new("fields", format!("at most {MAX_OUTPUT_FIELDS} names")));
@@ -258,9 +261,13 @@ impl TrajectoryDto {
             )
             .map(Trajectory::Harmonic)
             .map_err(|e| e.at("harmonic")),
-            (None, Some(s), None) => s.to_model(home, max_samples).map(Trajectory::Sampled).map_err(|e| e.at("samples")),
+            (None, Some(s), None) => {
+                s.to_model(home, max_samples).map(Trajectory::Sampled).map_err(|e| e.at("samples"))
+            }
             (None, None, Some(g)) => g.to_model(home).map(Trajectory::Gyration).map_err(|e| e.at("gyration")),
-            (None, None, None) => Err(ValidationError::new("", "give one trajectory source: `harmonic`, `samples` or `gyration`")),
+            (None, None, None) => {
+                Err(ValidationError::new("", "give one trajectory source: `harmonic`, `samples` or `gyration`"))
+            }
             _ => Err(ValidationError::new(
                 "",
                 "give exactly one trajectory source: `harmonic`, `samples` or `gyration`, not several",
@@ -274,8 +281,8 @@ impl CycleRequest {
     pub fn to_model(&self, max_samples: usize) -> Result<CycleInput, ValidationError> {
         let design = self.design.to_model().map_err(|e| e.at("design"))?;
         let trajectory = self.trajectory.to_model(design.home, max_samples).map_err(|e| e.at("trajectory"))?;
-        let time = TimeGrid::new(self.time.start, self.time.end, self.time.step, max_samples)
-            .map_err(|e| e.at("time"))?;
+        let time =
+            TimeGrid::new(self.time.start, self.time.end, self.time.step, max_samples).map_err(|e| e.at("time"))?;
         trajectory.check_covers(&time).map_err(|e| e.at("time"))?;
         finite_slice("gravity", &self.gravity)?;
         if let Some(output) = &self.output {

@@ -8,8 +8,8 @@ use utoipa::ToSchema;
 use super::WarningDto;
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::{
-    sqrt2_series, Breakage, Distribution, FractionUnit, Quantile, Selection, SizeClasses, SizeLaw, SizeReduction,
-    Zone, MAX_ZONES,
+    sqrt2_series, Breakage, Distribution, FractionUnit, Quantile, Selection, SizeClasses, SizeLaw, SizeReduction, Zone,
+    MAX_ZONES,
 };
 use crate::model::validation::{positive, ValidationError};
 
@@ -254,7 +254,8 @@ impl SizeReductionRequest {
             .iter()
             .enumerate()
             .map(|(k, z)| {
-                Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area).map_err(|e| e.at(&format!("zones[{k}]")))
+                Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area)
+                    .map_err(|e| e.at(&format!("zones[{k}]")))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let s = &self.selection;
@@ -272,7 +273,9 @@ impl SizeReductionRequest {
     /// The cycle frequency the request gives (Hz), from `cycle_frequency` or `omega`.
     pub fn request_frequency(&self) -> Result<Option<f64>, ValidationError> {
         match (self.cycle_frequency, self.omega) {
-            (Some(_), Some(_)) => Err(ValidationError::new("omega", "give either `cycle_frequency` or `omega`, not both")),
+            (Some(_), Some(_)) => {
+                Err(ValidationError::new("omega", "give either `cycle_frequency` or `omega`, not both"))
+            }
             (Some(f), None) => positive("cycle_frequency", f).map(Some),
             (None, Some(w)) => positive("omega", w).map(|w| Some(w / std::f64::consts::TAU)),
             (None, None) => Ok(None),

@@ -99,7 +99,10 @@ impl SamplesDto {
         let (t, raw, is_csv) = match (&self.t, &self.pose, &self.csv) {
             (Some(t), Some(pose), None) => {
                 if t.len() > max_samples {
-                    return Err(ValidationError::new("t", format!("at most {max_samples} samples are allowed per request, got {}", t.len())));
+                    return Err(ValidationError::new(
+                        "t",
+                        format!("at most {max_samples} samples are allowed per request, got {}", t.len()),
+                    ));
                 }
                 (t.clone(), pose.iter().map(|r| Vec6::from_column_slice(r)).collect(), false)
             }
@@ -107,8 +110,12 @@ impl SamplesDto {
                 let table = parse_sample_table(csv, max_samples).map_err(|e| e.at("csv"))?;
                 (table.t, table.pose, true)
             }
-            (None, None, None) => return Err(ValidationError::new("", "give the samples as `t` and `pose`, or as `csv`")),
-            (_, _, Some(_)) => return Err(ValidationError::new("csv", "give either `csv` or `t` and `pose`, not both")),
+            (None, None, None) => {
+                return Err(ValidationError::new("", "give the samples as `t` and `pose`, or as `csv`"))
+            }
+            (_, _, Some(_)) => {
+                return Err(ValidationError::new("csv", "give either `csv` or `t` and `pose`, not both"))
+            }
             (Some(_), None, None) => return Err(ValidationError::new("pose", "`t` needs `pose`: one pose per time")),
             (None, Some(_), None) => return Err(ValidationError::new("t", "`pose` needs `t`: one time per pose")),
         };
@@ -149,7 +156,8 @@ impl SamplesDto {
     pub fn sampled(&self, t: Vec<f64>, pose: Vec<Vec6>, max_samples: usize) -> Result<Sampled, ValidationError> {
         let periodicity = self.periodicity()?;
         // Errors in rows of a CSV are better named by line than by `pose[k]`; `t`/`pose` paths are kept.
-        Sampled::new(t, pose, periodicity, max_samples).map_err(|e| if self.csv.is_some() { csv_row_error(e) } else { e })
+        Sampled::new(t, pose, periodicity, max_samples)
+            .map_err(|e| if self.csv.is_some() { csv_row_error(e) } else { e })
     }
 }
 
@@ -184,7 +192,14 @@ pub struct GyrationDto {
 
 impl GyrationDto {
     pub fn to_model(&self, home: Vec3) -> Result<Gyration, ValidationError> {
-        Gyration::new(self.omega, self.eccentric_angle, Vec3::from_column_slice(&self.pivot), home, self.phase, self.spin)
+        Gyration::new(
+            self.omega,
+            self.eccentric_angle,
+            Vec3::from_column_slice(&self.pivot),
+            home,
+            self.phase,
+            self.spin,
+        )
     }
 }
 
@@ -246,16 +261,24 @@ impl FitQuery {
         let home = match &self.home {
             None => None,
             Some(s) => {
-                let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| {
+                let v: Vec<f64> =
+                    s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| {
+                        ValidationError::new("home", format!("must be three numbers `x,y,z` in m, got `{s}`"))
+                    })?;
+                Some(<[f64; 3]>::try_from(v).map_err(|_| {
                     ValidationError::new("home", format!("must be three numbers `x,y,z` in m, got `{s}`"))
-                })?;
-                Some(<[f64; 3]>::try_from(v).map_err(|_| ValidationError::new("home", format!("must be three numbers `x,y,z` in m, got `{s}`")))?)
+                })?)
             }
         };
         let units = (self.length_unit.is_some() || self.angle_unit.is_some())
             .then_some(SampleUnitsDto { length: self.length_unit, angle: self.angle_unit });
         Ok(FitRequest {
-            samples: SamplesDto { csv: Some(csv), units, relative_to_home: self.relative_to_home, ..Default::default() },
+            samples: SamplesDto {
+                csv: Some(csv),
+                units,
+                relative_to_home: self.relative_to_home,
+                ..Default::default()
+            },
             omega: self.omega,
             omega_range,
             order: self.order.unwrap_or(1),
@@ -292,9 +315,10 @@ impl FitResponse {
         if relative_to_home {
             warnings.push(WarningDto {
                 code: "relative_to_home".to_string(),
-                message: "the samples are relative to home and no `home` was given: the mean positions are displacements; \
+                message:
+                    "the samples are relative to home and no `home` was given: the mean positions are displacements; \
                           add design.home to `mean[0..3]` before pasting into a cycle request"
-                    .to_string(),
+                        .to_string(),
                 leg: None,
                 count: 0,
                 first_time: None,
@@ -358,14 +382,20 @@ pub struct ForwardKinematicsRequest {
 impl ForwardKinematicsRequest {
     /// Validated parts: design, length rows, start pose, options.
     #[allow(clippy::type_complexity)]
-    pub fn to_model(&self, max_samples: usize) -> Result<(Design, Vec<[f64; 6]>, Option<Vec6>, FkOptions), ValidationError> {
+    pub fn to_model(
+        &self,
+        max_samples: usize,
+    ) -> Result<(Design, Vec<[f64; 6]>, Option<Vec6>, FkOptions), ValidationError> {
         let design = self.design.to_model().map_err(|e| e.at("design"))?;
         let rows = match &self.lengths {
             LegLengthsDto::One(l) => vec![*l],
             LegLengthsDto::Series(rows) => rows.clone(),
         };
         if rows.is_empty() || rows.len() > max_samples {
-            return Err(ValidationError::new("lengths", format!("give 1 … {max_samples} sets of six lengths, got {}", rows.len())));
+            return Err(ValidationError::new(
+                "lengths",
+                format!("give 1 … {max_samples} sets of six lengths, got {}", rows.len()),
+            ));
         }
         for (k, row) in rows.iter().enumerate() {
             let at = match self.lengths {
@@ -376,7 +406,10 @@ impl ForwardKinematicsRequest {
         }
         if let Some(t) = &self.t {
             if t.len() != rows.len() {
-                return Err(ValidationError::new("t", format!("must have one time per set of lengths: {} times, {} sets", t.len(), rows.len())));
+                return Err(ValidationError::new(
+                    "t",
+                    format!("must have one time per set of lengths: {} times, {} sets", t.len(), rows.len()),
+                ));
             }
             finite_slice("t", t)?;
         }

@@ -179,7 +179,9 @@ impl GapFailure {
             ),
             GapFailure::Horizontal => ValidationError::new(
                 "mantle",
-                format!("the mantle surface is horizontal at t = {t} s, z = {z} m, θ = {deg:.1}°: the gap is undefined"),
+                format!(
+                    "the mantle surface is horizontal at t = {t} s, z = {z} m, θ = {deg:.1}°: the gap is undefined"
+                ),
             ),
         }
     }
@@ -248,7 +250,11 @@ fn piece_root(mantle: &LinerProfile, a: &Vec3, b: &Vec3, guess: f64, r_c: f64) -
     }
     let on_piece = |rho: f64| {
         let zeta = b.z + a.z * rho;
-        rho > 0.0 && rho < r_c && v0 + v1 * rho >= 0.0 && zeta >= piece.from - PROFILE_TOLERANCE && zeta <= piece.to + PROFILE_TOLERANCE
+        rho > 0.0
+            && rho < r_c
+            && v0 + v1 * rho >= 0.0
+            && zeta >= piece.from - PROFILE_TOLERANCE
+            && zeta <= piece.to + PROFILE_TOLERANCE
     };
     match (q / qa, qc / q) {
         (r1, r2) if on_piece(r1) && !on_piece(r2) => Some(r1),
@@ -446,7 +452,10 @@ impl ChamberRange {
         if chamber.feed_level > top {
             return Err(ValidationError::new(
                 "feed_level",
-                format!("the feed level {} m is above the top of the liners ({top} m) over the cycle", chamber.feed_level),
+                format!(
+                    "the feed level {} m is above the top of the liners ({top} m) over the cycle",
+                    chamber.feed_level
+                ),
             ));
         }
         Ok(Self { discharge, top })
@@ -538,7 +547,12 @@ pub const DEFAULT_PROFILE_LEVELS: usize = 21;
 
 impl GapProfile {
     /// Field path: `profile_levels` (2..=[`MAX_PROFILE_LEVELS`]).
-    pub fn new(chamber: &Chamber, motion: &CycleMotion, range: &ChamberRange, levels: usize) -> Result<Self, ValidationError> {
+    pub fn new(
+        chamber: &Chamber,
+        motion: &CycleMotion,
+        range: &ChamberRange,
+        levels: usize,
+    ) -> Result<Self, ValidationError> {
         if !(2..=MAX_PROFILE_LEVELS).contains(&levels) {
             return Err(ValidationError::new(
                 "profile_levels",
@@ -582,7 +596,12 @@ mod tests {
         for _ in 0..20_000 {
             let count = 2 + (uniform(0.0, 4.999) as usize);
             let mut z = 0.0;
-            let points: Vec<(f64, f64)> = (0..count).map(|_| { z += uniform(0.05, 0.5); (z, uniform(0.2, 1.0)) }).collect();
+            let points: Vec<(f64, f64)> = (0..count)
+                .map(|_| {
+                    z += uniform(0.05, 0.5);
+                    (z, uniform(0.2, 1.0))
+                })
+                .collect();
             let mantle = LinerProfile::new(&points).expect("valid profile");
             let rt = rotation_zyx(uniform(-0.08, 0.08), uniform(-0.08, 0.08), uniform(-3.2, 3.2)).transpose();
             let azimuth = uniform(0.0, std::f64::consts::TAU);
@@ -600,7 +619,8 @@ mod tests {
             }
             cases += 1;
             let iterative = illinois_root(f, r_c, f_lo, f_hi);
-            let exact = piece_root(&mantle, &a, &b, r_c * f_lo / (f_lo - f_hi), r_c).filter(|&rho| f(rho).abs() <= ROOT_TOLERANCE * r_c);
+            let exact = piece_root(&mantle, &a, &b, r_c * f_lo / (f_lo - f_hi), r_c)
+                .filter(|&rho| f(rho).abs() <= ROOT_TOLERANCE * r_c);
             if let Some(exact) = exact {
                 exact_used += 1;
                 assert!((exact - iterative).abs() <= 1e-12, "exact {exact} vs iterative {iterative}");

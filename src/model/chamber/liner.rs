@@ -117,7 +117,13 @@ impl LinerProfile {
             return LinearPiece { z0: self.z[0], r0: self.r[0], slope: 0.0, from: f64::NEG_INFINITY, to: self.z[0] };
         }
         if z > self.z_max() {
-            return LinearPiece { z0: self.z[n - 1], r0: self.r[n - 1], slope: 0.0, from: self.z[n - 1], to: f64::INFINITY };
+            return LinearPiece {
+                z0: self.z[n - 1],
+                r0: self.r[n - 1],
+                slope: 0.0,
+                from: self.z[n - 1],
+                to: f64::INFINITY,
+            };
         }
         let i = self.segment(z);
         let slope = (self.r[i + 1] - self.r[i]) / (self.z[i + 1] - self.z[i]);

@@ -145,7 +145,13 @@ pub struct Capacity {
 
 impl Capacity {
     /// Field path: `bulk_density` (kg/m³, > 0). `energy` is E1 per cycle (J).
-    pub fn new(chamber: &Chamber, cycle: &ChamberCycle, period: f64, bulk_density: f64, energy: f64) -> Result<Self, ValidationError> {
+    pub fn new(
+        chamber: &Chamber,
+        cycle: &ChamberCycle,
+        period: f64,
+        bulk_density: f64,
+        energy: f64,
+    ) -> Result<Self, ValidationError> {
         positive("bulk_density", bulk_density)?;
         let discharge = cycle.profile.discharge();
         let (r_c, _) = chamber.concave.radius_clamped(cycle.range.discharge);

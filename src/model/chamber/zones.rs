@@ -139,7 +139,8 @@ impl Chamber {
         let cs = (theta.cos(), theta.sin());
         let dz = (top - bottom) / self.bands_per_zone as f64;
         let w = self.sector_width() * dz;
-        let mut st = CellState { volume: 0.0, volume_rate: 0.0, force: Vec3::zeros(), moment: Vec3::zeros(), area: 0.0 };
+        let mut st =
+            CellState { volume: 0.0, volume_rate: 0.0, force: Vec3::zeros(), moment: Vec3::zeros(), area: 0.0 };
         for j in 0..self.bands_per_zone {
             let z = bottom + (j as f64 + 0.5) * dz;
             let pt = self.mantle_point(m, z, cs).map_err(|f| super::gap::GapFailureAt { failure: f, z, theta })?;
@@ -217,7 +218,12 @@ impl ChamberCycle {
     /// Zones, gap profile and warnings of `chamber` under `motion`. `gravity` is the fall
     /// acceleration (m/s², field `gravity`), `profile_levels` the heights of the gap profile.
     /// A chamber in which no zone is compressed is an error (field `poses`).
-    pub fn new(chamber: &Chamber, motion: &CycleMotion, gravity: f64, profile_levels: usize) -> Result<Self, ValidationError> {
+    pub fn new(
+        chamber: &Chamber,
+        motion: &CycleMotion,
+        gravity: f64,
+        profile_levels: usize,
+    ) -> Result<Self, ValidationError> {
         positive("gravity", gravity)?;
         let range = ChamberRange::new(chamber, motion)?;
         let profile = GapProfile::new(chamber, motion, &range, profile_levels)?;

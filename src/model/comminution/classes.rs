@@ -40,10 +40,7 @@ impl SizeClasses {
             if pair[1] >= pair[0] {
                 return Err(ValidationError::new(
                     format!("sieves[{}]", i + 1),
-                    format!(
-                        "sieves must be strictly descending (coarsest first): {} m follows {} m",
-                        pair[1], pair[0]
-                    ),
+                    format!("sieves must be strictly descending (coarsest first): {} m follows {} m", pair[1], pair[0]),
                 ));
             }
         }
@@ -166,11 +163,7 @@ impl Distribution {
         if retained.len() != classes.len() {
             return Err(ValidationError::new(
                 "retained",
-                format!(
-                    "give {} fractions (one per sieve, then the pan), got {}",
-                    classes.len(),
-                    retained.len()
-                ),
+                format!("give {} fractions (one per sieve, then the pan), got {}", classes.len(), retained.len()),
             ));
         }
         finite_slice("retained", retained)?;
@@ -222,9 +215,7 @@ impl Distribution {
             if p > previous {
                 return Err(ValidationError::new(
                     format!("passing[{i}]"),
-                    format!(
-                        "cumulative passing cannot increase on a finer sieve: {p} after {previous}"
-                    ),
+                    format!("cumulative passing cannot increase on a finer sieve: {p} after {previous}"),
                 ));
             }
             previous = p;

@@ -38,10 +38,7 @@ impl Selection {
         positive("alpha2", alpha2)?;
         positive("k3", k3)?;
         if alpha2 <= alpha1 {
-            return Err(ValidationError::new(
-                "alpha2",
-                format!("alpha2 must exceed alpha1 = {alpha1}, got {alpha2}"),
-            ));
+            return Err(ValidationError::new("alpha2", format!("alpha2 must exceed alpha1 = {alpha1}, got {alpha2}")));
         }
         Ok(Self { alpha1, alpha2, k3 })
     }

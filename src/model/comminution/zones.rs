@@ -36,7 +36,9 @@ impl Zone {
         if compression_ratio >= 1.0 {
             return Err(ValidationError::new(
                 "compression_ratio",
-                format!("the compression ratio must be < 1 (1 squeezes the bed to zero height), got {compression_ratio}"),
+                format!(
+                    "the compression ratio must be < 1 (1 squeezes the bed to zero height), got {compression_ratio}"
+                ),
             ));
         }
         positive("closed_gap", closed_gap)?;

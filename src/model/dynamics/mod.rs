@@ -109,7 +109,11 @@ pub fn inverse_dynamics(
     external: &Wrench,
 ) -> Result<DrivingForces, SingularPose> {
     let forces = inverse_dynamics_lanes(model, design, state, kin, gravity, external);
-    if forces.regular { Ok(forces) } else { Err(SingularPose) }
+    if forces.regular {
+        Ok(forces)
+    } else {
+        Err(SingularPose)
+    }
 }
 
 /// [`inverse_dynamics`] of every lane; [`DrivingForces::regular`] says where it succeeded.

@@ -86,7 +86,11 @@ pub fn fit_harmonic(t: &[f64], q: &[Vec6], order: usize, omega: OmegaChoice) -> 
         ));
     }
     let span = t[t.len() - 1] - t[0];
-    let fits = if matches!(omega, OmegaChoice::Given(_)) { 1.0 } else { SEARCH_PEAKS as f64 * (MAX_GOLDEN_ITERATIONS as f64 + 2.0) + 1.0 };
+    let fits = if matches!(omega, OmegaChoice::Given(_)) {
+        1.0
+    } else {
+        SEARCH_PEAKS as f64 * (MAX_GOLDEN_ITERATIONS as f64 + 2.0) + 1.0
+    };
     if fits * t.len() as f64 * ((unknowns + 6) as f64).powi(2) > MAX_FIT_WORK {
         return Err(ValidationError::new(
             "order",
@@ -128,7 +132,11 @@ fn quality(t: &[f64], q: &[Vec6], h: &Harmonic) -> (Vec6, Vec6, Vec6) {
         // A coordinate constant to rounding (TSS at the level of ε²·n·(1 + |mean|)²) has nothing to explain.
         let floor = n * (1e-12 * (1.0 + mean[j].abs())).powi(2);
         if tss[j] <= floor {
-            if rss[j] <= floor { 1.0 } else { 0.0 }
+            if rss[j] <= floor {
+                1.0
+            } else {
+                0.0
+            }
         } else {
             1.0 - rss[j] / tss[j]
         }
@@ -176,14 +184,22 @@ fn solve(t: &[f64], q: &[Vec6], omega: f64, order: usize) -> Result<Solution, Va
         ));
     }
     let qty = tri.view((0, p), (p, 6)).into_owned();
-    let c = r_a.solve_upper_triangular(&qty).ok_or_else(|| ValidationError::new("omega", "singular least-squares problem"))?;
+    let c = r_a
+        .solve_upper_triangular(&qty)
+        .ok_or_else(|| ValidationError::new("omega", "singular least-squares problem"))?;
     let rss = if tri.nrows() > p { tri.view((p, p), (tri.nrows() - p, 6)).norm_squared() } else { 0.0 };
     let coefficients = (0..p).map(|r| Vec6::from_fn(|j, _| c[(r, j)])).collect();
     Ok(Solution { coefficients, rss })
 }
 
 /// Two-stage bounded ω search (module docs).
-fn estimate_omega(t: &[f64], q: &[Vec6], order: usize, span: f64, range: Option<(f64, f64)>) -> Result<f64, ValidationError> {
+fn estimate_omega(
+    t: &[f64],
+    q: &[Vec6],
+    order: usize,
+    span: f64,
+    range: Option<(f64, f64)>,
+) -> Result<f64, ValidationError> {
     let n = t.len();
     let k = order as f64;
     let (lo, hi) = match range {
@@ -191,7 +207,10 @@ fn estimate_omega(t: &[f64], q: &[Vec6], order: usize, span: f64, range: Option<
             positive("omega_range[0]", lo)?;
             finite("omega_range[1]", hi)?;
             if hi <= lo {
-                return Err(ValidationError::new("omega_range", format!("must be [min, max] with max > min, got [{lo}, {hi}]")));
+                return Err(ValidationError::new(
+                    "omega_range",
+                    format!("must be [min, max] with max > min, got [{lo}, {hi}]"),
+                ));
             }
             (lo, hi)
         }
@@ -238,7 +257,10 @@ fn estimate_omega(t: &[f64], q: &[Vec6], order: usize, span: f64, range: Option<
         })
         .collect();
     if !(scores.iter().copied().fold(0.0, f64::max) > 0.0) {
-        return Err(ValidationError::new("t", "the samples do not vary: there is no frequency to estimate; give `omega`"));
+        return Err(ValidationError::new(
+            "t",
+            "the samples do not vary: there is no frequency to estimate; give `omega`",
+        ));
     }
     // The few highest local maxima: a sub-multiple of ω can score almost as high as ω itself.
     let mut peaks: Vec<usize> = (0..count)
@@ -289,7 +311,11 @@ fn golden_section(t: &[f64], q: &[Vec6], order: usize, centre: f64, delta: f64, 
             f2 = rss(x2);
         }
     }
-    if f1 <= f2 { (x1, f1) } else { (x2, f2) }
+    if f1 <= f2 {
+        (x1, f1)
+    } else {
+        (x2, f2)
+    }
 }
 
 #[cfg(test)]

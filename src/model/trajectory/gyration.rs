@@ -45,7 +45,14 @@ pub struct Gyration {
 
 impl Gyration {
     /// Field paths: `omega`, `eccentric_angle`, `pivot`, `phase`, `spin` (home comes from the design).
-    pub fn new(omega: f64, eccentric_angle: f64, pivot: Vec3, home: Vec3, phase: f64, spin: f64) -> Result<Self, ValidationError> {
+    pub fn new(
+        omega: f64,
+        eccentric_angle: f64,
+        pivot: Vec3,
+        home: Vec3,
+        phase: f64,
+        spin: f64,
+    ) -> Result<Self, ValidationError> {
         finite("omega", omega)?;
         finite("eccentric_angle", eccentric_angle)?;
         if !(0.0..=MAX_ECCENTRIC_ANGLE).contains(&eccentric_angle) {

@@ -125,8 +125,8 @@ mod tests {
 
     #[test]
     fn names_the_bad_coefficient() {
-        let e = Harmonic::new(1.0, Vec6::zeros(), vec![Vec6::new(0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0)], vec![])
-            .unwrap_err();
+        let e =
+            Harmonic::new(1.0, Vec6::zeros(), vec![Vec6::new(0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0)], vec![]).unwrap_err();
         assert_eq!(e.field, "cos[0][3]");
     }
 }

@@ -60,7 +60,12 @@ pub struct Sampled {
 impl Sampled {
     /// `t` (s) strictly increasing, `pose` absolute SI rows, at least 4 and at most `max_samples`.
     /// Field paths: `t[k]`, `pose[k][j]`, `periods`.
-    pub fn new(t: Vec<f64>, mut pose: Vec<Vec6>, periodicity: Periodicity, max_samples: usize) -> Result<Self, ValidationError> {
+    pub fn new(
+        t: Vec<f64>,
+        mut pose: Vec<Vec6>,
+        periodicity: Periodicity,
+        max_samples: usize,
+    ) -> Result<Self, ValidationError> {
         if t.len() > max_samples {
             return Err(ValidationError::new(
                 "t",

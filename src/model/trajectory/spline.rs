@@ -251,7 +251,13 @@ mod tests {
     #[test]
     fn refuses_unordered_or_short_input() {
         let y = vec![Vec6::zeros(); 4];
-        assert_eq!(CubicSpline6::new(vec![0.0, 1.0, 1.0, 2.0], y.clone(), SplineEnds::Natural).unwrap_err().field, "t[2]");
-        assert_eq!(CubicSpline6::new(vec![0.0, 1.0, 2.0], y[..3].to_vec(), SplineEnds::Natural).unwrap_err().field, "t");
+        assert_eq!(
+            CubicSpline6::new(vec![0.0, 1.0, 1.0, 2.0], y.clone(), SplineEnds::Natural).unwrap_err().field,
+            "t[2]"
+        );
+        assert_eq!(
+            CubicSpline6::new(vec![0.0, 1.0, 2.0], y[..3].to_vec(), SplineEnds::Natural).unwrap_err().field,
+            "t"
+        );
     }
 }
