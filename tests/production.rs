@@ -295,6 +295,35 @@ async fn metrics_count_requests_by_route_template_and_samples_computed() {
 }
 
 #[tokio::test]
+async fn two_apps_in_one_process_count_independently() {
+    let (a, b) = (app(Limits::default()), app(Limits { max_concurrent: 3, ..Limits::default() }));
+    for _ in 0..2 {
+        assert_eq!(send_to(a.clone(), post_request("/v1/kinematics", &paper_example())).await.status, StatusCode::OK);
+    }
+    assert_eq!(send_to(b.clone(), get_request("/healthz")).await.status, StatusCode::OK);
+    let (text_a, text_b) = (metrics_text(&a).await, metrics_text(&b).await);
+    let kin = "crusher_http_requests_total{method=\"POST\",route=\"/v1/kinematics\",status=\"200\"}";
+    let health = "crusher_http_requests_total{method=\"GET\",route=\"/healthz\",status=\"200\"}";
+    assert_eq!(metric(&text_a, kin), Some(2.0));
+    assert_eq!(metric(&text_a, health), None);
+    assert_eq!(metric(&text_b, kin), None);
+    assert_eq!(metric(&text_b, health), Some(1.0));
+    let samples_a = metric(&text_a, "crusher_samples_computed_total").expect("samples metric");
+    assert_eq!(samples_a, 2.0 * paper_example_samples());
+    assert_eq!(metric(&text_b, "crusher_samples_computed_total"), Some(0.0));
+    assert_eq!(metric(&text_a, "crusher_heavy_requests_limit"), Some(Limits::default().max_concurrent as f64));
+    assert_eq!(metric(&text_b, "crusher_heavy_requests_limit"), Some(3.0));
+}
+
+/// Samples of the paper example (from its own time grid, inclusive of the end).
+fn paper_example_samples() -> f64 {
+    let time = &paper_example()["time"];
+    let (start, end, step) =
+        (time["start"].as_f64().unwrap(), time["end"].as_f64().unwrap(), time["step"].as_f64().unwrap());
+    ((end - start) / step).round() + 1.0
+}
+
+#[tokio::test]
 async fn responses_are_gzipped_when_asked_and_identical_once_decoded() {
     let plain = send(post_request("/v1/kinematics", &paper_example())).await;
     let mut request = post_request("/v1/kinematics", &paper_example());

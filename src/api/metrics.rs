@@ -1,20 +1,28 @@
-//! Prometheus metrics, hand-rolled: request counts and latency histograms per method, route
-//! template and status, samples computed, heavy (analysis) requests in flight and refused.
+//! Prometheus metrics on the `prometheus-client` crate: request counts and latency histograms per
+//! method, route template and status, samples computed, heavy (analysis) requests in flight and
+//! refused. Each [`Metrics`] owns its registry (one per app, in `AppState`), so several apps in one
+//! process count independently.
 //!
 //! The route label is the matched path template (axum `MatchedPath`, e.g. `/v1/kinematics`),
 //! never the raw URI, so the number of series is bounded by the number of routes; requests
 //! that match no route share the label `unmatched`.
+//!
+//! `GET /metrics` answers the Prometheus text format 0.0.4 (the crate's `prometheus_text` encoder),
+//! which every Prometheus scrapes, with the names, labels and `le` bounds of the earlier hand-written
+//! exposition (OpenMetrics would write `le="30.0"` for `le="30"`, which Prometheus 2 stores as is).
 
-use std::collections::BTreeMap;
-use std::fmt::Write as _;
-use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::header;
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use prometheus_client::encoding::{prometheus_text, EncodeLabelSet};
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::registry::{Registry, Unit};
 
 use super::state::AppState;
 
@@ -26,143 +34,127 @@ pub const LATENCY_BUCKETS_S: [f64; 14] =
 pub const UNMATCHED_ROUTE: &str = "unmatched";
 
 /// Media type of the Prometheus text exposition format.
-pub const PROMETHEUS_TEXT: &str = "text/plain; version=0.0.4; charset=utf-8";
+pub const PROMETHEUS_TEXT: &str = prometheus_text::CONTENT_TYPE;
 
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
-struct SeriesKey {
+/// Labels of the HTTP series.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct HttpLabels {
     method: String,
     route: String,
     status: u16,
 }
 
-#[derive(Debug, Clone, Default)]
-struct Histogram {
-    /// Per-bucket (non-cumulative) counts; one more than the bounds for `+Inf`.
-    buckets: [u64; LATENCY_BUCKETS_S.len() + 1],
-    sum_s: f64,
-    count: u64,
+fn latency_histogram() -> Histogram {
+    Histogram::new(LATENCY_BUCKETS_S)
 }
 
-/// The registry: cheap to update from every request, rendered on `GET /metrics`.
-#[derive(Debug, Default)]
+/// The registry and handles to its metrics: cheap to update from every request, encoded on
+/// `GET /metrics`.
+#[derive(Debug)]
 pub struct Metrics {
-    http: Mutex<BTreeMap<SeriesKey, Histogram>>,
-    http_in_flight: AtomicI64,
-    samples: AtomicU64,
-    heavy_rejected: AtomicU64,
-    heavy_timeouts: AtomicU64,
+    registry: Registry,
+    http_requests: Family<HttpLabels, Counter>,
+    http_duration: Family<HttpLabels, Histogram, fn() -> Histogram>,
+    http_in_flight: Gauge,
+    samples: Counter,
+    heavy_in_flight: Gauge,
+    heavy_limit: Gauge,
+    heavy_rejected: Counter,
+    heavy_timeouts: Counter,
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        let metrics = Metrics {
+            registry: Registry::default(),
+            http_requests: Family::default(),
+            http_duration: Family::new_with_constructor(latency_histogram as fn() -> Histogram),
+            http_in_flight: Gauge::default(),
+            samples: Counter::default(),
+            heavy_in_flight: Gauge::default(),
+            heavy_limit: Gauge::default(),
+            heavy_rejected: Counter::default(),
+            heavy_timeouts: Counter::default(),
+        };
+        let mut registry = Registry::default();
+        // Registered without `_total` (the encoders append it to counters) and without the final
+        // period (the registry appends it to help texts).
+        registry.register(
+            "crusher_http_requests",
+            "HTTP requests answered, by method, route template and status",
+            metrics.http_requests.clone(),
+        );
+        registry.register_with_unit(
+            "crusher_http_request_duration",
+            "Time from request received to response headers (s)",
+            Unit::Seconds,
+            metrics.http_duration.clone(),
+        );
+        registry.register(
+            "crusher_http_requests_in_flight",
+            "HTTP requests being handled, this scrape included",
+            metrics.http_in_flight.clone(),
+        );
+        registry.register(
+            "crusher_samples_computed",
+            "Time samples computed by the engine's sample loops",
+            metrics.samples.clone(),
+        );
+        registry.register(
+            "crusher_heavy_requests_in_flight",
+            "Analysis computations running now (a timed-out one counts until it stops)",
+            metrics.heavy_in_flight.clone(),
+        );
+        registry.register(
+            "crusher_heavy_requests_limit",
+            "Most analysis computations allowed at once (--max-concurrent)",
+            metrics.heavy_limit.clone(),
+        );
+        registry.register(
+            "crusher_heavy_requests_rejected",
+            "Analysis requests refused with 503 because the concurrency limit was reached",
+            metrics.heavy_rejected.clone(),
+        );
+        registry.register(
+            "crusher_heavy_requests_timed_out",
+            "Analysis requests answered 504 because the computation exceeded --timeout-ms",
+            metrics.heavy_timeouts.clone(),
+        );
+        Metrics { registry, ..metrics }
+    }
 }
 
 impl Metrics {
     /// Record one finished request.
     pub fn observe(&self, method: &str, route: &str, status: u16, elapsed: Duration) {
-        let seconds = elapsed.as_secs_f64();
-        let bucket = LATENCY_BUCKETS_S.iter().position(|&le| seconds <= le).unwrap_or(LATENCY_BUCKETS_S.len());
-        let key = SeriesKey { method: method.to_string(), route: route.to_string(), status };
-        let mut http = self.http.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        let h = http.entry(key).or_default();
-        if let Some(b) = h.buckets.get_mut(bucket) {
-            *b += 1;
-        }
-        h.sum_s += seconds;
-        h.count += 1;
+        let labels = HttpLabels { method: method.to_string(), route: route.to_string(), status };
+        self.http_duration.get_or_create(&labels).observe(elapsed.as_secs_f64());
+        self.http_requests.get_or_create(&labels).inc();
     }
 
     pub fn add_samples(&self, n: u64) {
-        self.samples.fetch_add(n, Ordering::Relaxed);
+        self.samples.inc_by(n);
     }
 
     pub fn heavy_rejected(&self) {
-        self.heavy_rejected.fetch_add(1, Ordering::Relaxed);
+        self.heavy_rejected.inc();
     }
 
     pub fn heavy_timed_out(&self) {
-        self.heavy_timeouts.fetch_add(1, Ordering::Relaxed);
+        self.heavy_timeouts.inc();
     }
 
-    /// The Prometheus text exposition of every metric.
+    /// The Prometheus text exposition of every metric; the two heavy-request gauges are read from
+    /// the app state at scrape time.
     pub fn render(&self, heavy_in_flight: usize, heavy_limit: usize) -> String {
+        let gauge_value = |n: usize| i64::try_from(n).unwrap_or(i64::MAX);
+        self.heavy_in_flight.set(gauge_value(heavy_in_flight));
+        self.heavy_limit.set(gauge_value(heavy_limit));
         let mut out = String::with_capacity(4096);
-        let http = self.http.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).clone();
-        out.push_str(
-            "# HELP crusher_http_requests_total HTTP requests answered, by method, route template and status.\n",
-        );
-        out.push_str("# TYPE crusher_http_requests_total counter\n");
-        for (k, h) in &http {
-            let _ = writeln!(out, "crusher_http_requests_total{{{}}} {}", labels(k), h.count);
-        }
-        out.push_str(
-            "# HELP crusher_http_request_duration_seconds Time from request received to response headers (s).\n",
-        );
-        out.push_str("# TYPE crusher_http_request_duration_seconds histogram\n");
-        for (k, h) in &http {
-            let labels = labels(k);
-            let mut cumulative = 0;
-            for (le, n) in LATENCY_BUCKETS_S.iter().zip(h.buckets.iter()) {
-                cumulative += n;
-                let _ =
-                    writeln!(out, "crusher_http_request_duration_seconds_bucket{{{labels},le=\"{le}\"}} {cumulative}");
-            }
-            let _ = writeln!(out, "crusher_http_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}", h.count);
-            let _ = writeln!(out, "crusher_http_request_duration_seconds_sum{{{labels}}} {}", h.sum_s);
-            let _ = writeln!(out, "crusher_http_request_duration_seconds_count{{{labels}}} {}", h.count);
-        }
-        let gauge = |out: &mut String, name: &str, kind: &str, help: &str, value: String| {
-            let _ = write!(out, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n");
-        };
-        gauge(
-            &mut out,
-            "crusher_http_requests_in_flight",
-            "gauge",
-            "HTTP requests being handled, this scrape included.",
-            self.http_in_flight.load(Ordering::Relaxed).to_string(),
-        );
-        gauge(
-            &mut out,
-            "crusher_samples_computed_total",
-            "counter",
-            "Time samples computed by the engine's sample loops.",
-            self.samples.load(Ordering::Relaxed).to_string(),
-        );
-        gauge(
-            &mut out,
-            "crusher_heavy_requests_in_flight",
-            "gauge",
-            "Analysis computations running now (a timed-out one counts until it stops).",
-            heavy_in_flight.to_string(),
-        );
-        gauge(
-            &mut out,
-            "crusher_heavy_requests_limit",
-            "gauge",
-            "Most analysis computations allowed at once (--max-concurrent).",
-            heavy_limit.to_string(),
-        );
-        gauge(
-            &mut out,
-            "crusher_heavy_requests_rejected_total",
-            "counter",
-            "Analysis requests refused with 503 because the concurrency limit was reached.",
-            self.heavy_rejected.load(Ordering::Relaxed).to_string(),
-        );
-        gauge(
-            &mut out,
-            "crusher_heavy_requests_timed_out_total",
-            "counter",
-            "Analysis requests answered 504 because the computation exceeded --timeout-ms.",
-            self.heavy_timeouts.load(Ordering::Relaxed).to_string(),
-        );
+        // Writing into a String cannot fail: the `fmt::Error` case is unreachable.
+        let _ = prometheus_text::encode(&mut out, &self.registry);
         out
     }
-}
-
-fn labels(k: &SeriesKey) -> String {
-    format!("method=\"{}\",route=\"{}\",status=\"{}\"", escape(&k.method), escape(&k.route), k.status)
-}
-
-/// Escape a label value (Prometheus text format: backslash, double quote, newline).
-fn escape(value: &str) -> String {
-    value.replace('\\', "\\\\").replace('"', "\\\"").replace('\n', "\\n")
 }
 
 /// Middleware: time every request and count it under its route template and status.
@@ -175,13 +167,13 @@ pub async fn track(State(state): State<AppState>, request: Request, next: Next) 
         .map(|p| p.as_str().to_string())
         .unwrap_or_else(|| UNMATCHED_ROUTE.to_string());
     /// Decrements the in-flight gauge even when the client goes away mid-request.
-    struct InFlight<'a>(&'a AtomicI64);
+    struct InFlight<'a>(&'a Gauge);
     impl Drop for InFlight<'_> {
         fn drop(&mut self) {
-            self.0.fetch_sub(1, Ordering::Relaxed);
+            self.0.dec();
         }
     }
-    state.metrics.http_in_flight.fetch_add(1, Ordering::Relaxed);
+    state.metrics.http_in_flight.inc();
     let _in_flight = InFlight(&state.metrics.http_in_flight);
     let response = next.run(request).await;
     state.metrics.observe(&method, &route, response.status().as_u16(), started.elapsed());
@@ -200,6 +192,17 @@ pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
 mod tests {
     use super::*;
 
+    /// The value of the line starting with `needle` in `text`.
+    fn value(text: &str, needle: &str) -> String {
+        text.lines()
+            .find(|l| l.starts_with(needle))
+            .unwrap_or_else(|| panic!("no {needle} in\n{text}"))
+            .rsplit(' ')
+            .next()
+            .unwrap()
+            .to_string()
+    }
+
     #[test]
     fn histogram_buckets_are_cumulative_and_match_the_count() {
         let m = Metrics::default();
@@ -207,15 +210,7 @@ mod tests {
         m.observe("POST", "/v1/kinematics", 200, Duration::from_millis(20));
         m.observe("POST", "/v1/kinematics", 200, Duration::from_secs(60));
         let text = m.render(0, 8);
-        let line = |needle: &str| {
-            text.lines()
-                .find(|l| l.starts_with(needle))
-                .unwrap_or_else(|| panic!("no {needle} in\n{text}"))
-                .rsplit(' ')
-                .next()
-                .unwrap()
-                .to_string()
-        };
+        let line = |needle: &str| value(&text, needle);
         let labels = "method=\"POST\",route=\"/v1/kinematics\",status=\"200\"";
         assert_eq!(line(&format!("crusher_http_request_duration_seconds_bucket{{{labels},le=\"0.001\"}}")), "1");
         assert_eq!(line(&format!("crusher_http_request_duration_seconds_bucket{{{labels},le=\"0.025\"}}")), "2");
@@ -223,10 +218,51 @@ mod tests {
         assert_eq!(line(&format!("crusher_http_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}}")), "3");
         assert_eq!(line(&format!("crusher_http_request_duration_seconds_count{{{labels}}}")), "3");
         assert_eq!(line(&format!("crusher_http_requests_total{{{labels}}}")), "3");
+        // Every bucket bound is exposed, in order, then +Inf.
+        let bounds: Vec<f64> = text
+            .lines()
+            .filter_map(|l| l.strip_prefix(&format!("crusher_http_request_duration_seconds_bucket{{{labels},le=\"")))
+            .filter_map(|rest| rest.split('"').next())
+            .filter(|le| *le != "+Inf")
+            .map(|le| le.parse().unwrap())
+            .collect();
+        assert_eq!(bounds, LATENCY_BUCKETS_S);
     }
 
     #[test]
     fn label_values_are_escaped() {
-        assert_eq!(escape("a\"b\\c\nd"), "a\\\"b\\\\c\\nd");
+        let m = Metrics::default();
+        m.observe("GET", "a\"b\\c\nd", 404, Duration::from_millis(1));
+        let text = m.render(0, 8);
+        assert!(text.contains("route=\"a\\\"b\\\\c\\nd\""), "{text}");
+    }
+
+    #[test]
+    fn every_metric_keeps_its_name_and_type() {
+        let m = Metrics::default();
+        m.observe("POST", "/v1/cycle", 200, Duration::from_millis(3));
+        m.add_samples(2001);
+        m.heavy_rejected();
+        let text = m.render(1, 8);
+        // Counters keep today's `_total` names in their HELP and TYPE lines too.
+        for (family, kind) in [
+            ("crusher_http_requests_total", "counter"),
+            ("crusher_http_request_duration_seconds", "histogram"),
+            ("crusher_http_requests_in_flight", "gauge"),
+            ("crusher_samples_computed_total", "counter"),
+            ("crusher_heavy_requests_in_flight", "gauge"),
+            ("crusher_heavy_requests_limit", "gauge"),
+            ("crusher_heavy_requests_rejected_total", "counter"),
+            ("crusher_heavy_requests_timed_out_total", "counter"),
+        ] {
+            assert!(text.contains(&format!("# HELP {family} ")), "{family}:\n{text}");
+            assert!(text.contains(&format!("# TYPE {family} {kind}\n")), "{family}:\n{text}");
+        }
+        assert!(!text.contains("# EOF") && !text.contains("# UNIT"), "{text}");
+        assert_eq!(value(&text, "crusher_samples_computed_total"), "2001");
+        assert_eq!(value(&text, "crusher_heavy_requests_rejected_total"), "1");
+        assert_eq!(value(&text, "crusher_heavy_requests_timed_out_total"), "0");
+        assert_eq!(value(&text, "crusher_heavy_requests_in_flight"), "1");
+        assert_eq!(value(&text, "crusher_heavy_requests_limit"), "8");
     }
 }
