@@ -38,13 +38,15 @@ pub struct Health {
 }
 
 /// Liveness: the process is up.
-#[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, body = Health)))]
+#[utoipa::path(get, path = "/healthz", tag = "operations",
+    responses((status = 200, description = "The process is up", body = Health)))]
 pub async fn healthz() -> Json<Health> {
     Json(Health { status: "ok", version: env!("CARGO_PKG_VERSION") })
 }
 
 /// Readiness: the service accepts analyses.
-#[utoipa::path(get, path = "/readyz", tag = "operations", responses((status = 200, body = Health)))]
+#[utoipa::path(get, path = "/readyz", tag = "operations",
+    responses((status = 200, description = "The service accepts analyses", body = Health)))]
 pub async fn readyz() -> Json<Health> {
     Json(Health { status: "ready", version: env!("CARGO_PKG_VERSION") })
 }
