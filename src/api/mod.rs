@@ -11,6 +11,7 @@ pub mod openapi;
 pub mod output;
 pub mod routes;
 pub mod state;
+pub mod ui;
 
 use axum::extract::DefaultBodyLimit;
 use axum::routing::{get, post};
@@ -41,6 +42,7 @@ pub fn app(config: impl Into<AppConfig>) -> Router {
         .route("/v1/size-reduction", post(routes::size_reduction))
         .route("/v1/dynamics", post(routes::dynamics))
         .route("/v1/cycle", post(routes::cycle))
+        .merge(ui::routes())
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)
