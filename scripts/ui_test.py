@@ -1,6 +1,6 @@
 """Browser test of the cycle page (`/ui/`), driven by Playwright on the system Chromium.
 
-Usage: python scripts/ui_test.py BASE_URL SCREENSHOT_DIR
+Usage: python scripts/ui_test.py BASE_URL SCREENSHOT_DIR [SAMPLE_LIMIT]
 Run by scripts/ui_test.sh, which starts the server. Fails (exit 1) when:
   - the page requests anything that is not from the server's origin, or breaks its CSP,
     or throws a script error;
@@ -9,7 +9,8 @@ Run by scripts/ui_test.sh, which starts the server. Fails (exit 1) when:
   - a card shows no number, the zones table is empty;
   - a bad request does not show the problem's detail and field (as the API gives them);
   - at the sample limit a series is longer than the page's 20 000-point budget, or the cards
-    differ from the full-resolution summary the server returns without decimation.
+    differ from the full-resolution summary the server returns without decimation;
+  - a 401 does not make the page ask for an API key, or the key is not sent as a bearer token.
 """
 
 import json
@@ -161,9 +162,37 @@ def main():
         samples = card_value(page, "samples")
         check(samples == limit, f"sample limit: samples card {samples} == {limit}")
 
+        # 5. An API key: a server that wants one answers 401 (simulated here, in the browser, for a
+        # request without `Authorization`); the page asks for the key, then sends it as a bearer token.
+        seen = []
+
+        def guard(route):
+            auth = route.request.headers.get("authorization")
+            seen.append(auth)
+            if auth is None:
+                route.fulfill(status=401, content_type="application/problem+json", body=json.dumps({
+                    "type": "urn:crusher-cycle:problem:unauthorized", "title": "Unauthorized", "status": 401,
+                    "detail": "this server requires an API key"}))
+            else:
+                route.continue_()
+
+        page.route("**/v1/cycle", guard)
+        page.goto(f"{base}/ui/?example=loaded")
+        state = wait_state(page)
+        hint = page.text_content('[data-problem="hint"]') or ""
+        check(state == "error" and "API key" in hint, f"401: the page asks for the key ({state}, {hint!r})")
+        page.fill("#api-key", "test-key-17")
+        page.dispatch_event("#api-key", "change")
+        page.click("#run")
+        state = wait_state(page)
+        check(state == "ready" and seen[-1] == "Bearer test-key-17", f"the key is sent as a bearer token ({state}, {seen})")
+        kept = page.evaluate("sessionStorage.getItem('crusher-cycle.api-key')")
+        check(kept == "test-key-17", f"the key is kept in sessionStorage ({kept!r})")
+        page.unroute("**/v1/cycle")
+
         check(not foreign, f"nothing requested from outside {base}: {foreign}")
-        # The bad request's 422 is logged by Chromium as a failed resource; that one is expected.
-        unexpected = [e for e in errors if "status of 422" not in e]
+        # The bad request's 422 and the simulated 401 are logged by Chromium as failed resources: expected.
+        unexpected = [e for e in errors if "status of 422" not in e and "status of 401" not in e]
         check(not unexpected, f"no script errors or CSP violations: {unexpected}")
         print(f"version {health.get('version')}; screenshots in {shots}")
         browser.close()
