@@ -9,9 +9,9 @@ or the bad request's problem is not the one plain HTTP gets.
 
 import json
 import sys
-import urllib.error
-import urllib.request
 from pathlib import Path
+
+from checks import Checks, http
 
 from crusher_cycle_client import Client
 from crusher_cycle_client.api.analysis import cycle, size_reduction
@@ -19,23 +19,7 @@ from crusher_cycle_client.api.examples import paper_example
 from crusher_cycle_client.models import CycleRequest, CycleResponse, Problem, SizeReductionRequest, SizeReductionResponse
 
 ROOT = Path(__file__).resolve().parent.parent
-failures = []
-passed = []
-
-
-def check(ok, what):
-    print(("ok   " if ok else "FAIL ") + what)
-    (passed if ok else failures).append(what)
-
-
-def plain(base, method, path, body=None):
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(base + path, data=data, method=method, headers={"Content-Type": "application/json"})
-    try:
-        with urllib.request.urlopen(req, timeout=120) as r:
-            return r.status, json.load(r)
-    except urllib.error.HTTPError as e:
-        return e.code, json.load(e)
+check = Checks("client")
 
 
 def leaves(value, path=""):
@@ -50,8 +34,8 @@ def leaves(value, path=""):
         yield path, value
 
 
-def compare(label, generated, http):
-    got, want = dict(leaves(generated)), dict(leaves(http))
+def compare(label, generated, plain):
+    got, want = dict(leaves(generated)), dict(leaves(plain))
     numbers = sum(isinstance(v, (int, float)) and not isinstance(v, bool) for v in want.values())
     check(numbers > 0, f"{label}: plain HTTP answer holds {numbers} numbers")
     missing = sorted(set(want) - set(got))[:5]
@@ -68,36 +52,35 @@ def main():
     # The paper cycle: the example through the client's own example call, then /v1/cycle.
     example = paper_example.sync(client=client)
     check(isinstance(example, CycleRequest), f"paper example parses as CycleRequest ({type(example).__name__})")
-    _, example_http = plain(base, "GET", "/v1/examples/paper")
+    _, example_http = http(base, "GET", "/v1/examples/paper")
     response = cycle.sync(client=client, body=example)
     check(isinstance(response, CycleResponse), f"paper cycle parses as CycleResponse ({type(response).__name__})")
-    status, http = plain(base, "POST", "/v1/cycle", example_http)
+    status, answer = http(base, "POST", "/v1/cycle", example_http)
     check(status == 200, f"paper cycle over plain HTTP: {status}")
     if isinstance(response, CycleResponse):
-        compare("paper cycle", response.to_dict(), http)
+        compare("paper cycle", response.to_dict(), answer)
 
     # A size reduction (data/crushing_example.json).
     crushing = json.loads((ROOT / "data" / "crushing_example.json").read_text())
     reduced = size_reduction.sync(client=client, body=SizeReductionRequest.from_dict(crushing))
     check(isinstance(reduced, SizeReductionResponse), f"size reduction parses ({type(reduced).__name__})")
-    status, http = plain(base, "POST", "/v1/size-reduction", crushing)
+    status, answer = http(base, "POST", "/v1/size-reduction", crushing)
     check(status == 200, f"size reduction over plain HTTP: {status}")
     if isinstance(reduced, SizeReductionResponse):
-        compare("size reduction", reduced.to_dict(), http)
+        compare("size reduction", reduced.to_dict(), answer)
 
     # A bad request: the problem parses, with the same status, detail and field.
     bad = json.loads(json.dumps(example_http))
     bad["design"]["mantle"]["mass"] = -1.0
     detailed = cycle.sync_detailed(client=client, body=CycleRequest.from_dict(bad))
-    status, http = plain(base, "POST", "/v1/cycle", bad)
+    status, answer = http(base, "POST", "/v1/cycle", bad)
     check(detailed.status_code == status == 422, f"bad request: 422 both ways ({detailed.status_code}, {status})")
     check(isinstance(detailed.parsed, Problem), f"bad request parses as Problem ({type(detailed.parsed).__name__})")
     if isinstance(detailed.parsed, Problem):
-        compare("bad request", detailed.parsed.to_dict(), http)
+        compare("bad request", detailed.parsed.to_dict(), answer)
         check(detailed.parsed.field == "design.mantle.mass", f"bad request names its field ({detailed.parsed.field})")
 
-    print(f"client: {len(passed)} passed, {len(failures)} failed")
-    return 1 if failures else 0
+    return check.summary()
 
 
 if __name__ == "__main__":

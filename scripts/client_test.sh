@@ -11,11 +11,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/lib.sh
-. scripts/ui_venv.sh
+. scripts/ui_lib.sh
 
-BIN=${BIN:-target/debug/crusher-cycle}
-[ -x "$BIN" ] || cargo build --locked --bin crusher-cycle
-ui_python
+ui_setup
 OUT=target/client
 rm -rf "$OUT"
 mkdir -p "$OUT"
@@ -34,5 +32,6 @@ curl -fsS "$BASE_URL/openapi.json" -o "$OUT/openapi.json"
 grep -i "warning" -A2 "$OUT/generate.log" || true
 status=0
 PYTHONPATH="$OUT/gen" "$PYTHON" scripts/client_test.py "$BASE_URL" || status=$?
+server_log_clean "the client test" || status=1
 stop_server
 exit $status

@@ -15,9 +15,9 @@ Run by scripts/ui_test.sh, which starts the server. Fails (exit 1) when:
 
 import json
 import sys
-import urllib.error
-import urllib.request
 from pathlib import Path
+
+from checks import Checks, http
 
 from playwright.sync_api import sync_playwright
 
@@ -29,23 +29,7 @@ MAX_POINTS = 20000
 MIN_COLOURED_PIXELS = 200
 READY_TIMEOUT_MS = 120_000
 
-failures = []
-passed = []
-
-
-def check(ok, what):
-    print(("ok   " if ok else "FAIL ") + what)
-    (passed if ok else failures).append(what)
-
-
-def http(base, method, path, body=None):
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(base + path, data=data, method=method, headers={"Content-Type": "application/json"})
-    try:
-        with urllib.request.urlopen(req, timeout=300) as r:
-            return r.status, json.load(r)
-    except urllib.error.HTTPError as e:
-        return e.code, json.load(e)
+check = Checks("ui")
 
 
 # Counts coloured pixels in each figure's canvases (page-side; returns {figure: count}).
@@ -196,8 +180,7 @@ def main():
         check(not unexpected, f"no script errors or CSP violations: {unexpected}")
         print(f"version {health.get('version')}; screenshots in {shots}")
         browser.close()
-    print(f"ui: {len(passed)} passed, {len(failures)} failed")
-    return 1 if failures else 0
+    return check.summary()
 
 
 if __name__ == "__main__":

@@ -11,22 +11,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/lib.sh
-. scripts/ui_venv.sh
+. scripts/ui_lib.sh
 
-BIN=${BIN:-target/debug/crusher-cycle}
-[ -x "$BIN" ] || cargo build --locked --bin crusher-cycle
+ui_setup
 [ -x /usr/bin/chromium ] || { echo "ui_test: /usr/bin/chromium missing (apt-get install -y chromium)" >&2; exit 1; }
-ui_python
 
 # The sample limit the page is checked at (the server's default cap).
 MAX_SAMPLES=${UI_MAX_SAMPLES:-1000000}
 start_server "$BIN" --max-samples "$MAX_SAMPLES" --timeout-ms 300000
 status=0
 "$PYTHON" scripts/ui_test.py "$BASE_URL" target/ui "$MAX_SAMPLES" || status=$?
-if grep -q '"level":"ERROR"' "$SERVER_LOG"; then
-    echo "server logged errors during the browser test:" >&2
-    grep '"level":"ERROR"' "$SERVER_LOG" | head -20 >&2
-    status=1
-fi
+server_log_clean "the browser test" || status=1
 stop_server
 exit $status

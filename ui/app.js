@@ -181,7 +181,7 @@
       add("capacity", "Capacity", ch.capacity.throughput_t_per_h, "t/h", isNum(ch.capacity.mass_flow) ? `${fmt(ch.capacity.mass_flow)} kg/s` : "");
     }
     add("css", "Closed side setting", isNum(ch.css) ? ch.css * 1000 : undefined, "mm", isNum(ch.oss) ? `open side ${fmt(ch.oss * 1000)} mm` : "");
-    add("samples", "Samples analysed", run.samples, "", run.every > 1 ? `plotted every ${run.every}th (${run.points} points)` : "all plotted");
+    add("samples", "Samples analysed", run.samples, "", run.every > 1 ? `plotted 1 in ${run.every} (${run.points.toLocaleString("en-US")} points)` : "all plotted");
 
     const box = $("cards");
     box.replaceChildren(...list.map((c) => el("div", { class: `card ${c.cls || ""}`, "data-card": c.key, "data-value": c.raw },
@@ -387,7 +387,7 @@
       await frames();
       if (controller !== inflight) return;
       status(`Analysed ${samples ? samples.toLocaleString("en-US") : "?"} samples in ${fmt(ms / 1000, 3)} s` +
-        (every > 1 ? `; plotted every ${every}th sample (${points.toLocaleString("en-US")} points per series).` : "."));
+        (every > 1 ? `; plotted 1 sample in ${every} (${points.toLocaleString("en-US")} points per series).` : "."));
       setState("ready");
     } catch (e) {
       if (e.name === "AbortError") return;
