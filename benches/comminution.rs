@@ -2,8 +2,8 @@
 //! chaining P = A_n ⋯ A_1 F with the zone energies (MODEL.md §6–7).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use crusher_cycle::api::analysis;
-use crusher_cycle::api::dto::SizeReductionRequest;
+use crusher_cycle::wire::analysis;
+use crusher_cycle::wire::SizeReductionRequest;
 use serde_json::json;
 use std::hint::black_box;
 

@@ -6,9 +6,6 @@ use std::hint::black_box;
 
 use criterion::measurement::WallTime;
 use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion};
-use crusher_cycle::api::analysis;
-use crusher_cycle::api::dto::{CycleRequest, OutputDto};
-use crusher_cycle::api::output::render;
 use crusher_cycle::api::routes::{LOADED_EXAMPLE, PAPER_EXAMPLE};
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::CycleInput;
@@ -16,6 +13,9 @@ use crusher_cycle::model::dynamics::{lagrange, massless, newton_euler, Wrench};
 use crusher_cycle::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
 use crusher_cycle::model::math::{condition_number, condition_number_svd, ConditionTracker};
 use crusher_cycle::model::pose::PoseState;
+use crusher_cycle::wire::analysis;
+use crusher_cycle::wire::output::render;
+use crusher_cycle::wire::{CycleRequest, OutputDto};
 
 /// Run `work` over a few representative samples of the cycle, one per iteration.
 fn bench_samples<R>(

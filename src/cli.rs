@@ -1,56 +1,85 @@
-//! `crusher-cycle run`: one request file through the same analysis path as the HTTP API.
+//! `crusher-cycle run`: one request file through the same analysis path as the HTTP API
+//! (`wire` and the engine only, no HTTP layer), printing the same JSON as `POST /v1/cycle`.
 
 use std::io::{Read, Write};
+use std::path::PathBuf;
 
-use crate::api::analysis;
-use crate::api::dto::CycleRequest;
-use crate::api::error::ApiError;
-use crate::api::extract::parse_json;
-use crate::api::output::render;
 use crate::config::RunArgs;
+use crate::wire::analysis;
+use crate::wire::output::render;
+use crate::wire::{parse_json, CycleRequest, RequestError};
+
+/// Exit code: the input is invalid or cannot be analysed (problem JSON on standard error).
+pub const EXIT_INVALID: i32 = 2;
+/// Exit code: the input file or standard input could not be read, or the output not written.
+pub const EXIT_IO: i32 = 3;
+/// Exit code: an internal error (a bug).
+pub const EXIT_INTERNAL: i32 = 1;
+
+/// Why `crusher-cycle run` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The request is invalid or cannot be analysed; carries the problem the endpoint would answer.
+    #[error("{0}")]
+    Request(#[from] RequestError),
+    /// Reading the input failed.
+    #[error("cannot read {}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+impl CliError {
+    /// The process exit code of this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Request(RequestError::Internal(_)) => EXIT_INTERNAL,
+            CliError::Request(_) => EXIT_INVALID,
+            CliError::Io { .. } => EXIT_IO,
+        }
+    }
+}
 
 /// Read the request, analyse it and return the JSON the HTTP endpoint would answer.
-pub fn run_to_json(args: &RunArgs) -> Result<String, ApiError> {
+pub fn run_to_json(args: &RunArgs) -> Result<String, CliError> {
     let bytes = read_input(args)?;
     if bytes.len() > args.limits.max_body_bytes {
-        return Err(ApiError::PayloadTooLarge { limit: args.limits.max_body_bytes });
+        return Err(RequestError::PayloadTooLarge { limit: args.limits.max_body_bytes }.into());
     }
     let body = parse_json::<CycleRequest>(&bytes)?;
     let response = analysis::cycle(&body.value, &body.ignored_fields, &args.limits)?;
     let bytes = render(&response, body.value.output.as_ref(), args.pretty)?;
-    String::from_utf8(bytes).map_err(|e| ApiError::Internal(format!("serialising the response: {e}")))
+    String::from_utf8(bytes).map_err(|e| RequestError::Internal(format!("serialising the response: {e}")).into())
 }
 
-fn read_input(args: &RunArgs) -> Result<Vec<u8>, ApiError> {
+fn read_input(args: &RunArgs) -> Result<Vec<u8>, CliError> {
     let mut bytes = Vec::new();
     let result = if args.input.as_os_str() == "-" {
         std::io::stdin().take(args.limits.max_body_bytes as u64 + 1).read_to_end(&mut bytes).map(|_| ())
     } else {
         std::fs::read(&args.input).map(|b| bytes = b)
     };
-    result.map_err(|e| ApiError::NotFound(format!("{}: {e}", args.input.display())))?;
+    result.map_err(|source| CliError::Io { path: args.input.clone(), source })?;
     Ok(bytes)
 }
 
-/// Entry point of the subcommand: JSON on stdout and exit code 0, or the problem+json on
-/// stderr and exit code 2 (bad input) or 1 (anything else).
+/// Entry point of the subcommand: JSON on stdout and exit code 0; else exit [`EXIT_INVALID`]
+/// with the problem JSON on stderr, [`EXIT_IO`] with a message, or [`EXIT_INTERNAL`].
 pub fn run(args: &RunArgs) -> i32 {
     match run_to_json(args) {
         Ok(json) => {
             let mut out = std::io::stdout().lock();
             if writeln!(out, "{json}").is_err() {
-                return 1;
+                return EXIT_IO;
             }
             0
         }
         Err(e) => {
-            let problem = serde_json::to_string_pretty(&e.problem()).unwrap_or_default();
-            eprintln!("{problem}");
-            if e.status().is_client_error() {
-                2
-            } else {
-                1
+            match &e {
+                CliError::Request(r) => {
+                    eprintln!("{}", serde_json::to_string_pretty(&r.problem()).unwrap_or_default())
+                }
+                CliError::Io { .. } => eprintln!("crusher-cycle: {e}"),
             }
+            e.exit_code()
         }
     }
 }

@@ -25,6 +25,8 @@ pub enum Command {
     /// Start the HTTP server (the default).
     Serve(ServeArgs),
     /// Analyse one request file without a server and print the same JSON as `POST /v1/cycle`.
+    /// Exit codes: 0 done; 2 invalid input (problem JSON on stderr); 3 I/O error (unreadable
+    /// input, unwritable output); 1 internal error.
     Run(RunArgs),
 }
 

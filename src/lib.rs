@@ -3,7 +3,8 @@
 //!
 //! - [`model`]: the physics core (no HTTP);
 //! - [`engine`]: runs the core over a cycle and collects columnar results;
-//! - [`api`]: the HTTP layer (axum), DTOs, errors and the OpenAPI document;
+//! - [`wire`]: request types and their parsing, the problem body, response shaping (no axum);
+//! - [`api`]: the HTTP layer (axum): extraction, problem+json, routes, OpenAPI, metrics;
 //! - [`config`], [`cli`]: command-line entry points.
 
 pub mod api;
@@ -13,3 +14,4 @@ pub mod engine;
 pub mod model;
 pub mod server;
 pub mod telemetry;
+pub mod wire;

@@ -7,9 +7,9 @@ mod common;
 use std::f64::consts::{PI, TAU};
 
 use common::{assert_problem, column, get, post_json};
-use crusher_cycle::api::analysis;
-use crusher_cycle::api::dto::CycleRequest;
 use crusher_cycle::config::Limits;
+use crusher_cycle::wire::analysis;
+use crusher_cycle::wire::CycleRequest;
 use serde_json::{json, Value};
 
 /// The loaded example request (the copy the service embeds).

@@ -5,7 +5,6 @@ mod common;
 
 use std::f64::consts::PI;
 
-use crusher_cycle::api::dto::CycleRequest;
 use crusher_cycle::engine::{run_dynamics, CycleInput};
 use crusher_cycle::model::design::{Actuator, Design, Mantle, LEG_COUNT};
 use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
@@ -13,6 +12,7 @@ use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::math::{euler_rate_matrix, rotation_zyx, skew, Mat3, Mat6, Vec3, Vec6};
 use crusher_cycle::model::pose::PoseState;
 use crusher_cycle::model::trajectory::{Harmonic, Trajectory};
+use crusher_cycle::wire::CycleRequest;
 use nalgebra::{Matrix3x6, Rotation3};
 use proptest::prelude::*;
 

@@ -3,7 +3,6 @@
 mod common;
 
 use approx::assert_relative_eq;
-use crusher_cycle::api::dto::CycleRequest;
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::{run_kinematics, CycleInput};
 use crusher_cycle::model::design::Design;
@@ -11,6 +10,7 @@ use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::math::{Vec3, Vec6};
 use crusher_cycle::model::pose::PoseState;
 use crusher_cycle::model::trajectory::{Harmonic, TimeGrid, Trajectory};
+use crusher_cycle::wire::CycleRequest;
 use nalgebra::Rotation3;
 use proptest::prelude::*;
 

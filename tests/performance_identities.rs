@@ -1,9 +1,6 @@
 //! The speed-ups change no result: the warm-started cond(J_x) of the cycle collector equals the
 //! SVD's, and shaped output (`output.fields`, `output.every`) equals the full response filtered.
 
-use crusher_cycle::api::analysis;
-use crusher_cycle::api::dto::{CycleRequest, OutputDto};
-use crusher_cycle::api::output::render;
 use crusher_cycle::api::routes::PAPER_EXAMPLE;
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics};
@@ -12,6 +9,9 @@ use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::lane::BATCH;
 use crusher_cycle::model::math::Vec3;
 use crusher_cycle::model::math::{condition_number_svd, ConditionTracker};
+use crusher_cycle::wire::analysis;
+use crusher_cycle::wire::output::render;
+use crusher_cycle::wire::{CycleRequest, OutputDto};
 use serde_json::{json, Map, Value};
 
 /// cond(J_x) of the paper cycle is moderate (≈ 10), where ~1e-10 relative is asked; the SVD is

@@ -6,13 +6,13 @@ mod common;
 use axum::body::Body;
 use axum::http::{header, Request};
 use common::{assert_problem, column, post_json, post_raw, send, send_with};
-use crusher_cycle::api::analysis;
-use crusher_cycle::api::dto::SizeReductionRequest;
 use crusher_cycle::config::Limits;
 use crusher_cycle::model::chamber::pressure::PressureLaw;
 use crusher_cycle::model::comminution::{
     Breakage, Distribution, FractionUnit, Selection, SizeClasses, SizeLaw, SizeReduction, Zone,
 };
+use crusher_cycle::wire::analysis;
+use crusher_cycle::wire::SizeReductionRequest;
 use proptest::prelude::*;
 use serde_json::{json, Value};
 
@@ -360,7 +360,7 @@ fn the_example_is_a_valid_request_and_the_cycle_frequency_overrides() {
     assert!((alone.cycle_frequency.unwrap() - f).abs() < ARITHMETIC);
     let in_cycle = analysis::size_reduction(&request, Some(2.0 * f)).unwrap();
     assert!((in_cycle.power.unwrap() - 2.0 * alone.power.unwrap()).abs() < ARITHMETIC * in_cycle.power.unwrap());
-    assert!(in_cycle.warnings.iter().any(|w| w.code == "cycle_frequency_overridden"));
+    assert!(in_cycle.warnings.iter().any(|w| w.code.as_str() == "cycle_frequency_overridden"));
     // Without any frequency: energy, no power.
     let mut no_freq = request.clone();
     no_freq.omega = None;

@@ -6,7 +6,6 @@ mod common;
 use axum::body::Body;
 use axum::http::{header, Request};
 use common::*;
-use crusher_cycle::api::dto::CycleRequest;
 use crusher_cycle::model::csv::parse_sample_table;
 use crusher_cycle::model::design::Design;
 use crusher_cycle::model::forward_kinematics::{forward_kinematics, FkOptions};
@@ -14,6 +13,7 @@ use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::math::{euler_rate_matrix, rotation_zyx, Mat3, Vec3, Vec6};
 use crusher_cycle::model::pose::PoseState;
 use crusher_cycle::model::trajectory::{Gyration, Harmonic, Periodicity, Sampled, Trajectory};
+use crusher_cycle::wire::CycleRequest;
 use proptest::prelude::*;
 use serde_json::{json, Value};
 

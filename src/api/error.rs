@@ -3,36 +3,15 @@
 //! One enum, [`ApiError`], one status mapping ([`ApiError::status`]) and one `IntoResponse`.
 //! Internal errors are logged and answered with a generic message.
 
-use axum::http::{header, HeaderValue, StatusCode};
-use axum::response::{IntoResponse, Response};
-use serde::Serialize;
-use utoipa::ToSchema;
-
 use crate::engine::EngineError;
 use crate::model::validation::ValidationError;
+pub use crate::wire::Problem;
+use crate::wire::RequestError;
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
 
 /// Media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
-
-/// RFC 9457 problem details.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct Problem {
-    /// URI reference identifying the problem type, e.g. `urn:crusher-cycle:problem:validation`.
-    #[serde(rename = "type")]
-    pub problem_type: String,
-    /// Short summary of the problem type.
-    pub title: String,
-    /// HTTP status code.
-    pub status: u16,
-    /// What went wrong in this request, naming the field and the reason.
-    pub detail: String,
-    /// JSON path of the offending request field, e.g. `design.mantle.mass`, when one is to blame.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub field: Option<String>,
-    /// The reason alone, without the field path.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reason: Option<String>,
-}
 
 /// Every way a request can fail.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,59 +62,55 @@ impl ApiError {
         }
     }
 
-    fn kind(&self) -> (&'static str, &'static str) {
-        match self {
-            ApiError::MalformedJson(_) => ("malformed-json", "Malformed JSON"),
-            ApiError::Shape { .. } => ("invalid-shape", "Request does not match the schema"),
-            ApiError::Invalid(_) => ("validation", "Invalid request value"),
-            ApiError::Unanalysable(_) => ("unanalysable", "The request cannot be analysed"),
-            ApiError::UnsupportedMediaType(_) => ("unsupported-media-type", "Unsupported media type"),
-            ApiError::PayloadTooLarge { .. } => ("payload-too-large", "Request body too large"),
-            ApiError::NotFound(_) => ("not-found", "Not found"),
-            ApiError::MethodNotAllowed(_) => ("method-not-allowed", "Method not allowed"),
-            ApiError::Overloaded { .. } => ("overloaded", "Service overloaded"),
-            ApiError::Timeout { .. } => ("timeout", "Computation timed out"),
-            ApiError::Internal(_) => ("internal", "Internal server error"),
-        }
+    /// The transport-independent failure this error is, if it is one.
+    fn request_error(&self) -> Option<RequestError> {
+        Some(match self {
+            ApiError::MalformedJson(m) => RequestError::MalformedJson(m.clone()),
+            ApiError::Shape { field, reason } => RequestError::Shape { field: field.clone(), reason: reason.clone() },
+            ApiError::Invalid(e) => RequestError::Invalid(e.clone()),
+            ApiError::Unanalysable(e) => RequestError::Unanalysable(e.clone()),
+            ApiError::PayloadTooLarge { limit } => RequestError::PayloadTooLarge { limit: *limit },
+            ApiError::Internal(m) => RequestError::Internal(m.clone()),
+            _ => return None,
+        })
     }
 
     /// The problem-details body of this error.
     pub fn problem(&self) -> Problem {
-        let (slug, title) = self.kind();
-        let (field, reason) = match self {
-            ApiError::Shape { field, reason } => (Some(field.clone()), Some(reason.clone())),
-            ApiError::Invalid(e) | ApiError::Unanalysable(EngineError::Invalid(e)) => {
-                (Some(e.field.clone()), Some(e.reason.clone()))
+        if let Some(e) = self.request_error() {
+            return e.problem();
+        }
+        let (slug, title, detail) = match self {
+            ApiError::UnsupportedMediaType(m) => ("unsupported-media-type", "Unsupported media type", m.clone()),
+            ApiError::NotFound(path) => {
+                ("not-found", "Not found", format!("no route for {path}; see /openapi.json or /docs/"))
             }
-            _ => (None, None),
+            ApiError::MethodNotAllowed(m) => ("method-not-allowed", "Method not allowed", m.clone()),
+            ApiError::Overloaded { retry_after_s } => (
+                "overloaded",
+                "Service overloaded",
+                format!("too many analyses in progress; retry after {retry_after_s} s"),
+            ),
+            ApiError::Timeout { limit_ms } => (
+                "timeout",
+                "Computation timed out",
+                format!("the analysis did not finish within {limit_ms} ms; ask for fewer samples"),
+            ),
+            _ => ("internal", "Internal server error", "an internal error occurred; it has been logged".to_string()),
         };
-        let detail = match self {
-            ApiError::MalformedJson(m) => format!("the body is not valid JSON: {m}"),
-            ApiError::Shape { field, reason } if field.is_empty() => reason.clone(),
-            ApiError::Shape { field, reason } => format!("{field}: {reason}"),
-            ApiError::Invalid(e) => e.to_string(),
-            ApiError::Unanalysable(e) => e.to_string(),
-            ApiError::UnsupportedMediaType(m) => m.clone(),
-            ApiError::PayloadTooLarge { limit } => {
-                format!("the request body exceeds the limit of {limit} bytes")
-            }
-            ApiError::NotFound(path) => format!("no route for {path}; see /openapi.json or /docs/"),
-            ApiError::MethodNotAllowed(m) => m.clone(),
-            ApiError::Overloaded { retry_after_s } => {
-                format!("too many analyses in progress; retry after {retry_after_s} s")
-            }
-            ApiError::Timeout { limit_ms } => {
-                format!("the analysis did not finish within {limit_ms} ms; ask for fewer samples")
-            }
-            ApiError::Internal(_) => "an internal error occurred; it has been logged".to_string(),
-        };
-        Problem {
-            problem_type: format!("urn:crusher-cycle:problem:{slug}"),
-            title: title.to_string(),
-            status: self.status().as_u16(),
-            detail,
-            field: field.filter(|f| !f.is_empty()),
-            reason,
+        Problem::new(slug, title, self.status().as_u16(), detail, None, None)
+    }
+}
+
+impl From<RequestError> for ApiError {
+    fn from(e: RequestError) -> Self {
+        match e {
+            RequestError::MalformedJson(m) => ApiError::MalformedJson(m),
+            RequestError::Shape { field, reason } => ApiError::Shape { field, reason },
+            RequestError::Invalid(e) => ApiError::Invalid(e),
+            RequestError::Unanalysable(e) => ApiError::Unanalysable(e),
+            RequestError::PayloadTooLarge { limit } => ApiError::PayloadTooLarge { limit },
+            RequestError::Internal(m) => ApiError::Internal(m),
         }
     }
 }

@@ -10,10 +10,7 @@ use super::error::ApiError;
 use super::state::AppState;
 
 /// A JSON request body of type `T`, with the paths of any fields that were not recognised.
-pub struct ApiJson<T> {
-    pub value: T,
-    pub ignored_fields: Vec<String>,
-}
+pub type ApiJson<T> = crate::wire::Parsed<T>;
 
 impl<T> FromRequest<AppState> for ApiJson<T>
 where
@@ -76,42 +73,8 @@ fn body_error(rejection: axum::extract::rejection::BytesRejection, limit: usize)
     }
 }
 
-/// Parse JSON bytes into `T`: syntax errors are 400, shape errors 422 with the field path.
-/// Shared by the HTTP extractor and the CLI so both report the same errors.
+/// Parse JSON bytes into `T` ([`crate::wire::parse_json`]): syntax errors are 400, shape errors
+/// 422 with the field path.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<ApiJson<T>, ApiError> {
-    let mut ignored_fields = Vec::new();
-    let mut de = serde_json::Deserializer::from_slice(bytes);
-    let value: Result<T, _> = {
-        let mut record = |path: serde_ignored::Path<'_>| ignored_fields.push(path.to_string());
-        let ignoring = serde_ignored::Deserializer::new(&mut de, &mut record);
-        serde_path_to_error::deserialize(ignoring)
-    };
-    let value = value.map_err(|e| {
-        let field = e.path().to_string();
-        let inner = e.into_inner();
-        // A number too large for f64 (1e999) is a syntax error to serde_json, but to the user it
-        // is a non-finite value at a known field.
-        let out_of_range = inner.to_string().starts_with("number out of range");
-        match inner.classify() {
-            serde_json::error::Category::Data => ApiError::Shape {
-                field: if field == "." { String::new() } else { field },
-                reason: strip_position(&inner.to_string()),
-            },
-            serde_json::error::Category::Syntax if out_of_range => ApiError::Shape {
-                field: if field == "." { String::new() } else { field },
-                reason: "must be a finite number (it overflows a 64-bit float)".to_string(),
-            },
-            _ => ApiError::MalformedJson(inner.to_string()),
-        }
-    })?;
-    de.end().map_err(|e| ApiError::MalformedJson(e.to_string()))?;
-    Ok(ApiJson { value, ignored_fields })
-}
-
-/// serde_json appends " at line L column C" to data errors; the field path says more.
-fn strip_position(message: &str) -> String {
-    match message.rfind(" at line ") {
-        Some(i) => message[..i].to_string(),
-        None => message.to_string(),
-    }
+    Ok(crate::wire::parse_json(bytes)?)
 }

@@ -1,14 +1,11 @@
 //! The HTTP layer: maps wire types to the physics core and errors to problem+json.
 //! [`app`] builds the whole router; `main`, the tests and the benches all use it.
 
-pub mod analysis;
-pub mod dto;
 pub mod error;
 pub mod extract;
 pub mod layers;
 pub mod metrics;
 pub mod openapi;
-pub mod output;
 pub mod routes;
 pub mod state;
 

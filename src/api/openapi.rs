@@ -4,9 +4,10 @@
 use utoipa::openapi::{RefOr, Schema};
 use utoipa::{Modify, OpenApi};
 
-use super::dto::*;
 use super::error::Problem;
 use super::routes;
+use crate::engine::Warning;
+use crate::wire::*;
 
 #[derive(OpenApi)]
 #[openapi(
@@ -19,7 +20,7 @@ use super::routes;
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
         super::metrics::metrics),
-    components(schemas(Problem, CycleRequest, KinematicsResponse, DynamicsResponse, CycleResponse, WarningDto,
+    components(schemas(Problem, CycleRequest, KinematicsResponse, DynamicsResponse, CycleResponse, Warning,
         WorkspaceResponse, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse,
         SizeReductionRequest, SizeReductionResponse)),
     tags(

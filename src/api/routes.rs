@@ -8,18 +8,19 @@ use axum::Json;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use super::analysis;
-use super::dto::{
-    CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest,
-    ForwardKinematicsResponse, KinematicsResponse, SizeReductionRequest, SizeReductionResponse, WorkspaceResponse,
-};
 use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, JsonOrCsv};
-use super::output::render;
 use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
 use crate::engine::progress::{self, CancelFlag};
 use crate::engine::EngineError;
+use crate::wire::analysis;
+use crate::wire::output::render;
+use crate::wire::RequestError;
+use crate::wire::{
+    CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest,
+    ForwardKinematicsResponse, KinematicsResponse, SizeReductionRequest, SizeReductionResponse, WorkspaceResponse,
+};
 
 /// The paper example request, embedded at build time (`data/paper_example.json`).
 pub const PAPER_EXAMPLE: &str = include_str!("../../data/paper_example.json");
@@ -88,7 +89,7 @@ pub async fn workspace(
     body: ApiJson<CycleRequest>,
 ) -> Result<Json<WorkspaceResponse>, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(&state, move || analysis::workspace(&body.value, &body.ignored_fields, &limits)).await.map(Json)
+    run_blocking(&state, move || Ok(analysis::workspace(&body.value, &body.ignored_fields, &limits)?)).await.map(Json)
 }
 
 /// Least-squares harmonic fit (seed eq. 51 form) of sampled poses; ω given or estimated.
@@ -117,7 +118,7 @@ pub async fn trajectory_fit(
             (query.into_request(csv)?, Vec::new())
         }
     };
-    run_blocking(&state, move || analysis::trajectory_fit(&request, &ignored, &limits)).await.map(Json)
+    run_blocking(&state, move || Ok(analysis::trajectory_fit(&request, &ignored, &limits)?)).await.map(Json)
 }
 
 /// Forward kinematics: mantle pose(s) from measured leg lengths (Newton–Raphson on SO(3)).
@@ -132,7 +133,7 @@ pub async fn forward_kinematics(
     body: ApiJson<ForwardKinematicsRequest>,
 ) -> Result<Json<ForwardKinematicsResponse>, ApiError> {
     let limits = state.limits.clone();
-    run_blocking(&state, move || analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits))
+    run_blocking(&state, move || Ok(analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits)?))
         .await
         .map(Json)
 }
@@ -212,12 +213,12 @@ pub enum AnalysisErrors {
 async fn shaped_analysis<T: serde::Serialize + 'static>(
     state: AppState,
     body: ApiJson<CycleRequest>,
-    analysis: fn(&CycleRequest, &[String], &crate::config::Limits) -> Result<T, ApiError>,
+    analysis: fn(&CycleRequest, &[String], &crate::config::Limits) -> Result<T, RequestError>,
 ) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
     run_blocking(&state, move || {
         let response = analysis(&body.value, &body.ignored_fields, &limits)?;
-        render(&response, body.value.output.as_ref(), false)
+        Ok(render(&response, body.value.output.as_ref(), false)?)
     })
     .await
     .map(json_bytes)

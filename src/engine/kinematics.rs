@@ -38,7 +38,9 @@ impl Occurrences {
 
     /// The warning reporting these occurrences (count and first/last time).
     pub(super) fn warning(&self, code: WarningCode, leg: Option<usize>, message: String) -> Warning {
-        Warning { code, message, leg, count: self.count, first_time: Some(self.first), last_time: Some(self.last) }
+        let (first_time, last_time) = (Some(self.first), Some(self.last));
+        // Legs are numbered 1–6 in warnings.
+        Warning { code, message, leg: leg.map(|i| i + 1), count: self.count, first_time, last_time, items: Vec::new() }
     }
 }
 

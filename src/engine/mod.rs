@@ -8,12 +8,12 @@ mod cycle;
 mod dynamics;
 mod kinematics;
 pub mod progress;
+mod warning;
 
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
 pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
-
-use std::fmt;
+pub use warning::{Warning, WarningCode};
 
 use crate::model::design::Design;
 use crate::model::dynamics::LegModel;
@@ -43,102 +43,27 @@ pub struct CycleInput {
 }
 
 /// An input that passed validation but cannot be analysed.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EngineError {
-    Invalid(ValidationError),
+    #[error(transparent)]
+    Invalid(#[from] ValidationError),
     /// A leg has zero length at time `t`.
-    DegenerateLeg {
-        t: f64,
-        leg: usize,
-    },
+    #[error("leg {} has zero length at t = {t} s: top joint on base joint", leg + 1)]
+    DegenerateLeg { t: f64, leg: usize },
     /// Every sample is singular (cond(J_x) at the numerical cap): nothing meaningful to return.
-    Singular {
-        max_condition: f64,
-    },
+    #[error("every sample is a singular pose (cond(J_x) ≥ {max_condition:e}): the platform cannot hold the mantle")]
+    Singular { max_condition: f64 },
     /// A computed quantity overflowed (inputs so extreme that the result is not a number).
-    NonFinite {
-        quantity: String,
-        t: Option<f64>,
-    },
+    #[error("{quantity} is not a finite number{}: the inputs are outside the range the model can represent", at_time(*t))]
+    NonFinite { quantity: String, t: Option<f64> },
     /// The computation was cancelled at time `t` (request timed out or abandoned); see [`progress`].
-    Cancelled {
-        t: f64,
-    },
+    #[error("the computation was cancelled at t = {t} s")]
+    Cancelled { t: f64 },
 }
 
-impl fmt::Display for EngineError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            EngineError::Invalid(e) => e.fmt(f),
-            EngineError::DegenerateLeg { t, leg } => {
-                write!(f, "leg {} has zero length at t = {t} s: top joint on base joint", leg + 1)
-            }
-            EngineError::Singular { max_condition } => write!(
-                f,
-                "every sample is a singular pose (cond(J_x) ≥ {max_condition:e}): the platform cannot hold the mantle"
-            ),
-            EngineError::NonFinite { quantity, t } => {
-                write!(f, "{quantity} is not a finite number")?;
-                if let Some(t) = t {
-                    write!(f, " at t = {t} s")?;
-                }
-                write!(f, ": the inputs are outside the range the model can represent")
-            }
-            EngineError::Cancelled { t } => write!(f, "the computation was cancelled at t = {t} s"),
-        }
-    }
-}
-
-impl std::error::Error for EngineError {}
-
-impl From<ValidationError> for EngineError {
-    fn from(e: ValidationError) -> Self {
-        EngineError::Invalid(e)
-    }
-}
-
-/// Kind of a warning; stable identifiers for dashboards.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum WarningCode {
-    /// A leg is shorter than the stroke minimum.
-    StrokeBelowMin,
-    /// A leg is longer than the stroke maximum.
-    StrokeAboveMax,
-    /// `cond(J_x)` above the bound.
-    NearSingular,
-    /// A request field was not recognised and was ignored.
-    UnknownField,
-    /// An actuator force exceeds `design.actuator.max_force`.
-    ForceAboveMax,
-    /// Samples above the condition bound carry no forces (force and power 0, `force_valid` false).
-    ForcesOmitted,
-}
-
-impl WarningCode {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            WarningCode::StrokeBelowMin => "stroke_below_min",
-            WarningCode::StrokeAboveMax => "stroke_above_max",
-            WarningCode::NearSingular => "near_singular",
-            WarningCode::UnknownField => "unknown_field",
-            WarningCode::ForceAboveMax => "force_above_max",
-            WarningCode::ForcesOmitted => "forces_omitted",
-        }
-    }
-}
-
-/// A condition that holds over some samples; reported once with its extent.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Warning {
-    pub code: WarningCode,
-    pub message: String,
-    /// Leg index (0-based) when the warning concerns one leg.
-    pub leg: Option<usize>,
-    /// Number of samples concerned (0 for request-level warnings).
-    pub count: usize,
-    /// First and last time concerned (s).
-    pub first_time: Option<f64>,
-    pub last_time: Option<f64>,
+/// ` at t = … s` when the time is known.
+fn at_time(t: Option<f64>) -> String {
+    t.map(|t| format!(" at t = {t} s")).unwrap_or_default()
 }
 
 /// Every value of `column` finite, else [`EngineError::NonFinite`] naming the quantity and, when

@@ -79,30 +79,21 @@ pub struct FkSolution {
 }
 
 /// Why no pose was returned.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum FkError {
     /// The iteration limit was reached: the lengths are unreachable or the start is too far.
+    #[error(
+        "Newton–Raphson did not converge in {iterations} iterations (leg residual {residual:.3e} m): the lengths are not reachable from the start pose"
+    )]
     NotConverged { iterations: usize, residual: f64 },
     /// `J_x` singular (during the iteration or at the solution), or Euler angles undefined.
+    #[error(
+        "the pose is singular (cond(J_x) = {condition:.3e}, or β = ±90° where Euler angles are undefined): the lengths do not determine a pose"
+    )]
     Singular { condition: f64 },
     /// A top joint landed on its base joint.
+    #[error("leg {} has zero length during the iteration", leg + 1)]
     DegenerateLeg { leg: usize },
-}
-
-impl std::fmt::Display for FkError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            FkError::NotConverged { iterations, residual } => write!(
-                f,
-                "Newton–Raphson did not converge in {iterations} iterations (leg residual {residual:.3e} m): the lengths are not reachable from the start pose"
-            ),
-            FkError::Singular { condition } => write!(
-                f,
-                "the pose is singular (cond(J_x) = {condition:.3e}, or β = ±90° where Euler angles are undefined): the lengths do not determine a pose"
-            ),
-            FkError::DegenerateLeg { leg } => write!(f, "leg {} has zero length during the iteration", leg + 1),
-        }
-    }
 }
 
 /// Measured lengths: six finite values > 0 (m). Field paths `[i]`.

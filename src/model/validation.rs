@@ -3,11 +3,10 @@
 //! Constructors of model types return `Result<_, ValidationError>`; once a value exists its
 //! invariants hold and are not re-checked (parse, don't validate).
 
-use std::fmt;
-
 /// An input that violates a model invariant. `field` is a path such as `design.mantle.mass`
 /// or `trajectory.harmonic.cos[1][3]`, relative to the request root once the API has prefixed it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
 pub struct ValidationError {
     pub field: String,
     pub reason: String,
@@ -24,14 +23,6 @@ impl ValidationError {
         self
     }
 }
-
-impl fmt::Display for ValidationError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.field, self.reason)
-    }
-}
-
-impl std::error::Error for ValidationError {}
 
 /// Join a parent path and a child path (`a` + `b` → `a.b`, `a` + `[2]` → `a[2]`).
 pub fn join_path(parent: &str, child: &str) -> String {

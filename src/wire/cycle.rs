@@ -6,11 +6,12 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::dynamics::{DynamicsResponse, DynamicsSummaryDto, NoLoadEnergyDto};
-use super::kinematics::{LegKinematicsDto, PoseSeriesDto, WarningDto};
+use super::kinematics::{LegKinematicsDto, PoseSeriesDto};
 use super::size_reduction::{
-    remark, BreakageDto, FeedDto, PressureDto, SelectionDto, SizeReductionRequest, SizeReductionResponse, ZoneDto,
+    BreakageDto, FeedDto, PressureDto, SelectionDto, SizeReductionRequest, SizeReductionResponse, ZoneDto,
 };
 use crate::engine::{ChamberPeriod, DynamicsSeries};
+use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::gap::{DEFAULT_BANDS_PER_ZONE, DEFAULT_PROFILE_LEVELS, DEFAULT_SECTORS};
 use crate::model::chamber::{
     Capacity, Chamber, ChamberWarning, CrushingLoad, LinerProfile, DEFAULT_BULK_DENSITY, STANDARD_GRAVITY,
@@ -299,7 +300,7 @@ pub struct ChamberReportDto {
     pub profile: GapProfileDto,
     pub capacity: CapacityDto,
     /// E.g. `chamber_falls_through`: the first free fall passes the discharge (one zone).
-    pub warnings: Vec<WarningDto>,
+    pub warnings: Vec<Warning>,
 }
 
 impl ChamberReportDto {
@@ -316,8 +317,8 @@ impl ChamberReportDto {
             .warnings
             .iter()
             .map(|w| match w {
-                ChamberWarning::FallsThrough { fall, chamber_height } => remark(
-                    "chamber_falls_through",
+                ChamberWarning::FallsThrough { fall, chamber_height } => Warning::remark(
+                    WarningCode::ChamberFallsThrough,
                     format!(
                         "the material falls {fall:.3e} m while the gap opens, more than the chamber height {chamber_height:.3} m: \
                          it passes the chamber in one opening and the whole chamber is one zone (gyration too slow for a crusher)"
@@ -524,7 +525,7 @@ impl CycleResponse {
 /// closed gap at the compression height (the selection scale), b_k and A_k. A closed gap above
 /// b_k (a nearly still gap on a flat liner: b_k is a thickness normal to the liner) is limited
 /// to b_k, with a warning.
-pub fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<WarningDto>) -> Vec<ZoneDto> {
+pub fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<Warning>) -> Vec<ZoneDto> {
     period
         .cycle
         .zones
@@ -532,15 +533,15 @@ pub fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<WarningDto>) -> 
         .enumerate()
         .map(|(k, z)| {
             if z.closed_gap > z.bed_height {
-                warnings.push(remark(
-                    "closed_gap_limited",
+                warnings.push(Warning::remark(
+                    WarningCode::ClosedGapLimited,
                     format!(
                         "zone {}: the horizontal closed gap {:.4e} m exceeds the bed height {:.4e} m; the selection uses the bed height",
                         k + 1,
                         z.closed_gap,
                         z.bed_height
                     ),
-                ));
+                ).about([(k + 1).to_string()]));
             }
             ZoneDto {
                 compression_ratio: z.epsilon,

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::WarningDto;
+use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::{
     sqrt2_series, Breakage, Distribution, FractionUnit, Quantile, Selection, SizeClasses, SizeLaw, SizeReduction, Zone,
@@ -372,24 +372,19 @@ pub struct SizeReductionResponse {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub specific_energy: Option<f64>,
     /// Quantiles extrapolated into the pan, ignored fields, and other remarks.
-    pub warnings: Vec<WarningDto>,
-}
-
-/// A request-level warning.
-pub(crate) fn remark(code: &str, message: String) -> WarningDto {
-    WarningDto { code: code.to_string(), message, leg: None, count: 0, first_time: None, last_time: None }
+    pub warnings: Vec<Warning>,
 }
 
 /// `Quantile` → size, recording a warning when it lies below the finest sieve.
-pub(crate) fn quantile_size(q: Quantile, name: &str, finest: f64, warnings: &mut Vec<WarningDto>) -> f64 {
+pub(crate) fn quantile_size(q: Quantile, name: &str, finest: f64, warnings: &mut Vec<Warning>) -> f64 {
     if q.in_pan {
-        warnings.push(remark(
-            "quantile_below_finest_sieve",
+        warnings.push(Warning::remark(
+            WarningCode::QuantileBelowFinestSieve,
             format!(
                 "{name} = {:.4e} m is below the finest sieve {finest} m: interpolated towards x_min = x_N/2 (zero passing); add finer sieves",
                 q.size
             ),
-        ));
+        ).about([name.to_string()]));
     }
     q.size
 }

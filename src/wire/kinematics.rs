@@ -35,27 +35,6 @@ pub struct LegKinematicsDto {
     pub acceleration: Vec<f64>,
 }
 
-/// A condition found over part of the cycle (or in the request).
-#[derive(Debug, Clone, Serialize, ToSchema)]
-#[schema(as = Warning)]
-pub struct WarningDto {
-    /// Stable identifier: `stroke_below_min`, `stroke_above_max`, `near_singular`, `unknown_field`, …
-    pub code: String,
-    /// Human-readable description with times (s) and values (SI).
-    pub message: String,
-    /// Leg number 1–6 when the warning concerns one leg.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub leg: Option<usize>,
-    /// Number of samples concerned (0 for request-level warnings).
-    pub count: usize,
-    /// First time concerned (s).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub first_time: Option<f64>,
-    /// Last time concerned (s).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub last_time: Option<f64>,
-}
-
 /// Per-leg extremes (arrays of six, leg 1 first) and warnings.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 #[schema(as = KinematicsSummary)]
@@ -79,7 +58,7 @@ pub struct KinematicsSummaryDto {
     /// True when every sample is inside the stroke and below the condition bound.
     pub feasible: bool,
     /// Stroke, singularity and request warnings.
-    pub warnings: Vec<WarningDto>,
+    pub warnings: Vec<Warning>,
 }
 
 /// Kinematics of a cycle, columnar: every array has one value per sample of `t`.
@@ -95,19 +74,6 @@ pub struct KinematicsResponse {
     pub summary: KinematicsSummaryDto,
 }
 
-impl From<&Warning> for WarningDto {
-    fn from(w: &Warning) -> Self {
-        Self {
-            code: w.code.as_str().to_string(),
-            message: w.message.clone(),
-            leg: w.leg.map(|i| i + 1),
-            count: w.count,
-            first_time: w.first_time,
-            last_time: w.last_time,
-        }
-    }
-}
-
 impl From<KinematicsSummary> for KinematicsSummaryDto {
     fn from(s: KinematicsSummary) -> Self {
         Self {
@@ -120,7 +86,7 @@ impl From<KinematicsSummary> for KinematicsSummaryDto {
             jacobian_condition_max: s.jacobian_condition_max,
             jacobian_condition_max_time: s.jacobian_condition_max_time,
             feasible: s.feasible,
-            warnings: s.warnings.iter().map(WarningDto::from).collect(),
+            warnings: s.warnings,
         }
     }
 }

@@ -7,8 +7,8 @@ use serde::ser::Impossible;
 use serde::Serialize;
 use serde_json::{Map, Value};
 
-use super::dto::OutputDto;
-use super::error::ApiError;
+use super::problem::RequestError;
+use super::OutputDto;
 use crate::model::validation::ValidationError;
 
 /// Top-level response sections that are not time series and are never decimated.
@@ -18,7 +18,7 @@ const NOT_SERIES: [&str; 5] = ["summary", "energy", "size_reduction", "chamber",
 ///
 /// With `output` set, only the selected top-level sections are converted to a `Value` (the rest
 /// are never serialised: a summary-only cycle skips its ~80k series numbers), then decimated.
-pub fn render<T: Serialize>(response: &T, output: Option<&OutputDto>, pretty: bool) -> Result<Vec<u8>, ApiError> {
+pub fn render<T: Serialize>(response: &T, output: Option<&OutputDto>, pretty: bool) -> Result<Vec<u8>, RequestError> {
     let Some(output) = output.filter(|o| !o.is_identity()) else {
         return to_bytes(response, pretty);
     };
@@ -28,7 +28,7 @@ pub fn render<T: Serialize>(response: &T, output: Option<&OutputDto>, pretty: bo
     let keep = |key: &str| wanted(key) || (output.every > 1 && key == "t");
     let Sections { mut map, known } = response
         .serialize(SectionSerializer { keep: &keep })
-        .map_err(|e| ApiError::Internal(format!("serialising the response: {e}")))?;
+        .map_err(|e| RequestError::Internal(format!("serialising the response: {e}")))?;
     if let Some((i, unknown)) = fields.into_iter().flatten().enumerate().find(|(_, f)| !known.contains_key(f.as_str()))
     {
         let known: Vec<&str> = known.keys().map(String::as_str).collect();
@@ -224,7 +224,7 @@ fn decimate(value: &mut Value, samples: usize, every: usize) {
     }
 }
 
-fn to_bytes<T: Serialize + ?Sized>(value: &T, pretty: bool) -> Result<Vec<u8>, ApiError> {
+fn to_bytes<T: Serialize + ?Sized>(value: &T, pretty: bool) -> Result<Vec<u8>, RequestError> {
     let bytes = if pretty { serde_json::to_vec_pretty(value) } else { serde_json::to_vec(value) };
-    bytes.map_err(|e| ApiError::Internal(format!("serialising the response: {e}")))
+    bytes.map_err(|e| RequestError::Internal(format!("serialising the response: {e}")))
 }

@@ -4,9 +4,10 @@
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use super::kinematics::{PoseSeriesDto, WarningDto};
+use super::kinematics::PoseSeriesDto;
 use super::request::{DesignDto, HarmonicDto};
 use crate::engine::{KinematicsSeries, DEFAULT_MAX_CONDITION};
+use crate::engine::{Warning, WarningCode};
 use crate::model::csv::parse_sample_table;
 use crate::model::design::Design;
 use crate::model::forward_kinematics::{FkOptions, DEFAULT_FK_ITERATIONS, DEFAULT_FK_TOLERANCE};
@@ -304,7 +305,7 @@ pub struct FitResponse {
     /// True when the positions are displacements about home (relative samples, no `home` given): add home to `mean` before use.
     pub relative_to_home: bool,
     /// Request warnings (unknown fields, relative positions).
-    pub warnings: Vec<WarningDto>,
+    pub warnings: Vec<Warning>,
 }
 
 impl FitResponse {
@@ -313,17 +314,12 @@ impl FitResponse {
         let arr = |v: &Vec6| -> [f64; 6] { std::array::from_fn(|j| v[j]) };
         let mut warnings = Vec::new();
         if relative_to_home {
-            warnings.push(WarningDto {
-                code: "relative_to_home".to_string(),
-                message:
-                    "the samples are relative to home and no `home` was given: the mean positions are displacements; \
-                          add design.home to `mean[0..3]` before pasting into a cycle request"
-                        .to_string(),
-                leg: None,
-                count: 0,
-                first_time: None,
-                last_time: None,
-            });
+            warnings.push(Warning::remark(
+                WarningCode::RelativeToHome,
+                "the samples are relative to home and no `home` was given: the mean positions are displacements; \
+                 add design.home to `mean[0..3]` before pasting into a cycle request"
+                    .to_string(),
+            ));
         }
         Self {
             harmonic: HarmonicDto {
@@ -447,7 +443,7 @@ pub struct ForwardKinematicsResponse {
     /// cond(J_x) at each solution (dimensionless).
     pub jacobian_condition: Vec<f64>,
     /// Legs outside their stroke, and request warnings.
-    pub warnings: Vec<WarningDto>,
+    pub warnings: Vec<Warning>,
 }
 
 // ---------------------------------------------------------------- POST /v1/workspace
@@ -494,7 +490,7 @@ pub struct WorkspaceResponse {
     /// Number of samples checked (count).
     pub samples: usize,
     /// Stroke, singularity and request warnings (the structured form of `reasons`).
-    pub warnings: Vec<WarningDto>,
+    pub warnings: Vec<Warning>,
 }
 
 impl WorkspaceResponse {
@@ -524,7 +520,7 @@ impl WorkspaceResponse {
             jacobian_condition_max_pose: std::array::from_fn(|j| series.pose[j].get(worst).copied().unwrap_or(0.0)),
             max_jacobian_condition: max_condition,
             samples: series.t.len(),
-            warnings: s.warnings.iter().map(WarningDto::from).collect(),
+            warnings: s.warnings.clone(),
         }
     }
 }

@@ -1,16 +1,17 @@
 //! Request → engine → response, synchronously. The HTTP handlers run these on a blocking
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
-use super::dto::{
+use super::problem::RequestError;
+use super::{
     chamber_zones, ChamberReportDto, CycleRequest, CycleResponse, DynamicsResponse, FitRequest, FitResponse,
     ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse, LegLengthsDto, PoseSeriesDto,
-    SizeReductionRequest, SizeReductionResponse, WarningDto, WorkspaceResponse,
+    SizeReductionRequest, SizeReductionResponse, WorkspaceResponse,
 };
-use super::error::ApiError;
 use crate::config::Limits;
 use crate::engine::{
     check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError,
 };
+use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::Capacity;
 use crate::model::forward_kinematics::forward_kinematics_series;
 use crate::model::math::Vec3;
@@ -22,7 +23,7 @@ pub fn kinematics(
     request: &CycleRequest,
     ignored_fields: &[String],
     limits: &Limits,
-) -> Result<KinematicsResponse, ApiError> {
+) -> Result<KinematicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let mut response = KinematicsResponse::from(run_kinematics(&input)?);
     response.summary.warnings.extend(ignored_field_warnings(ignored_fields));
@@ -35,7 +36,7 @@ pub fn workspace(
     request: &CycleRequest,
     ignored_fields: &[String],
     limits: &Limits,
-) -> Result<WorkspaceResponse, ApiError> {
+) -> Result<WorkspaceResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let series = run_kinematics(&input)?;
     let mut response = WorkspaceResponse::new(&series, &input.design, input.max_condition);
@@ -48,7 +49,7 @@ pub fn trajectory_fit(
     request: &FitRequest,
     ignored_fields: &[String],
     limits: &Limits,
-) -> Result<FitResponse, ApiError> {
+) -> Result<FitResponse, RequestError> {
     let home = match &request.home {
         Some(h) => {
             finite_slice("home", h)?;
@@ -87,14 +88,14 @@ pub fn forward_kinematics(
     request: &ForwardKinematicsRequest,
     ignored_fields: &[String],
     limits: &Limits,
-) -> Result<ForwardKinematicsResponse, ApiError> {
+) -> Result<ForwardKinematicsResponse, RequestError> {
     let (design, rows, start, options) = request.to_model(limits.max_samples)?;
     let solutions = forward_kinematics_series(&design, &rows, start, &options).map_err(|(k, e)| {
         let field = match request.lengths {
             LegLengthsDto::One(_) => "lengths".to_string(),
             LegLengthsDto::Series(_) => format!("lengths[{k}]"),
         };
-        ApiError::Invalid(ValidationError::new(field, e.to_string()))
+        RequestError::Invalid(ValidationError::new(field, e.to_string()))
     })?;
     let times: Vec<f64> = match &request.t {
         Some(t) => t.clone(),
@@ -127,17 +128,19 @@ pub fn forward_kinematics(
 }
 
 /// Measured lengths outside the stroke: one warning per leg and side, with the sample count.
-fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> Vec<WarningDto> {
+fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> Vec<Warning> {
     let mut out = Vec::new();
     let when = |k: usize| t.and_then(|t| t.get(k).copied());
     for leg in 0..6 {
-        for (code, outside, bound) in [("stroke_below_min", true, min), ("stroke_above_max", false, max)] {
+        for (code, outside, bound) in
+            [(WarningCode::StrokeBelowMin, true, min), (WarningCode::StrokeAboveMax, false, max)]
+        {
             let hits: Vec<usize> = (0..rows.len())
                 .filter(|&k| if outside { rows[k][leg] < bound } else { rows[k][leg] > bound })
                 .collect();
             if let (Some(&first), Some(&last)) = (hits.first(), hits.last()) {
-                out.push(WarningDto {
-                    code: code.to_string(),
+                out.push(Warning {
+                    code,
                     message: format!(
                         "measured length of leg {} is outside the stroke [{min}, {max}] m at {} samples (first sample {first})",
                         leg + 1,
@@ -147,6 +150,7 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
                     count: hits.len(),
                     first_time: when(first),
                     last_time: when(last),
+                    items: Vec::new(),
                 });
             }
         }
@@ -159,7 +163,7 @@ pub fn dynamics(
     request: &CycleRequest,
     ignored_fields: &[String],
     limits: &Limits,
-) -> Result<DynamicsResponse, ApiError> {
+) -> Result<DynamicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let mut response = DynamicsResponse::from(run_dynamics(&input, None)?);
     response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
@@ -171,7 +175,11 @@ pub fn dynamics(
 /// crushing wrench (engine/cycle.rs) and the loaded and no-load forces
 /// (`engine::run_loaded_dynamics`); errors inside the section name
 /// `crushing.<field>`.
-pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<CycleResponse, ApiError> {
+pub fn cycle(
+    request: &CycleRequest,
+    ignored_fields: &[String],
+    limits: &Limits,
+) -> Result<CycleResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let period = crate::engine::period(&input);
     let Some(crushing) = &request.crushing else {
@@ -222,10 +230,9 @@ pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits)
             let mut sr =
                 size_reduction(&crushing.size_reduction_request(zones), Some(frequency)).map_err(|e| match e {
                     // Errors of a geometry-derived zone name the chamber (there is no `zones` field).
-                    ApiError::Invalid(v) if v.field.starts_with("zones") => ApiError::Invalid(ValidationError::new(
-                        "crushing.chamber",
-                        format!("geometry-derived {}: {}", v.field, v.reason),
-                    )),
+                    RequestError::Invalid(v) if v.field.starts_with("zones") => RequestError::Invalid(
+                        ValidationError::new("crushing.chamber", format!("geometry-derived {}: {}", v.field, v.reason)),
+                    ),
                     other => prefix(other, "crushing"),
                 })?;
             sr.warnings.append(&mut remarks);
@@ -254,23 +261,16 @@ pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits)
 }
 
 /// Prefix the field of a validation error (other errors unchanged).
-fn prefix(e: ApiError, parent: &str) -> ApiError {
+fn prefix(e: RequestError, parent: &str) -> RequestError {
     match e {
-        ApiError::Invalid(v) => ApiError::Invalid(v.at(parent)),
+        RequestError::Invalid(v) => RequestError::Invalid(v.at(parent)),
         other => other,
     }
 }
 
 /// One `unknown_field` warning per request field that was not recognised (likely a typo).
-pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item = WarningDto> + '_ {
-    ignored_fields.iter().map(|path| WarningDto {
-        code: "unknown_field".to_string(),
-        message: format!("request field `{path}` is not recognised and was ignored"),
-        leg: None,
-        count: 0,
-        first_time: None,
-        last_time: None,
-    })
+pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item = Warning> + '_ {
+    Warning::unknown_fields(ignored_fields)
 }
 
 /// `POST /v1/size-reduction`, and the `crushing` section of a cycle: the feed through the zones
@@ -280,8 +280,8 @@ pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item =
 pub fn size_reduction(
     request: &SizeReductionRequest,
     cycle_frequency_hz: Option<f64>,
-) -> Result<SizeReductionResponse, ApiError> {
-    use super::dto::{quantile_size, remark, CrushingEnergyDto, SizeDistributionDto, SpreadDto, ZoneOutcomeDto};
+) -> Result<SizeReductionResponse, RequestError> {
+    use super::{quantile_size, CrushingEnergyDto, SizeDistributionDto, SpreadDto, ZoneOutcomeDto};
     let model = request.to_model()?;
     let result = model.run()?;
     let classes = &model.classes;
@@ -291,8 +291,8 @@ pub fn size_reduction(
     let frequency = match cycle_frequency_hz {
         Some(f) if f.is_finite() && f > 0.0 => {
             if requested.is_some_and(|r| r != f) {
-                warnings.push(remark(
-                    "cycle_frequency_overridden",
+                warnings.push(Warning::remark(
+                    WarningCode::CycleFrequencyOverridden,
                     format!("the cycle frequency {f} Hz of the trajectory replaces the request's"),
                 ));
             }
@@ -349,7 +349,7 @@ pub fn size_reduction(
 }
 
 /// Every number of the response finite (JSON never carries null), via `engine::check_finite`.
-fn check_size_reduction_finite(r: &SizeReductionResponse) -> Result<(), ApiError> {
+fn check_size_reduction_finite(r: &SizeReductionResponse) -> Result<(), RequestError> {
     let scalars = [
         r.f80,
         r.f50,

@@ -1,0 +1,129 @@
+//! The one warning type of every answer: a stable code, a message and the extent (leg, samples,
+//! times, and the items it concerns). Every warning of the service is a [`WarningCode`].
+
+use std::borrow::Cow;
+
+use serde::Serialize;
+use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
+use utoipa::openapi::RefOr;
+use utoipa::ToSchema;
+
+/// Defines [`WarningCode`] with its wire name and description from one table.
+macro_rules! warning_codes {
+    ($($(#[doc = $doc:literal])+ $variant:ident => $name:literal,)+) => {
+        /// Kind of a warning; stable snake_case identifiers for dashboards.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+        #[serde(rename_all = "snake_case")]
+        pub enum WarningCode {
+            $($(#[doc = $doc])+ $variant,)+
+        }
+
+        impl WarningCode {
+            /// Every code, in declaration order.
+            pub const ALL: &'static [WarningCode] = &[$(WarningCode::$variant,)+];
+
+            /// The wire name, e.g. `near_singular`.
+            pub fn as_str(self) -> &'static str {
+                match self { $(WarningCode::$variant => $name,)+ }
+            }
+
+            /// What the code means (its doc comment).
+            pub fn description(self) -> &'static str {
+                match self { $(WarningCode::$variant => concat!($($doc),+).trim_ascii(),)+ }
+            }
+        }
+    };
+}
+
+warning_codes! {
+    /// A leg is shorter than the stroke minimum over some samples.
+    StrokeBelowMin => "stroke_below_min",
+    /// A leg is longer than the stroke maximum over some samples.
+    StrokeAboveMax => "stroke_above_max",
+    /// cond(J_x) is above `max_jacobian_condition` over some samples.
+    NearSingular => "near_singular",
+    /// A request field was not recognised and was ignored (likely a typo); `items` holds its path.
+    UnknownField => "unknown_field",
+    /// An actuator force exceeds `design.actuator.max_force` over some samples.
+    ForceAboveMax => "force_above_max",
+    /// Samples above the condition bound carry no forces (force and power 0, `force_valid` false).
+    ForcesOmitted => "forces_omitted",
+    /// The trajectory's cycle frequency replaces the one of the size-reduction request.
+    CycleFrequencyOverridden => "cycle_frequency_overridden",
+    /// A zone's horizontal closed gap exceeds its bed height; the selection uses the bed height.
+    ClosedGapLimited => "closed_gap_limited",
+    /// The first free fall passes the discharge: the whole chamber is one zone.
+    ChamberFallsThrough => "chamber_falls_through",
+    /// A size quantile (F80, P80, …) lies below the finest sieve and is extrapolated.
+    QuantileBelowFinestSieve => "quantile_below_finest_sieve",
+    /// Fitted positions are displacements about home (relative samples and no `home`).
+    RelativeToHome => "relative_to_home",
+}
+
+impl utoipa::PartialSchema for WarningCode {
+    /// A string enum; the description lists every code with its meaning.
+    fn schema() -> RefOr<Schema> {
+        let mut description = String::from("Stable identifier of the warning:");
+        for code in Self::ALL {
+            description.push_str(&format!("\n- `{}`: {}", code.as_str(), code.description()));
+        }
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .enum_values(Some(Self::ALL.iter().map(|c| c.as_str())))
+            .description(Some(description))
+            .into()
+    }
+}
+
+impl ToSchema for WarningCode {
+    fn name() -> Cow<'static, str> {
+        Cow::Borrowed("WarningCode")
+    }
+}
+
+/// A condition found over part of the cycle (or in the request).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Warning {
+    pub code: WarningCode,
+    /// Human-readable description with times (s) and values (SI).
+    pub message: String,
+    /// Leg number 1–6 when the warning concerns one leg.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leg: Option<usize>,
+    /// Number of samples concerned (0 for request-level warnings).
+    pub count: usize,
+    /// First time concerned (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_time: Option<f64>,
+    /// Last time concerned (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_time: Option<f64>,
+    /// What the warning is about when it concerns named things: zone numbers, parameter names,
+    /// request field paths. Left out when empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub items: Vec<String>,
+}
+
+impl Warning {
+    /// A request-level warning (no samples, no leg).
+    pub fn remark(code: WarningCode, message: String) -> Self {
+        Warning { code, message, leg: None, count: 0, first_time: None, last_time: None, items: Vec::new() }
+    }
+
+    /// The same warning, about `items`.
+    pub fn about(mut self, items: impl IntoIterator<Item = String>) -> Self {
+        self.items.extend(items);
+        self
+    }
+
+    /// One `unknown_field` warning per request field that was not recognised (likely a typo).
+    pub fn unknown_fields(paths: &[String]) -> impl Iterator<Item = Warning> + '_ {
+        paths.iter().map(|path| {
+            Warning::remark(
+                WarningCode::UnknownField,
+                format!("request field `{path}` is not recognised and was ignored"),
+            )
+            .about([path.clone()])
+        })
+    }
+}

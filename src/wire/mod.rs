@@ -1,0 +1,27 @@
+//! The wire format: request types (serde + utoipa, no axum), their conversion to the physics
+//! core, JSON parsing with field paths, the problem body and response shaping. Used by `api/`
+//! and by the CLI, so both read and answer the same JSON.
+//!
+//! Request types convert into model types with `to_model`-style functions that return
+//! `ValidationError`s carrying the JSON field path. Every numeric field documents its SI unit in
+//! the schema.
+
+pub mod analysis;
+mod cycle;
+mod dynamics;
+mod kinematics;
+pub mod output;
+mod parse;
+mod problem;
+mod request;
+mod size_reduction;
+mod trajectory;
+
+pub use cycle::*;
+pub use dynamics::*;
+pub use kinematics::*;
+pub use parse::{parse_json, Parsed};
+pub use problem::{Problem, RequestError};
+pub use request::*;
+pub use size_reduction::*;
+pub use trajectory::*;

@@ -1,0 +1,53 @@
+//! JSON request bodies: the field path of shape errors (serde_path_to_error) and the paths of
+//! ignored (unknown) fields, which become `unknown_field` warnings.
+
+use serde::de::DeserializeOwned;
+
+use super::problem::RequestError;
+
+/// A parsed request body of type `T`, with the paths of any fields that were not recognised.
+pub struct Parsed<T> {
+    pub value: T,
+    pub ignored_fields: Vec<String>,
+}
+
+/// Parse JSON bytes into `T`: syntax errors are [`RequestError::MalformedJson`] (400), shape
+/// errors [`RequestError::Shape`] (422) with the field path. Shared by the HTTP extractor and
+/// the CLI so both report the same errors.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<Parsed<T>, RequestError> {
+    let mut ignored_fields = Vec::new();
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value: Result<T, _> = {
+        let mut record = |path: serde_ignored::Path<'_>| ignored_fields.push(path.to_string());
+        let ignoring = serde_ignored::Deserializer::new(&mut de, &mut record);
+        serde_path_to_error::deserialize(ignoring)
+    };
+    let value = value.map_err(|e| {
+        let field = e.path().to_string();
+        let inner = e.into_inner();
+        // A number too large for f64 (1e999) is a syntax error to serde_json, but to the user it
+        // is a non-finite value at a known field.
+        let out_of_range = inner.to_string().starts_with("number out of range");
+        match inner.classify() {
+            serde_json::error::Category::Data => RequestError::Shape {
+                field: if field == "." { String::new() } else { field },
+                reason: strip_position(&inner.to_string()),
+            },
+            serde_json::error::Category::Syntax if out_of_range => RequestError::Shape {
+                field: if field == "." { String::new() } else { field },
+                reason: "must be a finite number (it overflows a 64-bit float)".to_string(),
+            },
+            _ => RequestError::MalformedJson(inner.to_string()),
+        }
+    })?;
+    de.end().map_err(|e| RequestError::MalformedJson(e.to_string()))?;
+    Ok(Parsed { value, ignored_fields })
+}
+
+/// serde_json appends " at line L column C" to data errors; the field path says more.
+fn strip_position(message: &str) -> String {
+    match message.rfind(" at line ") {
+        Some(i) => message[..i].to_string(),
+        None => message.to_string(),
+    }
+}
