@@ -26,6 +26,9 @@ pub enum Command {
     Serve(ServeArgs),
     /// Analyse one request file without a server and print the same JSON as `POST /v1/cycle`.
     Run(RunArgs),
+    /// Fit the crushing parameters to plant surveys from one request file and print the same
+    /// JSON as `POST /v1/calibrate`.
+    Calibrate(RunArgs),
 }
 
 /// Options of the HTTP server.
@@ -147,7 +150,8 @@ impl From<Limits> for AppConfig {
 /// Options of `run`.
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {
-    /// Request file (JSON, the body of `POST /v1/cycle`); `-` reads standard input.
+    /// Request file (JSON, the body of `POST /v1/cycle`, or of `POST /v1/calibrate` for
+    /// `calibrate`); `-` reads standard input.
     #[arg(long, short)]
     pub input: PathBuf,
     /// Pretty-print the JSON output.

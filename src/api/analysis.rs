@@ -273,6 +273,19 @@ pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item =
     })
 }
 
+/// `POST /v1/calibrate` (and `crusher-cycle calibrate`): fit the crushing parameters to the
+/// surveys (engine::calibration); unrecognised request fields become `unknown_field` warnings.
+pub fn calibrate(
+    request: &super::dto::CalibrateRequest,
+    ignored_fields: &[String],
+) -> Result<crate::engine::calibration::CalibrationReport, ApiError> {
+    let mut report = crate::engine::calibration::calibrate(&request.to_model()?)?;
+    report.warnings.extend(ignored_field_warnings(ignored_fields).map(|w| {
+        crate::engine::calibration::CalibrationWarning { code: w.code, message: w.message, items: Vec::new() }
+    }));
+    Ok(report)
+}
+
 /// `POST /v1/size-reduction`, and the `crushing` section of a cycle: the feed through the zones
 /// (MODEL.md §6–7). `cycle_frequency_hz` (Hz), when given (the cycle passes its trajectory's
 /// ω/2π), takes precedence over the request's `cycle_frequency`/`omega` and gives the power.

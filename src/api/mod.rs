@@ -39,6 +39,7 @@ pub fn app(config: impl Into<AppConfig>) -> Router {
         .route("/v1/trajectory/fit", post(routes::trajectory_fit))
         .route("/v1/forward-kinematics", post(routes::forward_kinematics))
         .route("/v1/size-reduction", post(routes::size_reduction))
+        .route("/v1/calibrate", post(routes::calibrate))
         .route("/v1/dynamics", post(routes::dynamics))
         .route("/v1/cycle", post(routes::cycle))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))

@@ -10,14 +10,16 @@ use utoipa::ToSchema;
 
 use super::analysis;
 use super::dto::{
-    CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest,
-    ForwardKinematicsResponse, KinematicsResponse, SizeReductionRequest, SizeReductionResponse, WorkspaceResponse,
+    CalibrateRequest, CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse,
+    ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse, SizeReductionRequest,
+    SizeReductionResponse, WorkspaceResponse,
 };
 use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, JsonOrCsv};
 use super::output::render;
 use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
+use crate::engine::calibration::CalibrationReport;
 use crate::engine::progress::{self, CancelFlag};
 use crate::engine::EngineError;
 
@@ -155,6 +157,22 @@ pub async fn size_reduction(
     })
     .await
     .map(Json)
+}
+
+/// Calibration: fit the selection, breakage and pressure parameters to plant surveys by
+/// weighted least squares (Levenberg–Marquardt with bounds), with standard errors, 95 %
+/// intervals, correlations, identifiability, and the surveys measured against predicted.
+#[utoipa::path(post, path = "/v1/calibrate", tag = "analysis", request_body = CalibrateRequest,
+    responses(
+        (status = 200, description = "Fitted parameters (paste into a size-reduction request), statistics, surveys measured vs predicted", body = CalibrationReport),
+        (status = 422, description = "Invalid field: surveys, product on other sieves, no compressing zone, unknown parameter, bound outside the law's validity", body = Problem, content_type = "application/problem+json"),
+        AnalysisErrors,
+    ))]
+pub async fn calibrate(
+    State(state): State<AppState>,
+    body: ApiJson<CalibrateRequest>,
+) -> Result<Json<CalibrationReport>, ApiError> {
+    run_blocking(&state, move || analysis::calibrate(&body.value, &body.ignored_fields)).await.map(Json)
 }
 
 /// Driving forces of the six actuators over the cycle (leg model per `leg_model`), per-leg and

@@ -3,6 +3,7 @@
 //! Synchronous and pure; the HTTP layer calls it on a blocking thread and the CLI calls it
 //! directly, so both give the same numbers. One file per analysis.
 
+pub mod calibration;
 mod columns;
 mod cycle;
 mod dynamics;

@@ -4,6 +4,7 @@
 //! `ValidationError`s carrying the JSON field path; response types are built `From` engine
 //! output. Every numeric field documents its SI unit in the schema.
 
+mod calibrate;
 mod cycle;
 mod dynamics;
 mod kinematics;
@@ -11,6 +12,7 @@ mod request;
 mod size_reduction;
 mod trajectory;
 
+pub use calibrate::*;
 pub use cycle::*;
 pub use dynamics::*;
 pub use kinematics::*;

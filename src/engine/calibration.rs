@@ -1,0 +1,1178 @@
+//! Calibration of the crushing parameters to plant surveys (issue #15; MODEL.md §6–7).
+//!
+//! Weighted least squares over the surveys: per survey, the residuals are the differences of
+//! cumulative passing (fractions) between the size-reduction model and the measured product on
+//! every sieve and, where an energy was measured, the relative energy difference
+//! `(E1_pred − E1_meas)/E1_meas`; a survey's weight multiplies its squared residuals. The
+//! objective `Σ w r²` is minimised by Levenberg–Marquardt with box bounds (a projected step),
+//! and no step is accepted that makes a law invalid in some zone of any survey (m ≤ 0 or
+//! κ ∉ [0, 1] for the breakage law, α1 ≥ α2 for the selection ramp, a negative pressure
+//! coefficient): such a trial is rejected like one that does not reduce the objective. The
+//! Jacobian is by central finite differences (one-sided at a bound or at the edge of the valid
+//! region), so the same problem always gives the same answer.
+//!
+//! Statistics (Gauss–Newton linearisation at the optimum): `s² = SSR/(m − p)`,
+//! `Cov = s² (JᵀJ)⁻¹`, standard errors, 95 % intervals with the Student t quantile of
+//! `m − p` degrees of freedom, correlations. Parameters the data cannot tell apart (JᵀJ rank
+//! deficient, or a correlation beyond [`MAX_CORRELATION`]) are reported as not identifiable
+//! and get no interval; the covariance of the others is computed with them held fixed.
+//!
+//! Own LM rather than the `levenberg-marquardt` crate: that crate has no box bounds and ends
+//! the run when a trial point cannot be evaluated (residuals `None` → `TerminationReason::User`),
+//! whereas here such trials must be rejected and the search continued.
+
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, StudentsT};
+use utoipa::ToSchema;
+
+use super::{progress, EngineError};
+use crate::model::chamber::pressure::PressureLaw;
+use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone, MAX_ZONES};
+use crate::model::validation::{positive, ValidationError};
+
+/// Most surveys one calibration may fit (and, separately, validate).
+pub const MAX_SURVEYS: usize = 50;
+/// Iterations (Jacobian evaluations) when the request gives none.
+pub const DEFAULT_MAX_ITERATIONS: usize = 200;
+/// Most iterations a request may ask for: each costs 2p + 1 model runs or more, so 1000 bounds
+/// the work at about 25 000 runs of the surveys.
+pub const MAX_ITERATIONS: usize = 1000;
+/// Trials per iteration with a growing damping before the search gives up (λ grows ×4 each).
+const MAX_TRIALS: usize = 40;
+/// Relative reduction of the objective below which the fit has converged (actual and
+/// predicted both; MINPACK's ftol at ~70 ε, so rounding stops it rather than iterations).
+const FTOL: f64 = 1e-14;
+/// Relative scaled step below which the fit has converged (MINPACK's xtol).
+const XTOL: f64 = 1e-12;
+/// Cosine between the residual vector and any free Jacobian column below which the fit has
+/// converged (MINPACK's gtol).
+const GTOL: f64 = 1e-12;
+/// Initial damping λ relative to the scaled curvature (Marquardt's diag(JᵀJ) scaling).
+const LAMBDA_START: f64 = 1e-3;
+/// Relative finite-difference step `η^{1/3}` (η = f64 epsilon): the step that balances the
+/// O(h²) truncation of a central difference against rounding O(η/h).
+const FD_STEP: f64 = 6.055_454_452_393_343e-6;
+/// Eigenvalue of the scaled JᵀJ (unit diagonal, trace p) below which it counts as rank
+/// deficient: a scaled singular value of 1e-5, well above the ~1e-10 error of the central
+/// differences and below any combination a survey resolves.
+const RANK_TOLERANCE: f64 = 1e-10;
+/// A parameter with a component above this in a null-space eigenvector of the scaled JᵀJ
+/// takes part in the deficiency and is reported not identifiable.
+const NULL_COMPONENT: f64 = 0.1;
+/// Correlation beyond which two parameters are reported not identifiable (issue #15).
+pub const MAX_CORRELATION: f64 = 0.99;
+
+/// A parameter that can be fitted, by its request name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Parameter {
+    Alpha1,
+    Alpha2,
+    K3,
+    A1,
+    A2,
+    A3,
+    A4,
+    K1,
+    K2,
+    KSigma,
+}
+
+impl Parameter {
+    /// Every parameter, in the order of the names.
+    pub const ALL: [Parameter; 10] = [
+        Parameter::Alpha1,
+        Parameter::Alpha2,
+        Parameter::K3,
+        Parameter::A1,
+        Parameter::A2,
+        Parameter::A3,
+        Parameter::A4,
+        Parameter::K1,
+        Parameter::K2,
+        Parameter::KSigma,
+    ];
+
+    /// The request name, also the field path of the start value (`selection.alpha1`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            Parameter::Alpha1 => "selection.alpha1",
+            Parameter::Alpha2 => "selection.alpha2",
+            Parameter::K3 => "selection.k3",
+            Parameter::A1 => "breakage.a1",
+            Parameter::A2 => "breakage.a2",
+            Parameter::A3 => "breakage.a3",
+            Parameter::A4 => "breakage.a4",
+            Parameter::K1 => "pressure.k1",
+            Parameter::K2 => "pressure.k2",
+            Parameter::KSigma => "pressure.k_sigma",
+        }
+    }
+
+    /// The parameter of a request name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Default bounds: the literature ranges of the King/Whiten ramp (α1 0.5–0.95, α2 1.7–3.5,
+    /// K3 1–3; King 2001), none for a1..a4 (their admissible region is m > 0 and κ ∈ [0, 1] at
+    /// every zone of the surveys, enforced on every step), and ≥ 0 for the pressure law.
+    pub fn default_bounds(self) -> (f64, f64) {
+        match self {
+            Parameter::Alpha1 => (0.5, 0.95),
+            Parameter::Alpha2 => (1.7, 3.5),
+            Parameter::K3 => (1.0, 3.0),
+            Parameter::A1 | Parameter::A2 | Parameter::A3 | Parameter::A4 => (f64::NEG_INFINITY, f64::INFINITY),
+            Parameter::K1 | Parameter::K2 | Parameter::KSigma => (0.0, f64::INFINITY),
+        }
+    }
+
+    /// The smallest value the law admits and whether it is itself admissible (MODEL.md §6–7:
+    /// α1 ≥ 0, α2 > 0, K3 > 0, k1, k2, kσ ≥ 0; a1..a4 free).
+    fn validity(self) -> Option<(f64, bool)> {
+        match self {
+            Parameter::Alpha1 | Parameter::K1 | Parameter::K2 | Parameter::KSigma => Some((0.0, true)),
+            Parameter::Alpha2 | Parameter::K3 => Some((0.0, false)),
+            _ => None,
+        }
+    }
+
+    /// Typical magnitude, the floor of the finite-difference step scale (a parameter at 0 still
+    /// gets a step of its own size): the defaults, and for k1 (default 0) the linear
+    /// coefficient that matches the default k2 ε² at ε = 0.2.
+    fn typical(self) -> f64 {
+        match self {
+            Parameter::Alpha1 => 0.6,
+            Parameter::Alpha2 => 2.0,
+            Parameter::K3 => 2.3,
+            Parameter::A1 => 5.74,
+            Parameter::A2 => 14.35,
+            Parameter::A3 => 0.152,
+            Parameter::A4 => 0.505,
+            Parameter::K1 => 5e7,
+            Parameter::K2 => 2.5e8,
+            Parameter::KSigma => 1.0,
+        }
+    }
+
+    /// The parameter's value in `laws`.
+    pub fn get(self, laws: &Laws) -> f64 {
+        match self {
+            Parameter::Alpha1 => laws.selection.alpha1,
+            Parameter::Alpha2 => laws.selection.alpha2,
+            Parameter::K3 => laws.selection.k3,
+            Parameter::A1 => laws.breakage.a1,
+            Parameter::A2 => laws.breakage.a2,
+            Parameter::A3 => laws.breakage.a3,
+            Parameter::A4 => laws.breakage.a4,
+            Parameter::K1 => laws.pressure.k1,
+            Parameter::K2 => laws.pressure.k2,
+            Parameter::KSigma => laws.pressure.k_sigma,
+        }
+    }
+
+    fn set(self, laws: &mut Laws, value: f64) {
+        let slot = match self {
+            Parameter::Alpha1 => &mut laws.selection.alpha1,
+            Parameter::Alpha2 => &mut laws.selection.alpha2,
+            Parameter::K3 => &mut laws.selection.k3,
+            Parameter::A1 => &mut laws.breakage.a1,
+            Parameter::A2 => &mut laws.breakage.a2,
+            Parameter::A3 => &mut laws.breakage.a3,
+            Parameter::A4 => &mut laws.breakage.a4,
+            Parameter::K1 => &mut laws.pressure.k1,
+            Parameter::K2 => &mut laws.pressure.k2,
+            Parameter::KSigma => &mut laws.pressure.k_sigma,
+        };
+        *slot = value;
+    }
+}
+
+/// The three laws of the size-reduction model: what calibration fits.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Laws {
+    pub selection: Selection,
+    pub breakage: Breakage,
+    pub pressure: PressureLaw,
+}
+
+impl Laws {
+    /// The laws' own invariants (α1 < α2, K3 > 0, finite a's, non-negative pressure law).
+    fn validated(self) -> Result<Self, ValidationError> {
+        let s = self.selection;
+        Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?;
+        let b = self.breakage;
+        Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?;
+        let p = self.pressure;
+        PressureLaw::new(p.k1, p.k2, p.k_sigma).map_err(|e| e.at("pressure"))?;
+        Ok(self)
+    }
+}
+
+/// A measured crushing energy, in the form the plant has it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MeasuredEnergy {
+    /// E1 per cycle (J).
+    PerCycle(f64),
+    /// Crushing power (W); needs the cycle frequency.
+    Power(f64),
+    /// Specific crushing energy (kWh/t); needs the throughput and the cycle frequency.
+    SpecificEnergy(f64),
+}
+
+/// One plant survey: the crushing conditions (size classes, feed, zones), the measured product
+/// on the same sieves and optionally the measured energy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Survey {
+    pub name: String,
+    pub classes: SizeClasses,
+    pub feed: Distribution,
+    pub zones: Vec<Zone>,
+    pub product: Distribution,
+    /// Measured E1 per cycle (J), converted from the given form.
+    pub energy: Option<f64>,
+    /// Mass throughput (kg/s).
+    pub throughput: Option<f64>,
+    /// Cycle frequency (Hz).
+    pub frequency: Option<f64>,
+    /// Weight of the survey's squared residuals (> 0).
+    pub weight: f64,
+}
+
+impl Survey {
+    /// Field paths relative to the survey: `product` (other classes than the feed), `zones`
+    /// (none, too many, none compressing), `weight`, `energy.*`, `throughput`, `cycle_frequency`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        name: String,
+        classes: SizeClasses,
+        feed: Distribution,
+        zones: Vec<Zone>,
+        product: Distribution,
+        energy: Option<MeasuredEnergy>,
+        throughput: Option<f64>,
+        frequency: Option<f64>,
+        weight: f64,
+    ) -> Result<Self, ValidationError> {
+        if feed.retained().len() != classes.len() {
+            return Err(ValidationError::new("feed", "the feed distribution does not match the size classes"));
+        }
+        if product.retained().len() != classes.len() {
+            return Err(ValidationError::new(
+                "product",
+                format!(
+                    "the measured product must be on the feed's {} sieves (N+1 = {} classes), it has {} classes",
+                    classes.sieve_count(),
+                    classes.len(),
+                    product.retained().len()
+                ),
+            ));
+        }
+        if zones.is_empty() || zones.len() > MAX_ZONES {
+            return Err(ValidationError::new(
+                "zones",
+                format!("give between 1 and {MAX_ZONES} zones, got {}", zones.len()),
+            ));
+        }
+        if !zones.iter().any(Zone::compresses) {
+            return Err(ValidationError::new(
+                "zones",
+                "no zone compresses its bed (every compression_ratio ≤ 0): the survey says nothing about breakage",
+            ));
+        }
+        positive("weight", weight)?;
+        if let Some(t) = throughput {
+            positive("throughput", t)?;
+        }
+        if let Some(f) = frequency {
+            positive("cycle_frequency", f)?;
+        }
+        let energy = match energy {
+            None => None,
+            Some(MeasuredEnergy::PerCycle(e)) => Some(positive("energy.crushing_per_cycle", e)?),
+            Some(MeasuredEnergy::Power(p)) => {
+                positive("energy.power", p)?;
+                let f = frequency.ok_or_else(|| {
+                    ValidationError::new("cycle_frequency", "a measured power needs the cycle frequency (or omega)")
+                })?;
+                // MODEL.md §7: power = E1 · f.
+                Some(p / f)
+            }
+            Some(MeasuredEnergy::SpecificEnergy(se)) => {
+                positive("energy.specific_energy", se)?;
+                let t = throughput.ok_or_else(|| {
+                    ValidationError::new("throughput", "a measured specific energy needs the throughput")
+                })?;
+                let f = frequency.ok_or_else(|| {
+                    ValidationError::new(
+                        "cycle_frequency",
+                        "a measured specific energy needs the cycle frequency (or omega) to compare with E1 per cycle",
+                    )
+                })?;
+                // kWh/t · 3600 = J/kg; · throughput = W; / f = J per cycle (MODEL.md §7).
+                Some(se * 3600.0 * t / f)
+            }
+        };
+        if energy.is_some_and(|e| !e.is_finite()) {
+            return Err(ValidationError::new("energy", "the measured energy per cycle is not a finite number"));
+        }
+        Ok(Self { name, classes, feed, zones, product, energy, throughput, frequency, weight })
+    }
+
+    /// The size-reduction problem of this survey under `laws` (validity of the laws in its zones).
+    fn problem(&self, laws: &Laws) -> Result<SizeReduction, ValidationError> {
+        SizeReduction::new(
+            self.classes.clone(),
+            self.feed.clone(),
+            self.zones.clone(),
+            laws.selection,
+            laws.breakage,
+            laws.pressure,
+        )
+    }
+
+    /// Residual count: one per sieve, one more with a measured energy.
+    fn residual_count(&self) -> usize {
+        self.classes.sieve_count() + usize::from(self.energy.is_some())
+    }
+}
+
+/// A validated calibration problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    pub surveys: Vec<Survey>,
+    /// Surveys predicted with the fitted parameters, not fitted.
+    pub validate: Vec<Survey>,
+    /// Start values of the fitted parameters and values of the others.
+    pub start: Laws,
+    pub fit: Vec<Parameter>,
+    /// Bounds `(low, high)` of each fitted parameter, in the order of `fit`.
+    pub bounds: Vec<(f64, f64)>,
+    pub max_iterations: usize,
+}
+
+impl Calibration {
+    /// Checks: 1–[`MAX_SURVEYS`] surveys (`surveys`), at most as many to validate (`validate`),
+    /// each parameter fitted at most once (`fit[i]`), bounds ordered, finite where given and
+    /// inside the law's validity (`bounds.<name>`), start values inside the bounds and the start
+    /// laws valid in every zone of every survey (`<name>`, `surveys[i].zones[k]…`), iterations
+    /// 1–[`MAX_ITERATIONS`] (`max_iterations`).
+    pub fn new(
+        surveys: Vec<Survey>,
+        validate: Vec<Survey>,
+        start: Laws,
+        fit: Vec<Parameter>,
+        bounds: &[(Parameter, f64, f64)],
+        max_iterations: usize,
+    ) -> Result<Self, ValidationError> {
+        if surveys.is_empty() || surveys.len() > MAX_SURVEYS {
+            return Err(ValidationError::new(
+                "surveys",
+                format!("give between 1 and {MAX_SURVEYS} surveys to fit, got {}", surveys.len()),
+            ));
+        }
+        if validate.len() > MAX_SURVEYS {
+            return Err(ValidationError::new(
+                "validate",
+                format!("give at most {MAX_SURVEYS} surveys to validate, got {}", validate.len()),
+            ));
+        }
+        if fit.is_empty() {
+            return Err(ValidationError::new("fit", "name at least one parameter to fit"));
+        }
+        for (i, p) in fit.iter().enumerate() {
+            if fit[..i].contains(p) {
+                return Err(ValidationError::new(format!("fit[{i}]"), format!("`{}` is listed twice", p.name())));
+            }
+        }
+        if !(1..=MAX_ITERATIONS).contains(&max_iterations) {
+            return Err(ValidationError::new(
+                "max_iterations",
+                format!("give between 1 and {MAX_ITERATIONS} iterations, got {max_iterations}"),
+            ));
+        }
+        for &(p, low, high) in bounds {
+            let field = format!("bounds.{}", p.name());
+            if low.is_nan() || high.is_nan() || low == f64::INFINITY || high == f64::NEG_INFINITY {
+                return Err(ValidationError::new(field, "bounds must be numbers"));
+            }
+            if low >= high {
+                return Err(ValidationError::new(
+                    field,
+                    format!("the lower bound {low} must be below the upper bound {high} (to hold a parameter, do not fit it)"),
+                ));
+            }
+            if let Some((min, inclusive)) = p.validity() {
+                if low < min || (!inclusive && low <= min) {
+                    let rel = if inclusive { "≥" } else { ">" };
+                    return Err(ValidationError::new(
+                        field,
+                        format!(
+                            "the law needs {} {rel} {min}: the lower bound {low} lies outside its validity",
+                            p.name()
+                        ),
+                    ));
+                }
+            }
+        }
+        let start = start.validated()?;
+        let bounds: Vec<(f64, f64)> = fit
+            .iter()
+            .map(|&p| bounds.iter().rev().find(|b| b.0 == p).map_or_else(|| p.default_bounds(), |b| (b.1, b.2)))
+            .collect();
+        for (&p, &(low, high)) in fit.iter().zip(&bounds) {
+            let value = p.get(&start);
+            if !(low..=high).contains(&value) {
+                return Err(ValidationError::new(
+                    p.name(),
+                    format!("the start value {value} lies outside the bounds [{low}, {high}] of `{}`", p.name()),
+                ));
+            }
+        }
+        for (list, label) in [(&surveys, "surveys"), (&validate, "validate")] {
+            for (i, s) in list.iter().enumerate() {
+                s.problem(&start).map_err(|e| e.at(&format!("{label}[{i}]")))?;
+            }
+        }
+        Ok(Self { surveys, validate, start, fit, bounds, max_iterations })
+    }
+
+    fn laws_at(&self, theta: &DVector<f64>) -> Laws {
+        let mut laws = self.start;
+        for (&p, &v) in self.fit.iter().zip(theta.iter()) {
+            p.set(&mut laws, v);
+        }
+        laws
+    }
+
+    fn inside(&self, j: usize, value: f64) -> bool {
+        self.bounds.get(j).is_some_and(|&(low, high)| value >= low && value <= high)
+    }
+}
+
+/// One survey run through the model.
+#[derive(Debug, Clone)]
+struct Prediction {
+    product: Distribution,
+    energy: f64,
+}
+
+/// Residuals at θ, or why θ is not admissible.
+enum Trial {
+    Valid { residuals: DVector<f64>, ssr: f64 },
+    Invalid,
+}
+
+/// Run every fitted survey under `laws`; `Ok(Err(_))` when the laws are invalid somewhere
+/// (including in the zones of the surveys to validate, so the answer can always predict them).
+fn predict(
+    problem: &Calibration,
+    laws: &Laws,
+    iteration: usize,
+) -> Result<Result<Vec<Prediction>, ValidationError>, EngineError> {
+    let laws = match laws.validated() {
+        Ok(l) => l,
+        Err(e) => return Ok(Err(e)),
+    };
+    for (i, s) in problem.validate.iter().enumerate() {
+        if let Err(e) = s.problem(&laws) {
+            return Ok(Err(e.at(&format!("validate[{i}]"))));
+        }
+    }
+    let mut out = Vec::with_capacity(problem.surveys.len());
+    for (i, s) in problem.surveys.iter().enumerate() {
+        // One model run per zone counts as a sample; the cancellation check of the engine.
+        progress::samples(s.zones.len() as u64, iteration as f64)?;
+        match run_survey(s, &laws) {
+            Ok(p) => out.push(p),
+            Err(e) => return Ok(Err(e.at(&format!("surveys[{i}]")))),
+        }
+    }
+    Ok(Ok(out))
+}
+
+fn run_survey(survey: &Survey, laws: &Laws) -> Result<Prediction, ValidationError> {
+    let result = survey.problem(laws)?.run()?;
+    Ok(Prediction { product: result.product, energy: result.energy_per_cycle })
+}
+
+/// The weighted residuals `√w (P_pred − P_meas)` on every sieve and `√w (E_pred − E_meas)/E_meas`.
+fn residuals(problem: &Calibration, predictions: &[Prediction]) -> DVector<f64> {
+    let m: usize = problem.surveys.iter().map(Survey::residual_count).sum();
+    let mut r = Vec::with_capacity(m);
+    for (s, p) in problem.surveys.iter().zip(predictions) {
+        let w = s.weight.sqrt();
+        r.extend(p.product.passing().iter().zip(s.product.passing()).map(|(pred, meas)| w * (pred - meas)));
+        if let Some(e) = s.energy {
+            r.push(w * (p.energy - e) / e);
+        }
+    }
+    DVector::from_vec(r)
+}
+
+fn trial(problem: &Calibration, theta: &DVector<f64>, iteration: usize) -> Result<Trial, EngineError> {
+    Ok(match predict(problem, &problem.laws_at(theta), iteration)? {
+        Ok(p) => {
+            let residuals = residuals(problem, &p);
+            let ssr = residuals.norm_squared();
+            if ssr.is_finite() {
+                Trial::Valid { residuals, ssr }
+            } else {
+                Trial::Invalid
+            }
+        }
+        Err(_) => Trial::Invalid,
+    })
+}
+
+/// Jacobian of the residuals by central differences, step `h_j = FD_STEP · max(|θ_j|, typical_j)`
+/// (made exactly representable); one-sided where one side leaves the bounds or the valid region,
+/// the step halved (up to 8 times) where both do; a column that cannot be formed is zero (the
+/// parameter then shows as not identifiable).
+fn jacobian(
+    problem: &Calibration,
+    theta: &DVector<f64>,
+    r0: &DVector<f64>,
+    iteration: usize,
+) -> Result<DMatrix<f64>, EngineError> {
+    let (m, p) = (r0.len(), theta.len());
+    let mut jac = DMatrix::zeros(m, p);
+    for j in 0..p {
+        let base = theta[j];
+        let mut h = FD_STEP * base.abs().max(problem.fit[j].typical());
+        for _ in 0..8 {
+            let side = |sign: f64| -> Result<Option<(f64, DVector<f64>)>, EngineError> {
+                let x = base + sign * h;
+                if !problem.inside(j, x) {
+                    return Ok(None);
+                }
+                let mut t = theta.clone();
+                t[j] = x;
+                Ok(match trial(problem, &t, iteration)? {
+                    Trial::Valid { residuals, .. } => Some((x - base, residuals)),
+                    Trial::Invalid => None,
+                })
+            };
+            let column = match (side(1.0)?, side(-1.0)?) {
+                (Some((hp, rp)), Some((hm, rm))) => Some((rp - rm) / (hp - hm)),
+                (Some((hp, rp)), None) => Some((rp - r0) / hp),
+                (None, Some((hm, rm))) => Some((rm - r0) / hm),
+                (None, None) => None,
+            };
+            if let Some(c) = column {
+                jac.set_column(j, &c);
+                break;
+            }
+            h /= 2.0;
+        }
+    }
+    Ok(jac)
+}
+
+/// How the search ended.
+#[derive(Debug, Clone, PartialEq)]
+struct Outcome {
+    theta: DVector<f64>,
+    residuals: DVector<f64>,
+    ssr: f64,
+    iterations: usize,
+    converged: bool,
+    reason: String,
+}
+
+/// Projected Levenberg–Marquardt with Marquardt's scaling `D = diag(max column norms of J)`:
+/// parameters at a bound whose gradient points outwards are held, the damped step
+/// `(J_Fᵀ J_F + λ D_F²) δ = −J_Fᵀ r` of the free ones is clamped to the box, and a trial is
+/// accepted only when valid and reducing the objective; λ follows Nielsen's gain-ratio rule.
+fn levenberg_marquardt(problem: &Calibration) -> Result<Outcome, EngineError> {
+    let p = problem.fit.len();
+    let mut theta = DVector::from_iterator(p, problem.fit.iter().map(|q| q.get(&problem.start)));
+    let (mut r, mut ssr) = match trial(problem, &theta, 0)? {
+        Trial::Valid { residuals, ssr } => (residuals, ssr),
+        Trial::Invalid => {
+            return Err(EngineError::Invalid(ValidationError::new("fit", "the start values cannot be evaluated")))
+        }
+    };
+    let mut diag = DVector::<f64>::zeros(p);
+    let mut lambda = LAMBDA_START;
+    let mut nu = 2.0;
+    let finish = |theta, residuals, ssr, iterations, converged, reason: &str| Outcome {
+        theta,
+        residuals,
+        ssr,
+        iterations,
+        converged,
+        reason: reason.to_string(),
+    };
+    for iteration in 0..problem.max_iterations {
+        if ssr == 0.0 {
+            return Ok(finish(theta, r, ssr, iteration, true, "the residuals are zero"));
+        }
+        let jac = jacobian(problem, &theta, &r, iteration)?;
+        let gradient = jac.tr_mul(&r);
+        for j in 0..p {
+            let norm = jac.column(j).norm();
+            diag[j] = diag[j].max(if norm > 0.0 { norm } else { 1.0 });
+        }
+        // Held: at a bound with the descent direction −g pointing out of the box.
+        let free: Vec<usize> = (0..p)
+            .filter(|&j| {
+                let (low, high) = problem.bounds[j];
+                !((theta[j] <= low && gradient[j] > 0.0) || (theta[j] >= high && gradient[j] < 0.0))
+            })
+            .collect();
+        let r_norm = ssr.sqrt();
+        let cosine = free
+            .iter()
+            .map(|&j| {
+                let c = jac.column(j).norm();
+                if c > 0.0 {
+                    (gradient[j] / (c * r_norm)).abs()
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max);
+        if free.is_empty() || cosine <= GTOL {
+            return Ok(finish(theta, r, ssr, iteration, true, "the gradient vanishes on the free parameters"));
+        }
+        let jf = jac.select_columns(&free);
+        let jtj = jf.tr_mul(&jf);
+        let gf = DVector::from_iterator(free.len(), free.iter().map(|&j| gradient[j]));
+        let theta_scale = theta.component_mul(&diag).norm();
+        let mut accepted = false;
+        let mut hit_invalid = false;
+        for _ in 0..MAX_TRIALS {
+            let mut a = jtj.clone();
+            for (k, &j) in free.iter().enumerate() {
+                a[(k, k)] += lambda * diag[j] * diag[j];
+            }
+            let Some(chol) = a.cholesky() else {
+                lambda *= nu;
+                nu *= 2.0;
+                continue;
+            };
+            let delta = chol.solve(&(-&gf));
+            let mut candidate = theta.clone();
+            for (k, &j) in free.iter().enumerate() {
+                let (low, high) = problem.bounds[j];
+                candidate[j] = (theta[j] + delta[k]).clamp(low, high);
+            }
+            let step = &candidate - &theta;
+            let step_scaled = step.component_mul(&diag).norm();
+            if step_scaled <= XTOL * theta_scale.max(f64::MIN_POSITIVE) {
+                if hit_invalid {
+                    return Ok(finish(
+                        theta,
+                        r,
+                        ssr,
+                        iteration + 1,
+                        false,
+                        "the search is blocked by the edge of the laws' validity (m ≤ 0, κ ∉ [0, 1] or α1 ≥ α2 in some \
+                         zone): the optimum may lie outside the valid region; bound or fix a parameter",
+                    ));
+                }
+                return Ok(finish(theta, r, ssr, iteration + 1, true, "the step is below the relative tolerance"));
+            }
+            // Predicted SSR of the linear model, ‖r + J s‖².
+            let predicted = ssr - (&r + &jac * &step).norm_squared();
+            match trial(problem, &candidate, iteration)? {
+                Trial::Valid { residuals, ssr: new_ssr } if new_ssr < ssr && predicted > 0.0 => {
+                    let rho = (ssr - new_ssr) / predicted;
+                    let actual_rel = (ssr - new_ssr) / ssr;
+                    let predicted_rel = predicted / ssr;
+                    theta = candidate;
+                    r = residuals;
+                    ssr = new_ssr;
+                    lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+                    nu = 2.0;
+                    accepted = true;
+                    if actual_rel <= FTOL && predicted_rel <= FTOL {
+                        return Ok(finish(theta, r, ssr, iteration + 1, true, "the objective no longer decreases"));
+                    }
+                    break;
+                }
+                rejected => {
+                    hit_invalid |= matches!(rejected, Trial::Invalid);
+                    lambda *= nu;
+                    nu *= 2.0;
+                }
+            }
+        }
+        if !accepted {
+            return Ok(finish(
+                theta,
+                r,
+                ssr,
+                iteration + 1,
+                false,
+                "no valid step reduces the objective (damping exhausted): the surveys may not constrain the fitted \
+                 parameters, or the optimum lies on the edge of the laws' validity",
+            ));
+        }
+    }
+    let iterations = problem.max_iterations;
+    Ok(finish(theta, r, ssr, iterations, false, &format!("max_iterations ({iterations}) reached")))
+}
+
+/// The fitted laws, ready to paste as `selection`, `breakage`, `pressure` of a size-reduction
+/// or cycle request.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CalibratedParameters {
+    pub selection: CalibratedSelection,
+    pub breakage: CalibratedBreakage,
+    pub pressure: CalibratedPressure,
+}
+
+/// King/Whiten selection ramp (MODEL.md §6).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CalibratedSelection {
+    /// α1 (dimensionless).
+    pub alpha1: f64,
+    /// α2 (dimensionless).
+    pub alpha2: f64,
+    /// Ramp exponent K3 (dimensionless).
+    pub k3: f64,
+}
+
+/// Breakage law m = a1 + a2 ε, κ = a3 + a4 ε (MODEL.md §6, seed eq. 49).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CalibratedBreakage {
+    /// a1 (dimensionless).
+    pub a1: f64,
+    /// a2 (dimensionless).
+    pub a2: f64,
+    /// a3 (dimensionless).
+    pub a3: f64,
+    /// a4 (dimensionless).
+    pub a4: f64,
+}
+
+/// Bed pressure p(ε, σ) = (k1 ε + k2 ε²)(1 + kσ σ) (MODEL.md §7).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CalibratedPressure {
+    /// k1 (Pa).
+    pub k1: f64,
+    /// k2 (Pa).
+    pub k2: f64,
+    /// kσ (dimensionless).
+    pub k_sigma: f64,
+}
+
+impl From<&Laws> for CalibratedParameters {
+    fn from(l: &Laws) -> Self {
+        let (s, b, p) = (l.selection, l.breakage, l.pressure);
+        Self {
+            selection: CalibratedSelection { alpha1: s.alpha1, alpha2: s.alpha2, k3: s.k3 },
+            breakage: CalibratedBreakage { a1: b.a1, a2: b.a2, a3: b.a3, a4: b.a4 },
+            pressure: CalibratedPressure { k1: p.k1, k2: p.k2, k_sigma: p.k_sigma },
+        }
+    }
+}
+
+/// One fitted parameter with its statistics.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FittedParameter {
+    /// Parameter name (`breakage.a1`, …), as in `fit`.
+    pub name: String,
+    /// Fitted value (unit of the parameter: Pa for k1, k2, else dimensionless).
+    pub value: f64,
+    /// Start value (same unit).
+    pub start: f64,
+    /// Standard error √Cov_jj, Cov = s²(JᵀJ)⁻¹, s² = SSR/(m − p) (unit of the parameter).
+    /// Omitted when the parameter is not identifiable or m ≤ p.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub std_error: Option<f64>,
+    /// 95 % confidence interval [low, high], value ± t(0.975, m − p) · std_error (unit of the
+    /// parameter). Omitted when the parameter is not identifiable or m ≤ p.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ci95: Option<[f64; 2]>,
+    /// True when the value sits on a bound (then the interval assumes an inactive bound).
+    pub at_bound: bool,
+    /// False when the surveys cannot determine the parameter (JᵀJ rank deficient, or a
+    /// correlation beyond 0.99 with another); then no std_error and no ci95.
+    pub identifiable: bool,
+    /// Lower bound of the fit (unit of the parameter); omitted when unbounded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lower: Option<f64>,
+    /// Upper bound of the fit (unit of the parameter); omitted when unbounded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub upper: Option<f64>,
+}
+
+/// Correlation matrix of the identifiable fitted parameters (dimensionless, symmetric, unit
+/// diagonal), row and column order as `parameters`.
+#[derive(Debug, Clone, Default, Serialize, ToSchema)]
+pub struct ParameterCorrelation {
+    /// Names of the rows and columns.
+    pub parameters: Vec<String>,
+    /// Row-major matrix, `matrix[i][j]` = Cov_ij / √(Cov_ii Cov_jj).
+    pub matrix: Vec<Vec<f64>>,
+}
+
+/// A size distribution on the survey's sieves.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct SurveyDistribution {
+    /// Mass fraction retained on each sieve, then the pan (N+1 values, dimensionless, sum 1).
+    pub retained: Vec<f64>,
+    /// Cumulative mass fraction passing each sieve (N values, dimensionless).
+    pub passing: Vec<f64>,
+}
+
+impl From<&Distribution> for SurveyDistribution {
+    fn from(d: &Distribution) -> Self {
+        Self { retained: d.retained().iter().copied().collect(), passing: d.passing() }
+    }
+}
+
+/// Measured against predicted for one survey, plot-ready.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct SurveyFit {
+    /// The survey's name (default `survey i`, 1-based).
+    pub name: String,
+    /// Sieve apertures x_1 … x_N (m), coarsest first.
+    pub sieves: Vec<f64>,
+    pub product_measured: SurveyDistribution,
+    pub product_predicted: SurveyDistribution,
+    /// Size through which 80 % of the feed passes (m).
+    pub f80: f64,
+    /// Size through which 80 % of the measured product passes (m).
+    pub p80_measured: f64,
+    /// Size through which 80 % of the predicted product passes (m).
+    pub p80_predicted: f64,
+    /// Measured crushing energy per cycle E1 (J), converted from the form given; omitted when none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy_measured: Option<f64>,
+    /// Predicted crushing energy per cycle E1 (J).
+    pub energy_predicted: f64,
+    /// √(mean of the squared unweighted residuals) of this survey: passing differences
+    /// (fractions) and the relative energy difference (dimensionless).
+    pub residual_rms: f64,
+    /// Operating Bond work index W / (10/√P80 − 10/√F80) (kWh/t, sizes in µm), from the feed F80,
+    /// the measured P80 and the measured specific energy (the predicted one when no energy was
+    /// measured); omitted without throughput and cycle frequency, or when P80 ≥ F80.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub work_index: Option<f64>,
+}
+
+/// A remark on the calibration.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CalibrationWarning {
+    /// Stable identifier: `not_identifiable`, `at_bound`, `not_converged`, `no_intervals`,
+    /// `work_index_undefined`.
+    pub code: String,
+    /// What happened and what to do about it.
+    pub message: String,
+    /// The parameters or surveys concerned; omitted when none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub items: Vec<String>,
+}
+
+/// The result of [`calibrate`].
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CalibrationReport {
+    pub parameters: CalibratedParameters,
+    /// The fitted parameters in the order of `fit`.
+    pub fitted: Vec<FittedParameter>,
+    pub correlation: ParameterCorrelation,
+    /// The fitted surveys, in request order.
+    pub surveys: Vec<SurveyFit>,
+    /// Weighted sum of squared residuals Σ w r² at the fitted values (dimensionless).
+    pub objective: f64,
+    /// Levenberg–Marquardt iterations (Jacobian evaluations).
+    pub iterations: usize,
+    /// True when a convergence test was met (see `termination`).
+    pub converged: bool,
+    /// Why the search stopped.
+    pub termination: String,
+    /// 1 − SSR/SST over every residual's observation (passing fractions; energies as
+    /// E_meas/E_meas = 1), weighted (dimensionless); omitted when SST = 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r_squared: Option<f64>,
+    /// Degrees of freedom m − p (0 when m ≤ p, where no intervals are given).
+    pub dof: usize,
+    /// Number of residuals m (one per sieve and survey, one per measured energy).
+    pub residual_count: usize,
+    /// The `validate` surveys predicted with the fitted parameters, in request order.
+    pub validation: Vec<SurveyFit>,
+    pub warnings: Vec<CalibrationWarning>,
+}
+
+/// Fit the problem's parameters to its surveys and report the fit, its statistics and the
+/// surveys measured against predicted. Cancellable through [`progress`].
+pub fn calibrate(problem: &Calibration) -> Result<CalibrationReport, EngineError> {
+    let outcome = levenberg_marquardt(problem)?;
+    let laws = problem.laws_at(&outcome.theta);
+    let mut warnings = Vec::new();
+    if !outcome.converged {
+        warnings.push(CalibrationWarning {
+            code: "not_converged".into(),
+            message: format!("the fit did not converge: {}", outcome.reason),
+            items: Vec::new(),
+        });
+    }
+    let p = problem.fit.len();
+    let m = outcome.residuals.len();
+    let jac = jacobian(problem, &outcome.theta, &outcome.residuals, outcome.iterations)?;
+    let stats = statistics(&jac, outcome.ssr, m, p);
+    let names: Vec<String> = problem.fit.iter().map(|q| q.name().to_string()).collect();
+    let not_identifiable: Vec<String> = (0..p).filter(|&j| !stats.identifiable[j]).map(|j| names[j].clone()).collect();
+    if !not_identifiable.is_empty() {
+        warnings.push(CalibrationWarning {
+            code: "not_identifiable".into(),
+            message: "the surveys cannot determine these parameters (JᵀJ rank deficient or a correlation beyond \
+                      0.99): they have no interval; fix them or add surveys that vary what they act on"
+                .into(),
+            items: not_identifiable,
+        });
+    }
+    if m <= p {
+        warnings.push(CalibrationWarning {
+            code: "no_intervals".into(),
+            message: format!(
+                "{m} residuals for {p} fitted parameters: no degrees of freedom to estimate the residual variance, so \
+                 no standard errors or intervals"
+            ),
+            items: Vec::new(),
+        });
+    }
+    let t = if m > p {
+        StudentsT::new(0.0, 1.0, (m - p) as f64).ok().map(|d| d.inverse_cdf(0.975)).filter(|t| t.is_finite())
+    } else {
+        None
+    };
+    let mut fitted = Vec::with_capacity(p);
+    let mut at_bound = Vec::new();
+    for (j, &q) in problem.fit.iter().enumerate() {
+        let value = outcome.theta[j];
+        let (low, high) = problem.bounds[j];
+        let on_bound = value <= low || value >= high;
+        if on_bound {
+            at_bound.push(names[j].clone());
+        }
+        let std_error = stats.variance_factor[j].zip(t).map(|(v, _)| v.sqrt());
+        let ci95 = std_error.zip(t).map(|(se, t)| [value - t * se, value + t * se]);
+        fitted.push(FittedParameter {
+            name: names[j].clone(),
+            value,
+            start: q.get(&problem.start),
+            std_error,
+            ci95,
+            at_bound: on_bound,
+            identifiable: stats.identifiable[j],
+            lower: Some(low).filter(|v| v.is_finite()),
+            upper: Some(high).filter(|v| v.is_finite()),
+        });
+    }
+    if !at_bound.is_empty() {
+        warnings.push(CalibrationWarning {
+            code: "at_bound".into(),
+            message: "these parameters ended on a bound: the optimum may lie beyond it, and their intervals assume \
+                      it is not active"
+                .into(),
+            items: at_bound,
+        });
+    }
+    let correlation = ParameterCorrelation {
+        parameters: stats.correlated.iter().map(|&j| names[j].clone()).collect(),
+        matrix: stats.correlation,
+    };
+    let surveys = survey_fits(&problem.surveys, &laws, outcome.iterations, &mut warnings)?;
+    let validation = survey_fits(&problem.validate, &laws, outcome.iterations, &mut warnings)?;
+    let report = CalibrationReport {
+        parameters: CalibratedParameters::from(&laws),
+        fitted,
+        correlation,
+        surveys,
+        objective: outcome.ssr,
+        iterations: outcome.iterations,
+        converged: outcome.converged,
+        termination: outcome.reason,
+        r_squared: r_squared(problem, outcome.ssr),
+        dof: m.saturating_sub(p),
+        residual_count: m,
+        validation,
+        warnings,
+    };
+    check_report_finite(&report)?;
+    Ok(report)
+}
+
+/// What the linearisation at the optimum tells.
+struct Statistics {
+    identifiable: Vec<bool>,
+    /// s² [(J_Iᵀ J_I)⁻¹]_jj for identifiable j when m > p.
+    variance_factor: Vec<Option<f64>>,
+    /// Indices (into `fit`) of the rows/columns of `correlation`.
+    correlated: Vec<usize>,
+    correlation: Vec<Vec<f64>>,
+}
+
+/// Identifiability, covariance and correlation from the Jacobian at the optimum.
+///
+/// JᵀJ is scaled to unit diagonal (the correlation form, so the units of k2 and α1 do not
+/// matter); eigenvalues below [`RANK_TOLERANCE`] mark a null space, and every parameter with a
+/// component above [`NULL_COMPONENT`] in it is not identifiable (a parameter without effect has
+/// a zero column and is not identifiable either). The covariance of the rest, with those held,
+/// is `s² (J_Iᵀ J_I)⁻¹` (Cholesky); pairs correlating beyond [`MAX_CORRELATION`] are removed too,
+/// and the covariance recomputed, at most p times.
+fn statistics(jac: &DMatrix<f64>, ssr: f64, m: usize, p: usize) -> Statistics {
+    let jtj = jac.tr_mul(jac);
+    let norms: Vec<f64> = (0..p).map(|j| jtj[(j, j)].max(0.0).sqrt()).collect();
+    let largest = norms.iter().copied().fold(0.0, f64::max);
+    let mut identifiable: Vec<bool> = norms.iter().map(|&n| n > 0.0 && n > 1e-12 * largest).collect();
+    let active: Vec<usize> = (0..p).filter(|&j| identifiable[j]).collect();
+    if !active.is_empty() {
+        let scaled = DMatrix::from_fn(active.len(), active.len(), |a, b| {
+            jtj[(active[a], active[b])] / (norms[active[a]] * norms[active[b]])
+        });
+        let eigen = SymmetricEigen::new(scaled);
+        for (k, &value) in eigen.eigenvalues.iter().enumerate() {
+            if value < RANK_TOLERANCE {
+                for (a, &j) in active.iter().enumerate() {
+                    if eigen.eigenvectors[(a, k)].abs() > NULL_COMPONENT {
+                        identifiable[j] = false;
+                    }
+                }
+            }
+        }
+    }
+    let s2 = if m > p { Some(ssr / (m - p) as f64) } else { None };
+    for _ in 0..=p {
+        let kept: Vec<usize> = (0..p).filter(|&j| identifiable[j]).collect();
+        if kept.is_empty() {
+            return Statistics { identifiable, variance_factor: vec![None; p], correlated: kept, correlation: vec![] };
+        }
+        let sub = DMatrix::from_fn(kept.len(), kept.len(), |a, b| {
+            jtj[(kept[a], kept[b])] / (norms[kept[a]] * norms[kept[b]])
+        });
+        let Some(chol) = sub.cholesky() else {
+            for &j in &kept {
+                identifiable[j] = false;
+            }
+            continue;
+        };
+        // Inverse of the scaled matrix; Cov_ab = s² inv_ab / (n_a n_b).
+        let inv = chol.inverse();
+        let corr: Vec<Vec<f64>> = (0..kept.len())
+            .map(|a| (0..kept.len()).map(|b| inv[(a, b)] / (inv[(a, a)] * inv[(b, b)]).sqrt()).collect())
+            .collect();
+        let mut worst = Vec::new();
+        for a in 0..kept.len() {
+            for b in (a + 1)..kept.len() {
+                if corr[a][b].abs() > MAX_CORRELATION {
+                    worst.push(kept[a]);
+                    worst.push(kept[b]);
+                }
+            }
+        }
+        if !worst.is_empty() {
+            for j in worst {
+                identifiable[j] = false;
+            }
+            continue;
+        }
+        let mut variance_factor = vec![None; p];
+        if let Some(s2) = s2 {
+            for (a, &j) in kept.iter().enumerate() {
+                variance_factor[j] = Some(s2 * inv[(a, a)] / (norms[j] * norms[j]));
+            }
+        }
+        return Statistics { identifiable, variance_factor, correlated: kept, correlation: corr };
+    }
+    Statistics { identifiable: vec![false; p], variance_factor: vec![None; p], correlated: vec![], correlation: vec![] }
+}
+
+/// `1 − SSR/SST` with SST the weighted scatter of the observations about their weighted mean.
+fn r_squared(problem: &Calibration, ssr: f64) -> Option<f64> {
+    let mut observations = Vec::new();
+    for s in &problem.surveys {
+        observations.extend(s.product.passing().into_iter().map(|y| (y, s.weight)));
+        if s.energy.is_some() {
+            observations.push((1.0, s.weight));
+        }
+    }
+    let total_weight: f64 = observations.iter().map(|o| o.1).sum();
+    let mean = observations.iter().map(|(y, w)| y * w).sum::<f64>() / total_weight;
+    let sst: f64 = observations.iter().map(|(y, w)| w * (y - mean).powi(2)).sum();
+    (sst > 0.0 && sst.is_finite()).then(|| 1.0 - ssr / sst)
+}
+
+fn survey_fits(
+    surveys: &[Survey],
+    laws: &Laws,
+    iteration: usize,
+    warnings: &mut Vec<CalibrationWarning>,
+) -> Result<Vec<SurveyFit>, EngineError> {
+    let mut out = Vec::with_capacity(surveys.len());
+    let mut undefined = Vec::new();
+    for s in surveys {
+        progress::samples(s.zones.len() as u64, iteration as f64)?;
+        let prediction = run_survey(s, laws)?;
+        let classes = &s.classes;
+        let measured = s.product.passing();
+        let predicted = prediction.product.passing();
+        let mut squares: Vec<f64> = measured.iter().zip(&predicted).map(|(a, b)| (b - a).powi(2)).collect();
+        if let Some(e) = s.energy {
+            squares.push(((prediction.energy - e) / e).powi(2));
+        }
+        let residual_rms = (squares.iter().sum::<f64>() / squares.len() as f64).sqrt();
+        let f80 = s.feed.quantile(classes, 0.8).size;
+        let p80_measured = s.product.quantile(classes, 0.8).size;
+        let p80_predicted = prediction.product.quantile(classes, 0.8).size;
+        // MODEL.md §7: specific energy (kWh/t) = E1 · f / throughput / 3600.
+        let specific =
+            s.frequency.zip(s.throughput).map(|(f, q)| s.energy.unwrap_or(prediction.energy) * f / q / 3600.0);
+        // Bond: W = 10 Wi (1/√P80 − 1/√F80), sizes in µm.
+        let bond = 10.0 / (p80_measured * 1e6).sqrt() - 10.0 / (f80 * 1e6).sqrt();
+        let work_index = match specific {
+            Some(w) if bond > 0.0 => Some(w / bond),
+            Some(_) => {
+                undefined.push(s.name.clone());
+                None
+            }
+            None => None,
+        };
+        out.push(SurveyFit {
+            name: s.name.clone(),
+            sieves: classes.sieves().to_vec(),
+            product_measured: SurveyDistribution::from(&s.product),
+            product_predicted: SurveyDistribution::from(&prediction.product),
+            f80,
+            p80_measured,
+            p80_predicted,
+            energy_measured: s.energy,
+            energy_predicted: prediction.energy,
+            residual_rms,
+            work_index,
+        });
+    }
+    if !undefined.is_empty() {
+        warnings.push(CalibrationWarning {
+            code: "work_index_undefined".into(),
+            message: "the measured P80 is not below the feed F80: no operating work index".into(),
+            items: undefined,
+        });
+    }
+    Ok(out)
+}
+
+/// Every number of the report finite (the JSON never carries null for a number).
+fn check_report_finite(r: &CalibrationReport) -> Result<(), EngineError> {
+    let mut scalars = vec![r.objective];
+    scalars.extend(r.r_squared);
+    for f in &r.fitted {
+        scalars.push(f.value);
+        scalars.extend(f.std_error);
+        scalars.extend(f.ci95.iter().flatten());
+    }
+    for row in &r.correlation.matrix {
+        scalars.extend(row);
+    }
+    for s in r.surveys.iter().chain(&r.validation) {
+        scalars.extend([s.f80, s.p80_measured, s.p80_predicted, s.energy_predicted, s.residual_rms]);
+        scalars.extend(s.work_index);
+        scalars.extend(&s.product_predicted.retained);
+    }
+    super::check_finite("calibration results", &scalars, &[])
+}
