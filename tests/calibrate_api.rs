@@ -10,6 +10,19 @@ use serde_json::{json, Value};
 
 /// Noise-free surveys give the parameters back to 1e-6 relative (issue #15).
 const RECOVERY: f64 = 1e-6;
+/// serde_json parses floats without its `float_roundtrip` feature, which can put a pasted
+/// parameter one ulp off the value the fit used; the model then moves a fraction by a few ulps.
+/// (The engine-level test `fitted_parameters_reproduce_the_predicted_products_exactly` is exact.)
+const JSON_PARSE: f64 = 1e-14;
+
+fn assert_close(a: &Value, b: &Value) {
+    let (a, b) = (a.as_array().unwrap(), b.as_array().unwrap());
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+        assert!((x - y).abs() <= JSON_PARSE, "{x} vs {y}");
+    }
+}
 
 fn truth() -> Value {
     json!({
@@ -85,9 +98,16 @@ async fn calibrate_recovers_the_parameters_and_they_reproduce_the_prediction_exa
     for ((_, feed, zones), survey) in conditions().iter().zip(answer["surveys"].as_array().unwrap()) {
         let reply = post_json("/v1/size-reduction", &size_reduction(feed, zones, parameters)).await;
         assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
-        assert_eq!(reply.body["product"], survey["product_predicted"]);
-        assert_eq!(reply.body["energy"]["crushing_per_cycle"], survey["energy_predicted"]);
-        assert_eq!(reply.body["p80"], survey["p80_predicted"]);
+        for key in ["retained", "passing"] {
+            assert_close(&reply.body["product"][key], &survey["product_predicted"][key]);
+        }
+        let (e, e_fit) = (
+            reply.body["energy"]["crushing_per_cycle"].as_f64().unwrap(),
+            survey["energy_predicted"].as_f64().unwrap(),
+        );
+        assert!((e - e_fit).abs() <= JSON_PARSE * e_fit, "{e} vs {e_fit}");
+        let (p, p_fit) = (reply.body["p80"].as_f64().unwrap(), survey["p80_predicted"].as_f64().unwrap());
+        assert!((p - p_fit).abs() <= JSON_PARSE * p_fit, "{p} vs {p_fit}");
     }
 }
 
