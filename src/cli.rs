@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use crate::config::RunArgs;
 use crate::wire::analysis;
 use crate::wire::output::render;
-use crate::wire::{parse_json, CycleRequest, RequestError};
+use crate::wire::{parse_json, CalibrateRequest, CycleRequest, RequestError};
 
 /// Exit code: the input is invalid or cannot be analysed (problem JSON on standard error).
 pub const EXIT_INVALID: i32 = 2;
@@ -50,6 +50,23 @@ pub fn run_to_json(args: &RunArgs) -> Result<String, CliError> {
     String::from_utf8(bytes).map_err(|e| RequestError::Internal(format!("serialising the response: {e}")).into())
 }
 
+/// `crusher-cycle calibrate --input FILE`: the JSON `POST /v1/calibrate` would answer.
+pub fn calibrate_to_json(args: &RunArgs) -> Result<String, CliError> {
+    let bytes = read_input(args)?;
+    if bytes.len() > args.limits.max_body_bytes {
+        return Err(RequestError::PayloadTooLarge { limit: args.limits.max_body_bytes }.into());
+    }
+    let body = parse_json::<CalibrateRequest>(&bytes)?;
+    let report = analysis::calibrate(&body.value, &body.ignored_fields)?;
+    let bytes = render(&report, None, args.pretty)?;
+    String::from_utf8(bytes).map_err(|e| RequestError::Internal(format!("serialising the response: {e}")).into())
+}
+
+/// Entry point of `calibrate`, with the exit codes of [`run`].
+pub fn calibrate(args: &RunArgs) -> i32 {
+    emit(calibrate_to_json(args))
+}
+
 fn read_input(args: &RunArgs) -> Result<Vec<u8>, CliError> {
     let mut bytes = Vec::new();
     let result = if args.input.as_os_str() == "-" {
@@ -64,7 +81,12 @@ fn read_input(args: &RunArgs) -> Result<Vec<u8>, CliError> {
 /// Entry point of the subcommand: JSON on stdout and exit code 0; else exit [`EXIT_INVALID`]
 /// with the problem JSON on stderr, [`EXIT_IO`] with a message, or [`EXIT_INTERNAL`].
 pub fn run(args: &RunArgs) -> i32 {
-    match run_to_json(args) {
+    emit(run_to_json(args))
+}
+
+/// The answer on stdout (exit 0), or the problem+json on stderr (exit 2 for bad input, 1 else).
+fn emit(result: Result<String, CliError>) -> i32 {
+    match result {
         Ok(json) => {
             let mut out = std::io::stdout().lock();
             if writeln!(out, "{json}").is_err() {

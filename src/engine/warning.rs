@@ -58,6 +58,16 @@ warning_codes! {
     QuantileBelowFinestSieve => "quantile_below_finest_sieve",
     /// Fitted positions are displacements about home (relative samples and no `home`).
     RelativeToHome => "relative_to_home",
+    /// Calibration: the fit stopped before converging (`message` gives the reason).
+    NotConverged => "not_converged",
+    /// Calibration: the surveys cannot determine these parameters (JᵀJ rank deficient or a correlation beyond 0.99); `items` names them.
+    NotIdentifiable => "not_identifiable",
+    /// Calibration: no more residuals than fitted parameters, so no standard errors or intervals.
+    NoIntervals => "no_intervals",
+    /// Calibration: these fitted parameters ended on a bound; `items` names them.
+    AtBound => "at_bound",
+    /// Calibration: a survey's measured P80 is not below its F80, so it has no operating work index; `items` names the surveys.
+    WorkIndexUndefined => "work_index_undefined",
 }
 
 impl utoipa::PartialSchema for WarningCode {

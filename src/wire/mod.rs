@@ -7,6 +7,7 @@
 //! the schema.
 
 pub mod analysis;
+mod calibrate;
 mod cycle;
 mod dynamics;
 mod kinematics;
@@ -17,6 +18,7 @@ mod request;
 mod size_reduction;
 mod trajectory;
 
+pub use calibrate::*;
 pub use cycle::*;
 pub use dynamics::*;
 pub use kinematics::*;
