@@ -26,6 +26,9 @@ pub enum Command {
     Serve(ServeArgs),
     /// Analyse one request file without a server and print the same JSON as `POST /v1/cycle`.
     Run(RunArgs),
+    /// Run a sweep file (the body of `POST /v1/sweep`), or one shard of it, printing NDJSON;
+    /// or `--merge` shard outputs into the full answer.
+    Sweep(SweepArgs),
 }
 
 /// Options of the HTTP server.
@@ -157,6 +160,34 @@ pub struct RunArgs {
     pub limits: Limits,
 }
 
+/// Options of `sweep`.
+#[derive(Debug, Clone, Args)]
+pub struct SweepArgs {
+    /// Sweep file (JSON, the body of `POST /v1/sweep`); `-` reads standard input.
+    #[arg(long, short, required_unless_present = "merge", conflicts_with = "merge")]
+    pub input: Option<PathBuf>,
+    /// Only the points with `index % N == I`, given as `I/N` (e.g. `--shard 2/8`); the last line
+    /// says which shard it was, for `--merge`.
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Join the NDJSON outputs of every shard of one sweep into the full JSON answer.
+    #[arg(long, num_args = 1.., value_name = "FILES")]
+    pub merge: Vec<PathBuf>,
+    #[command(flatten)]
+    pub limits: Limits,
+}
+
+/// `I/N` with 0 ≤ I < N.
+pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: give the shard as I/N, e.g. 0/4"))?;
+    let i: usize = i.trim().parse().map_err(|_| format!("`{s}`: I is not a whole number"))?;
+    let n: usize = n.trim().parse().map_err(|_| format!("`{s}`: N is not a whole number"))?;
+    if n == 0 || i >= n {
+        return Err(format!("`{s}`: need 0 ≤ I < N"));
+    }
+    Ok((i, n))
+}
+
 /// Bounds on the work of one request (bad or huge input must never hang the service).
 #[derive(Debug, Clone, Args)]
 pub struct Limits {
@@ -174,6 +205,20 @@ pub struct Limits {
     /// `Retry-After` (no queue). 0 refuses every analysis (maintenance).
     #[arg(long, env = "CRUSHER_MAX_CONCURRENT", default_value_t = DEFAULT_MAX_CONCURRENT)]
     pub max_concurrent: usize,
+    /// Most points in one sweep (`POST /v1/sweep`, `crusher-cycle sweep`).
+    #[arg(long, env = "CRUSHER_MAX_SWEEP_POINTS", default_value_t = DEFAULT_MAX_SWEEP_POINTS)]
+    pub max_sweep_points: usize,
+    /// Most time samples over all the points of one sweep.
+    #[arg(long, env = "CRUSHER_MAX_SWEEP_SAMPLES", default_value_t = DEFAULT_MAX_SWEEP_SAMPLES)]
+    pub max_sweep_samples: u64,
+    /// Threads one sweep computes on (0: one per core). On the server each thread takes one of
+    /// the `--max-concurrent` permits; a sweep takes what is free, at least one.
+    #[arg(long, env = "CRUSHER_SWEEP_THREADS", default_value_t = 0)]
+    pub sweep_threads: usize,
+    /// Server: longest computation of one sweep (milliseconds); beyond it the JSON answer is a
+    /// 504 and the stream ends with `{"done": false, …}`; the remaining points are not computed.
+    #[arg(long, env = "CRUSHER_SWEEP_TIMEOUT_MS", default_value_t = DEFAULT_SWEEP_TIMEOUT_MS)]
+    pub sweep_timeout_ms: u64,
 }
 
 /// 16 MiB: room for a sampled trajectory of ~100 000 poses.
@@ -185,6 +230,12 @@ pub const DEFAULT_MAX_SAMPLES: usize = 1_000_000;
 pub const DEFAULT_TIMEOUT_MS: u64 = 30_000;
 /// Analyses are CPU-bound: a few per core keeps latency bounded; the rest get 503 and retry.
 pub const DEFAULT_MAX_CONCURRENT: usize = 8;
+/// 1024 points: a 32 × 32 grid; the JSON answer holds every point.
+pub const DEFAULT_MAX_SWEEP_POINTS: usize = 1024;
+/// Four single requests' worth of samples (1024 loaded-example points are 0.4 million).
+pub const DEFAULT_MAX_SWEEP_SAMPLES: u64 = 4 * DEFAULT_MAX_SAMPLES as u64;
+/// 5 min: a designer's grid, not a batch job (shard those with `crusher-cycle sweep --shard`).
+pub const DEFAULT_SWEEP_TIMEOUT_MS: u64 = 300_000;
 /// Seconds a refused (503) client is told to wait (`Retry-After`).
 pub const RETRY_AFTER_S: u64 = 1;
 /// Below Kubernetes' default 30 s grace period, leaving time for the preStop pause.
@@ -193,6 +244,23 @@ pub const DEFAULT_DRAIN_TIMEOUT_S: u64 = 20;
 impl Limits {
     pub fn timeout(&self) -> Duration {
         Duration::from_millis(self.timeout_ms)
+    }
+
+    pub fn sweep_timeout(&self) -> Duration {
+        Duration::from_millis(self.sweep_timeout_ms)
+    }
+
+    /// The sweep bounds of the engine.
+    pub fn sweep(&self) -> crate::engine::sweep::SweepLimits {
+        crate::engine::sweep::SweepLimits { max_points: self.max_sweep_points, max_samples: self.max_sweep_samples }
+    }
+
+    /// Threads for one sweep: `sweep_threads`, or one per core when 0.
+    pub fn sweep_threads(&self) -> usize {
+        match self.sweep_threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            n => n,
+        }
     }
 }
 
@@ -203,6 +271,10 @@ impl Default for Limits {
             max_samples: DEFAULT_MAX_SAMPLES,
             timeout_ms: DEFAULT_TIMEOUT_MS,
             max_concurrent: DEFAULT_MAX_CONCURRENT,
+            max_sweep_points: DEFAULT_MAX_SWEEP_POINTS,
+            max_sweep_samples: DEFAULT_MAX_SWEEP_SAMPLES,
+            sweep_threads: 0,
+            sweep_timeout_ms: DEFAULT_SWEEP_TIMEOUT_MS,
         }
     }
 }

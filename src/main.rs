@@ -6,6 +6,7 @@ fn main() {
     let args = Cli::parse();
     match args.command {
         Some(Command::Run(run)) => std::process::exit(cli::run(&run)),
+        Some(Command::Sweep(sweep)) => std::process::exit(cli::sweep(&sweep)),
         Some(Command::Serve(serve)) => server::main(serve),
         None => server::main(args.serve),
     }

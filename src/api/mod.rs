@@ -12,6 +12,7 @@ pub mod output;
 pub mod routes;
 pub mod state;
 pub mod ui;
+pub mod sweep;
 
 use axum::extract::DefaultBodyLimit;
 use axum::routing::{get, post};
@@ -43,6 +44,7 @@ pub fn app(config: impl Into<AppConfig>) -> Router {
         .route("/v1/dynamics", post(routes::dynamics))
         .route("/v1/cycle", post(routes::cycle))
         .merge(ui::routes())
+        .route("/v1/sweep", post(sweep::sweep))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)
         .method_not_allowed_fallback(routes::method_not_allowed)

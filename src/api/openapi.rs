@@ -18,10 +18,11 @@ use super::routes;
     modifiers(&PaperExample, &ShapeableResponses),
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
-        super::metrics::metrics),
+        super::sweep::sweep, super::metrics::metrics),
     components(schemas(Problem, CycleRequest, KinematicsResponse, DynamicsResponse, CycleResponse, WarningDto,
         WorkspaceResponse, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse,
-        SizeReductionRequest, SizeReductionResponse)),
+        SizeReductionRequest, SizeReductionResponse, SweepRequest, crate::engine::sweep::SweepReport,
+        crate::engine::sweep::SweepPoint, crate::engine::sweep::SweepEnd)),
     tags(
         (name = "analysis", description = "Cycle analyses"),
         (name = "examples", description = "Ready-made requests"),

@@ -8,6 +8,7 @@ mod cycle;
 mod dynamics;
 mod kinematics;
 pub mod progress;
+pub mod sweep;
 
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
 pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};

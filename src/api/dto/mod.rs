@@ -9,6 +9,7 @@ mod dynamics;
 mod kinematics;
 mod request;
 mod size_reduction;
+mod sweep;
 mod trajectory;
 
 pub use cycle::*;
@@ -16,4 +17,5 @@ pub use dynamics::*;
 pub use kinematics::*;
 pub use request::*;
 pub use size_reduction::*;
+pub use sweep::*;
 pub use trajectory::*;
