@@ -11,8 +11,8 @@ pub mod openapi;
 pub mod output;
 pub mod routes;
 pub mod state;
-pub mod ui;
 pub mod sweep;
+pub mod ui;
 
 use axum::extract::DefaultBodyLimit;
 use axum::routing::{get, post};
