@@ -7,12 +7,13 @@ use super::dto::{
     SizeReductionRequest, SizeReductionResponse, WarningDto, WorkspaceResponse,
 };
 use super::error::ApiError;
+use super::extract::IgnoredFields;
 use crate::config::Limits;
 use crate::engine::{
     check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError,
 };
 use crate::model::chamber::Capacity;
-use crate::model::forward_kinematics::forward_kinematics_series;
+use crate::model::forward_kinematics::{forward_kinematics_series, FkError};
 use crate::model::math::Vec3;
 use crate::model::trajectory::{fit_harmonic, OmegaChoice};
 use crate::model::validation::{finite_slice, ValidationError};
@@ -20,7 +21,7 @@ use crate::model::validation::{finite_slice, ValidationError};
 /// `POST /v1/kinematics`.
 pub fn kinematics(
     request: &CycleRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<KinematicsResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;
@@ -33,7 +34,7 @@ pub fn kinematics(
 /// kinematics summary of the cycle.
 pub fn workspace(
     request: &CycleRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<WorkspaceResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;
@@ -46,7 +47,7 @@ pub fn workspace(
 /// `POST /v1/trajectory/fit`: harmonic least-squares fit of sampled poses (MODEL.md §2).
 pub fn trajectory_fit(
     request: &FitRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<FitResponse, ApiError> {
     let home = match &request.home {
@@ -85,11 +86,14 @@ pub fn trajectory_fit(
 /// `POST /v1/forward-kinematics`: poses from measured leg lengths, warm-started sample to sample.
 pub fn forward_kinematics(
     request: &ForwardKinematicsRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<ForwardKinematicsResponse, ApiError> {
     let (design, rows, start, options) = request.to_model(limits.max_samples)?;
     let solutions = forward_kinematics_series(&design, &rows, start, &options).map_err(|(k, e)| {
+        if e == FkError::Cancelled {
+            return crate::engine::EngineError::Cancelled { t: None }.into();
+        }
         let field = match request.lengths {
             LegLengthsDto::One(_) => "lengths".to_string(),
             LegLengthsDto::Series(_) => format!("lengths[{k}]"),
@@ -147,6 +151,7 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
                     count: hits.len(),
                     first_time: when(first),
                     last_time: when(last),
+                    items: Vec::new(),
                 });
             }
         }
@@ -157,7 +162,7 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
 /// `POST /v1/dynamics`: the kinematics plus driving forces, power and no-load energy.
 pub fn dynamics(
     request: &CycleRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<DynamicsResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;
@@ -171,7 +176,11 @@ pub fn dynamics(
 /// crushing wrench (engine/cycle.rs) and the loaded and no-load forces
 /// (`engine::run_loaded_dynamics`); errors inside the section name
 /// `crushing.<field>`.
-pub fn cycle(request: &CycleRequest, ignored_fields: &[String], limits: &Limits) -> Result<CycleResponse, ApiError> {
+pub fn cycle(
+    request: &CycleRequest,
+    ignored_fields: &IgnoredFields,
+    limits: &Limits,
+) -> Result<CycleResponse, ApiError> {
     let input = request.to_model(limits.max_samples)?;
     let period = crate::engine::period(&input);
     let Some(crushing) = &request.crushing else {
@@ -261,16 +270,28 @@ fn prefix(e: ApiError, parent: &str) -> ApiError {
     }
 }
 
-/// One `unknown_field` warning per request field that was not recognised (likely a typo).
-pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item = WarningDto> + '_ {
-    ignored_fields.iter().map(|path| WarningDto {
-        code: "unknown_field".to_string(),
-        message: format!("request field `{path}` is not recognised and was ignored"),
-        leg: None,
-        count: 0,
-        first_time: None,
-        last_time: None,
-    })
+/// One `unknown_field` warning for the request fields that were not recognised (likely
+/// typos): `count` of them, the first [`super::extract::MAX_LISTED_FIELDS`] paths in `items`.
+pub fn ignored_field_warnings(ignored_fields: &IgnoredFields) -> impl Iterator<Item = WarningDto> + '_ {
+    let message = match ignored_fields.paths.as_slice() {
+        [path] if ignored_fields.total == 1 => format!("request field `{path}` is not recognised and was ignored"),
+        paths => format!(
+            "{} request fields are not recognised and were ignored (the first {} are in `items`)",
+            ignored_fields.total,
+            paths.len()
+        ),
+    };
+    (ignored_fields.total > 0)
+        .then(|| WarningDto {
+            code: "unknown_field".to_string(),
+            message,
+            leg: None,
+            count: ignored_fields.total,
+            first_time: None,
+            last_time: None,
+            items: ignored_fields.paths.clone(),
+        })
+        .into_iter()
 }
 
 /// `POST /v1/size-reduction`, and the `crushing` section of a cycle: the feed through the zones

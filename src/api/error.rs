@@ -64,6 +64,18 @@ pub enum ApiError {
     },
     /// A bug: logged, not detailed to the client.
     Internal(String),
+    /// No API key, or not one of the keys (`--api-keys-file`).
+    Unauthorized {
+        invalid_token: bool,
+    },
+    /// The request body arrived slower than `--body-min-rate`.
+    BodyTimeout {
+        limit_ms: u64,
+    },
+    /// Too many request bodies in flight (`--max-inflight-body-bytes`); retry after the given seconds.
+    BodyBudget {
+        retry_after_s: u64,
+    },
 }
 
 impl ApiError {
@@ -80,6 +92,9 @@ impl ApiError {
             ApiError::Overloaded { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Timeout { .. } => StatusCode::GATEWAY_TIMEOUT,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            ApiError::Unauthorized { .. } => StatusCode::UNAUTHORIZED,
+            ApiError::BodyTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
+            ApiError::BodyBudget { .. } => StatusCode::SERVICE_UNAVAILABLE,
         }
     }
 
@@ -96,6 +111,9 @@ impl ApiError {
             ApiError::Overloaded { .. } => ("overloaded", "Service overloaded"),
             ApiError::Timeout { .. } => ("timeout", "Computation timed out"),
             ApiError::Internal(_) => ("internal", "Internal server error"),
+            ApiError::Unauthorized { .. } => ("unauthorized", "API key required"),
+            ApiError::BodyTimeout { .. } => ("body-timeout", "Request body too slow"),
+            ApiError::BodyBudget { .. } => ("overloaded", "Service overloaded"),
         }
     }
 
@@ -128,20 +146,85 @@ impl ApiError {
                 format!("the analysis did not finish within {limit_ms} ms; ask for fewer samples")
             }
             ApiError::Internal(_) => "an internal error occurred; it has been logged".to_string(),
+            ApiError::Unauthorized { invalid_token: false } => {
+                "this route requires an API key: send `Authorization: Bearer <key>`".to_string()
+            }
+            ApiError::Unauthorized { invalid_token: true } => "the API key is not valid".to_string(),
+            ApiError::BodyTimeout { limit_ms } => format!(
+                "the request body did not arrive in time ({limit_ms} ms plus its size at the minimum upload rate)"
+            ),
+            ApiError::BodyBudget { retry_after_s } => {
+                format!("too many request bodies are being received; retry after {retry_after_s} s")
+            }
         };
         Problem {
             problem_type: format!("urn:crusher-cycle:problem:{slug}"),
             title: title.to_string(),
             status: self.status().as_u16(),
-            detail,
-            field: field.filter(|f| !f.is_empty()),
-            reason,
+            detail: clip_message(&detail),
+            field: field.filter(|f| !f.is_empty()).map(|f| clip(&f)),
+            reason: reason.map(|r| clip_message(&r)),
         }
     }
 }
 
+/// Most characters of the request quoted back in an error (a field path, a `quoted` value).
+pub const MAX_QUOTE_CHARS: usize = 100;
+/// Most characters of a whole error message.
+pub const MAX_MESSAGE_CHARS: usize = 1000;
+
+/// `s` cut to [`MAX_QUOTE_CHARS`] characters (with `…` when cut).
+pub fn clip(s: &str) -> String {
+    clip_to(s, MAX_QUOTE_CHARS)
+}
+
+fn clip_to(s: &str, max: usize) -> String {
+    match s.char_indices().nth(max) {
+        Some((i, _)) => format!("{}…", &s[..i]),
+        None => s.to_string(),
+    }
+}
+
+/// An error message with every `quoted` part (serde and our own messages quote input between
+/// backticks) cut to [`MAX_QUOTE_CHARS`] and the whole to [`MAX_MESSAGE_CHARS`]: a 1 MB string in
+/// a request never comes back in its error.
+pub fn clip_message(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(MAX_MESSAGE_CHARS + 8));
+    for (k, part) in message.split('`').enumerate() {
+        if k > 0 {
+            out.push('`');
+        }
+        // Odd parts are between backticks.
+        out.push_str(&if k % 2 == 1 { clip(part) } else { clip_to(part, MAX_MESSAGE_CHARS) });
+        if out.len() > 4 * MAX_MESSAGE_CHARS {
+            break;
+        }
+    }
+    clip_to(&out, MAX_MESSAGE_CHARS)
+}
+
+/// A problem+json answer for a bare `status` (an error answer that came without a body).
+pub fn status_problem(status: StatusCode) -> Response {
+    let title = status.canonical_reason().unwrap_or("Error").to_string();
+    let problem = Problem {
+        problem_type: "about:blank".to_string(),
+        detail: format!("{} {title}", status.as_u16()),
+        title,
+        status: status.as_u16(),
+        field: None,
+        reason: None,
+    };
+    let body = serde_json::to_vec(&problem).unwrap_or_default();
+    let mut response = (status, body).into_response();
+    response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+    response
+}
+
 impl From<ValidationError> for ApiError {
     fn from(e: ValidationError) -> Self {
+        if e.is_cancelled() {
+            return ApiError::Unanalysable(EngineError::Cancelled { t: None });
+        }
         ApiError::Invalid(e)
     }
 }
@@ -165,8 +248,22 @@ impl IntoResponse for ApiError {
         let mut response = (self.status(), body).into_response();
         let headers = response.headers_mut();
         headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
-        if let ApiError::Overloaded { retry_after_s } = self {
-            headers.insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
+        match self {
+            ApiError::Overloaded { retry_after_s } | ApiError::BodyBudget { retry_after_s } => {
+                headers.insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
+            }
+            ApiError::Unauthorized { invalid_token } => {
+                let challenge = if invalid_token {
+                    r#"Bearer realm="crusher-cycle", error="invalid_token""#
+                } else {
+                    r#"Bearer realm="crusher-cycle""#
+                };
+                headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static(challenge));
+            }
+            ApiError::BodyTimeout { .. } => {
+                headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+            }
+            _ => {}
         }
         response
     }

@@ -4,6 +4,7 @@
 use utoipa::openapi::{RefOr, Schema};
 use utoipa::{Modify, OpenApi};
 
+use super::auth::BearerScheme;
 use super::dto::*;
 use super::error::Problem;
 use super::routes;
@@ -15,7 +16,7 @@ use super::routes;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
-    modifiers(&PaperExample, &ShapeableResponses),
+    modifiers(&PaperExample, &ShapeableResponses, &BearerScheme),
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
         super::metrics::metrics),

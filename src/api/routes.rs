@@ -72,7 +72,7 @@ pub async fn loaded_example() -> impl IntoResponse {
         AnalysisErrors,
     ))]
 pub async fn kinematics(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
-    shaped_analysis(state, body, analysis::kinematics).await
+    shaped_analysis(state, body, analysis::kinematics, KINEMATICS_BYTES_PER_SAMPLE).await
 }
 
 /// Workspace check of a cycle: every leg's length range against its stroke, the worst
@@ -114,7 +114,7 @@ pub async fn trajectory_fit(
         JsonOrCsv::Csv(csv) => {
             let Query(query) =
                 query.map_err(|e| ApiError::Shape { field: "query".to_string(), reason: e.body_text() })?;
-            (query.into_request(csv)?, Vec::new())
+            (query.into_request(csv)?, Default::default())
         }
     };
     run_blocking(&state, move || analysis::trajectory_fit(&request, &ignored, &limits)).await.map(Json)
@@ -166,7 +166,7 @@ pub async fn size_reduction(
         AnalysisErrors,
     ))]
 pub async fn dynamics(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
-    shaped_analysis(state, body, analysis::dynamics).await
+    shaped_analysis(state, body, analysis::dynamics, DYNAMICS_BYTES_PER_SAMPLE).await
 }
 
 /// Everything about one cycle, for dashboards: the kinematics, driving forces, power and
@@ -181,7 +181,7 @@ pub async fn dynamics(State(state): State<AppState>, body: ApiJson<CycleRequest>
         AnalysisErrors,
     ))]
 pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
-    shaped_analysis(state, body, analysis::cycle).await
+    shaped_analysis(state, body, analysis::cycle, CYCLE_BYTES_PER_SAMPLE).await
 }
 
 /// The error answers every analysis endpoint shares (each path adds its own 422 reasons).
@@ -212,15 +212,51 @@ pub enum AnalysisErrors {
 async fn shaped_analysis<T: serde::Serialize + 'static>(
     state: AppState,
     body: ApiJson<CycleRequest>,
-    analysis: fn(&CycleRequest, &[String], &crate::config::Limits) -> Result<T, ApiError>,
+    analysis: fn(&CycleRequest, &super::extract::IgnoredFields, &crate::config::Limits) -> Result<T, ApiError>,
+    bytes_per_sample: usize,
 ) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
+    check_response_size(&body.value, bytes_per_sample, limits.max_response_bytes)?;
     run_blocking(&state, move || {
         let response = analysis(&body.value, &body.ignored_fields, &limits)?;
         render(&response, body.value.output.as_ref(), false)
     })
     .await
     .map(json_bytes)
+}
+
+/// Upper bounds of the JSON bytes per returned sample with every series (the golden answers of
+/// the examples: 505–529 B kinematics, 755–782 B dynamics, 759–1165 B cycle, plus a margin for
+/// longer numbers).
+const KINEMATICS_BYTES_PER_SAMPLE: usize = 650;
+const DYNAMICS_BYTES_PER_SAMPLE: usize = 950;
+const CYCLE_BYTES_PER_SAMPLE: usize = 1400;
+
+/// Refuse, before computing, a full-series answer estimated over `--max-response-bytes`
+/// (422 naming `time`). With `output.fields` the answer may be a summary: no estimate.
+fn check_response_size(request: &CycleRequest, bytes_per_sample: usize, limit: usize) -> Result<(), ApiError> {
+    if request.output.as_ref().is_some_and(|o| o.fields.is_some()) {
+        return Ok(());
+    }
+    let every = request.output.as_ref().map_or(1, |o| o.every.max(1)) as f64;
+    let time = &request.time;
+    let samples = ((time.end - time.start) / time.step).floor() + 1.0;
+    if !(samples.is_finite() && samples >= 1.0) {
+        return Ok(()); // a bad grid is reported by the validation, naming its field
+    }
+    let returned = (samples / every).ceil();
+    let estimate = returned * bytes_per_sample as f64;
+    if estimate > limit as f64 {
+        return Err(crate::model::validation::ValidationError::new(
+            "time",
+            format!(
+                "the answer would be about {estimate:.0} bytes ({returned} samples × ~{bytes_per_sample} bytes), over the \
+                 limit of {limit} bytes (--max-response-bytes): ask for fewer samples, `output.every` > 1 or `output.fields`"
+            ),
+        )
+        .into());
+    }
+    Ok(())
 }
 
 /// A JSON body already serialised (on the blocking thread, where the CPU work belongs).
@@ -252,19 +288,28 @@ where
             self.0.cancel();
         }
     }
-    let flag = CancelFlag::new();
+    // A child of the server's drain flag: the end of the drain cancels every analysis at once.
+    let flag: CancelFlag = state.shutdown.child();
     let _cancel_on_drop = CancelOnDrop(flag.clone());
     let span = tracing::Span::current();
     let metrics = state.metrics.clone();
+    let cancelled = flag.clone();
     let task = tokio::task::spawn_blocking(move || {
-        let (result, samples) = progress::track(flag, || span.in_scope(work));
-        metrics.add_samples(samples);
+        let (result, counts) = progress::track(flag, || span.in_scope(work));
+        metrics.add_samples(counts.samples);
+        // The slot is held until the work has really stopped (every long loop checks the flag
+        // within a few ms, model/progress.rs), so the CPU is never oversubscribed by abandoned work.
         drop(permit);
         result
     });
     let limit_ms = state.limits.timeout_ms;
     match tokio::time::timeout(state.limits.timeout(), task).await {
         Ok(Ok(Err(ApiError::Unanalysable(EngineError::Cancelled { .. })))) | Err(_) => {
+            state.metrics.heavy_timed_out();
+            Err(ApiError::Timeout { limit_ms })
+        }
+        // Whatever a loop made of its cancellation, a raised flag means the answer is cut short.
+        Ok(Ok(Err(_))) if cancelled.is_cancelled() => {
             state.metrics.heavy_timed_out();
             Err(ApiError::Timeout { limit_ms })
         }

@@ -7,13 +7,14 @@ mod columns;
 mod cycle;
 mod dynamics;
 mod kinematics;
-pub mod progress;
 
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
 pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
 
 use std::fmt;
+
+pub use crate::model::progress;
 
 use crate::model::design::Design;
 use crate::model::dynamics::LegModel;
@@ -60,9 +61,10 @@ pub enum EngineError {
         quantity: String,
         t: Option<f64>,
     },
-    /// The computation was cancelled at time `t` (request timed out or abandoned); see [`progress`].
+    /// The computation was cancelled (request timed out or abandoned, drain over), at sample
+    /// time `t` when known; see [`progress`].
     Cancelled {
-        t: f64,
+        t: Option<f64>,
     },
 }
 
@@ -84,7 +86,7 @@ impl fmt::Display for EngineError {
                 }
                 write!(f, ": the inputs are outside the range the model can represent")
             }
-            EngineError::Cancelled { t } => write!(f, "the computation was cancelled at t = {t} s"),
+            EngineError::Cancelled { t } => progress::Cancelled { t: *t }.fmt(f),
         }
     }
 }
@@ -93,7 +95,16 @@ impl std::error::Error for EngineError {}
 
 impl From<ValidationError> for EngineError {
     fn from(e: ValidationError) -> Self {
+        if e.is_cancelled() {
+            return EngineError::Cancelled { t: None };
+        }
         EngineError::Invalid(e)
+    }
+}
+
+impl From<progress::Cancelled> for EngineError {
+    fn from(e: progress::Cancelled) -> Self {
+        EngineError::Cancelled { t: e.t }
     }
 }
 

@@ -87,6 +87,14 @@ pub enum FkError {
     Singular { condition: f64 },
     /// A top joint landed on its base joint.
     DegenerateLeg { leg: usize },
+    /// The computation was cancelled ([`crate::model::progress`]).
+    Cancelled,
+}
+
+impl From<crate::model::progress::Cancelled> for FkError {
+    fn from(_: crate::model::progress::Cancelled) -> Self {
+        FkError::Cancelled
+    }
 }
 
 impl std::fmt::Display for FkError {
@@ -101,6 +109,7 @@ impl std::fmt::Display for FkError {
                 "the pose is singular (cond(J_x) = {condition:.3e}, or β = ±90° where Euler angles are undefined): the lengths do not determine a pose"
             ),
             FkError::DegenerateLeg { leg } => write!(f, "leg {} has zero length during the iteration", leg + 1),
+            FkError::Cancelled => write!(f, "the computation was cancelled"),
         }
     }
 }
@@ -146,6 +155,7 @@ pub fn forward_kinematics(
     let mut q = UnitQuaternion::from_matrix(&start.1);
     let max_translation = 0.5 * lengths.iter().fold(0.0_f64, |m, l| m.max(*l));
     for iteration in 0..=options.max_iterations {
+        crate::model::progress::work(1)?; // a unit per Newton iteration (model/progress.rs)
         let r = *q.to_rotation_matrix().matrix();
         let (res, jac) = residuals(design, lengths, &p, &r)?;
         let residual = res.amax();

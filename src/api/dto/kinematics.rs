@@ -54,6 +54,10 @@ pub struct WarningDto {
     /// Last time concerned (s).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_time: Option<f64>,
+    /// What the warning lists, at most 20 entries (e.g. the first unrecognised field paths of
+    /// `unknown_field`, whose `count` is the total); absent when empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub items: Vec<String>,
 }
 
 /// Per-leg extremes (arrays of six, leg 1 first) and warnings.
@@ -104,6 +108,7 @@ impl From<&Warning> for WarningDto {
             count: w.count,
             first_time: w.first_time,
             last_time: w.last_time,
+            items: Vec::new(),
         }
     }
 }

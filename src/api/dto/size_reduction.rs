@@ -377,7 +377,15 @@ pub struct SizeReductionResponse {
 
 /// A request-level warning.
 pub(crate) fn remark(code: &str, message: String) -> WarningDto {
-    WarningDto { code: code.to_string(), message, leg: None, count: 0, first_time: None, last_time: None }
+    WarningDto {
+        code: code.to_string(),
+        message,
+        leg: None,
+        count: 0,
+        first_time: None,
+        last_time: None,
+        items: Vec::new(),
+    }
 }
 
 /// `Quantile` → size, recording a warning when it lies below the finest sieve.

@@ -484,6 +484,7 @@ impl HeightGaps {
             let theta = chamber.sector_angle(s);
             let (mut g_max, mut g_min, mut i_max, mut i_min) = (f64::NEG_INFINITY, f64::INFINITY, 0, 0);
             for i in 0..motion.len() {
+                crate::model::progress::work(1)?; // one gap root per unit (model/progress.rs)
                 let g = chamber.gap_at(motion, i, z, theta)?.gap;
                 if g > g_max {
                     (g_max, i_max) = (g, i);

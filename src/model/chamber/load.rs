@@ -98,6 +98,7 @@ impl CrushingLoad {
         let mut force = Vec::with_capacity(motion.len());
         let mut moment = Vec::with_capacity(motion.len());
         for (i, m) in motion.samples().iter().enumerate() {
+            crate::model::progress::work(zones.iter().map(|z| z.cells.len() as u64).sum())?; // a unit per cell (model/progress.rs)
             let (mut f, mut n) = (Vec3::zeros(), Vec3::zeros());
             for (k, zone) in zones.iter().enumerate() {
                 for (s, cell) in zone.cells.iter().enumerate() {

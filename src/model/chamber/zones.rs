@@ -236,6 +236,7 @@ impl ChamberCycle {
             for s in 0..chamber.sectors {
                 let (mut v_max, mut v_min, mut area) = (f64::NEG_INFINITY, f64::INFINITY, 0.0);
                 for i in 0..motion.len() {
+                    crate::model::progress::work(1)?; // one cell at one sample per unit (model/progress.rs)
                     let st = chamber
                         .cell_state(&motion.sample(i), bottom, top, s)
                         .map_err(|f| f.failure.at(motion.time(i), f.z, f.theta))?;
