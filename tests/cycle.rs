@@ -436,3 +436,50 @@ fn feed_level_scan_across_a_zone_appearance_is_smooth() {
         assert!(de < 2e-3, "E1 step {k}: {:.3e} ({e1:?})", de);
     }
 }
+
+/// Point 5 of issue 14: with a chamber `energy.total` is the loaded actuator energy per cycle and
+/// E1 + E0 is `crushing_plus_no_load`; with zones by hand the total is E1 + E0, and
+/// `total_basis` says which.
+#[test]
+fn total_energy_is_what_the_actuators_draw_under_load() {
+    let r = cycle(&loaded_example());
+    let e = &r["energy"];
+    assert_eq!(e["total_basis"], "loaded_actuators");
+    let period = num(&e["period"]);
+    let loaded = num(&e["loaded"]) * period / num(&e["integrated_time"]);
+    assert!((num(&e["total"]) - loaded).abs() < 1e-12 * loaded);
+    let e1_e0 = num(&e["crushing"]) + num(&e["no_load_per_cycle"]);
+    assert!((num(&e["crushing_plus_no_load"]) - e1_e0).abs() < 1e-12 * e1_e0);
+    // η = 0 here: legs braking under load give nothing back, so the total exceeds E1 + E0.
+    assert!(num(&e["total"]) > e1_e0);
+    assert!((num(&e["total_power"]) - num(&e["total"]) / period).abs() < 1e-9 * num(&e["total_power"]));
+
+    let mut hand: Value = serde_json::from_str(crusher_cycle::api::routes::PAPER_EXAMPLE).unwrap();
+    hand["time"]["step"] = json!(0.02);
+    let h = cycle(&hand);
+    let e = &h["energy"];
+    assert_eq!(e["total_basis"], "crushing_plus_no_load");
+    assert_eq!(num(&e["total"]), num(&e["crushing_plus_no_load"]));
+}
+
+/// Point 6 of issue 14: the default breakage law at ε outside [0.1, 0.3] says so, naming the
+/// zones; the same parameters given in the request carry no range.
+#[test]
+fn default_breakage_outside_its_range_is_flagged() {
+    let r = cycle(&loaded_example());
+    let eps = column(&r["chamber"]["zones"]["epsilon"]);
+    let warnings = r["size_reduction"]["warnings"].as_array().unwrap();
+    let w = warnings.iter().find(|w| w["code"] == "outside_calibrated_range").expect("warning present");
+    let items: Vec<usize> = w["items"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+    let expected: Vec<usize> = (0..eps.len()).filter(|&k| eps[k] > 0.0 && !(0.1..=0.3).contains(&eps[k])).collect();
+    assert!(!expected.is_empty());
+    assert_eq!(items, expected);
+    let mut given = loaded_example();
+    given["crushing"]["breakage"] = json!({ "a1": 5.74, "a2": -14.35, "a3": 0.152, "a4": -0.505 });
+    let g = cycle(&given);
+    assert!(g["size_reduction"]["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|w| w["code"] != "outside_calibrated_range"));
+}

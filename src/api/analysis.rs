@@ -147,6 +147,7 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
                     count: hits.len(),
                     first_time: when(first),
                     last_time: when(last),
+                    items: Vec::new(),
                 });
             }
         }
@@ -270,6 +271,7 @@ pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item =
         count: 0,
         first_time: None,
         last_time: None,
+        items: Vec::new(),
     })
 }
 
@@ -312,6 +314,29 @@ pub fn size_reduction(
             feed_sigma: z.feed_spread,
             p80,
         });
+    }
+    // MODEL.md §6: the default breakage law holds for ε ≈ 0.1–0.3; say where it extrapolates.
+    // Parameters given in the request carry no range (the request states none).
+    if request.breakage.is_none() {
+        let (lo, hi) = crate::model::comminution::breakage::DEFAULT_EPSILON_RANGE;
+        let outside: Vec<usize> = (0..model.zones.len())
+            .filter(|&k| {
+                let e = model.zones[k].compression_ratio;
+                e > 0.0 && !(lo..=hi).contains(&e)
+            })
+            .collect();
+        if !outside.is_empty() {
+            let mut w = remark(
+                "outside_calibrated_range",
+                format!(
+                    "the default breakage parameters hold for ε in [{lo}, {hi}]; {} zone(s) (indices in `items`) run outside it, so their breakage is an extrapolation: calibrate `breakage` for this chamber",
+                    outside.len()
+                ),
+            );
+            w.count = outside.len();
+            w.items = outside;
+            warnings.push(w);
+        }
     }
     let f80 = quantile_size(model.feed.quantile(classes, 0.8), "F80", finest, &mut warnings);
     let f50 = quantile_size(model.feed.quantile(classes, 0.5), "F50", finest, &mut warnings);

@@ -54,6 +54,9 @@ pub struct WarningDto {
     /// Last time concerned (s).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_time: Option<f64>,
+    /// Indices (0-based) of the items concerned, e.g. the zones of `outside_calibrated_range`; absent when none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub items: Vec<usize>,
 }
 
 /// Per-leg extremes (arrays of six, leg 1 first) and warnings.
@@ -104,6 +107,7 @@ impl From<&Warning> for WarningDto {
             count: w.count,
             first_time: w.first_time,
             last_time: w.last_time,
+            items: Vec::new(),
         }
     }
 }

@@ -21,8 +21,9 @@ pub struct SizeReductionRequest {
     pub zones: Vec<ZoneDto>,
     #[serde(default)]
     pub selection: SelectionDto,
+    /// Breakage law; absent: the defaults, which hold for ε in [0.1, 0.3] (warning `outside_calibrated_range` beyond).
     #[serde(default)]
-    pub breakage: BreakageDto,
+    pub breakage: Option<BreakageDto>,
     #[serde(default)]
     pub pressure: PressureDto,
     /// Mass throughput (kg/s), > 0; with a cycle frequency gives the crushing power's specific energy (kWh/t).
@@ -267,7 +268,7 @@ impl SizeReductionRequest {
             .collect::<Result<Vec<_>, _>>()?;
         let s = &self.selection;
         let selection = Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?;
-        let b = &self.breakage;
+        let b = &self.breakage.clone().unwrap_or_default();
         let breakage = Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?;
         let pressure = self.pressure.to_model().map_err(|e| e.at("pressure"))?;
         if let Some(t) = self.throughput {
@@ -384,7 +385,15 @@ pub struct SizeReductionResponse {
 
 /// A request-level warning.
 pub(crate) fn remark(code: &str, message: String) -> WarningDto {
-    WarningDto { code: code.to_string(), message, leg: None, count: 0, first_time: None, last_time: None }
+    WarningDto {
+        code: code.to_string(),
+        message,
+        leg: None,
+        count: 0,
+        first_time: None,
+        last_time: None,
+        items: Vec::new(),
+    }
 }
 
 /// `Quantile` → size, recording a warning when it lies below the finest sieve.

@@ -323,6 +323,7 @@ impl FitResponse {
                 count: 0,
                 first_time: None,
                 last_time: None,
+                items: Vec::new(),
             });
         }
         Self {
