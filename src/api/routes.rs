@@ -175,7 +175,7 @@ pub async fn calibrate(
     State(state): State<AppState>,
     body: ApiJson<CalibrateRequest>,
 ) -> Result<Json<CalibrationReport>, ApiError> {
-    run_blocking(&state, move || analysis::calibrate(&body.value, &body.ignored_fields)).await.map(Json)
+    run_blocking(&state, move || Ok(analysis::calibrate(&body.value, &body.ignored_fields)?)).await.map(Json)
 }
 
 /// Driving forces of the six actuators over the cycle (leg model per `leg_model`), per-leg and
