@@ -85,6 +85,8 @@ fn larger(a: f64, x: f64) -> f64 {
 }
 
 /// Index of the first value of `xs` that is not finite.
+// `x - x` is deliberate: the NaN/∞ test that vectorises (`is_finite` is a compare per value).
+#[allow(clippy::eq_op)]
 pub(super) fn first_non_finite(xs: &[f64]) -> Option<usize> {
     // x − x is 0 for every finite x and NaN for ±∞ and NaN: the sum is 0 iff all are finite.
     let finite = fold_wide(xs, 0.0, |sum, x| sum + (x - x), |a, b| a + b) == 0.0;

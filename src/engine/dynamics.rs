@@ -207,15 +207,7 @@ impl<'d> ForceCollector<'d> {
             leg_power_max,
             force_within_rating: above_rating.iter().all(|o| o.count == 0),
         };
-        Ok(DynamicsSeries {
-            kinematics,
-            force: force,
-            leg_power: leg_power,
-            power: power,
-            force_valid: valid,
-            energy,
-            summary,
-        })
+        Ok(DynamicsSeries { kinematics, force, leg_power, power, force_valid: valid, energy, summary })
     }
 }
 

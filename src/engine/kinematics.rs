@@ -231,8 +231,8 @@ impl<'d> KinematicsCollector<'d> {
                 warnings,
             },
             t: self.t,
-            pose: pose,
-            legs: legs,
+            pose,
+            legs,
             jacobian_condition: condition,
         })
     }

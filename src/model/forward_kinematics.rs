@@ -112,7 +112,7 @@ fn residuals(design: &Design, lengths: &[f64; LEG_COUNT], p: &Vec3, r: &Mat3) ->
         let arm = r * design.platform_joints[i];
         let leg = p + arm - design.base_joints[i]; // §3: L_i = p + R a_i − b_i
         let l = leg.norm();
-        if !(l >= MIN_LEG_LENGTH) {
+        if l.is_nan() || l < MIN_LEG_LENGTH {
             return Err(FkError::DegenerateLeg { leg: i });
         }
         let u = leg / l;

@@ -13,30 +13,39 @@ use super::lane::Lane;
 /// Largest |x| (rad) reduced here: the quotient `n < 2²⁰`, so `n · (33-bit part of π/2)` is exact.
 pub const REDUCTION_LIMIT: f64 = 1e6;
 
-// 2/π, and π/2 as 33-bit parts with tails (fdlibm `e_rem_pio2.c`).
-const FRAC_2_PI: f64 = 6.366_197_723_675_813_824_33e-1;
-const PIO2_1: f64 = 1.570_796_326_734_125_614_17;
-const PIO2_2: f64 = 6.077_100_506_303_965_976_60e-11;
-const PIO2_2T: f64 = 2.022_266_248_795_950_631_54e-21;
-const PIO2_3: f64 = 2.022_266_248_711_166_455_80e-21;
-const PIO2_3T: f64 = 8.478_427_660_368_899_569_97e-32;
-const TWO_POW_49: f64 = 562_949_953_421_312.0;
-/// `(y + 1.5·2⁵²) − 1.5·2⁵²` rounds |y| < 2⁵¹ to the nearest integer (ties to even).
-const ROUND: f64 = 6_755_399_441_055_744.0;
+// 2/π (fdlibm's `invpio2` is this very bit pattern, 0x3FE45F306DC9C883).
+use std::f64::consts::FRAC_2_PI;
 
-// Minimax coefficients of sin and cos on [−π/4, π/4] (fdlibm `k_sin.c`, `k_cos.c`).
-const S1: f64 = -1.666_666_666_666_663_243_48e-1;
-const S2: f64 = 8.333_333_333_322_489_461_24e-3;
-const S3: f64 = -1.984_126_982_985_794_931_34e-4;
-const S4: f64 = 2.755_731_370_707_006_767_89e-6;
-const S5: f64 = -2.505_076_025_340_686_341_95e-8;
-const S6: f64 = 1.589_690_995_211_550_102_21e-10;
-const C1: f64 = 4.166_666_666_666_660_190_37e-2;
-const C2: f64 = -1.388_888_888_887_410_957_49e-3;
-const C3: f64 = 2.480_158_728_947_672_941_78e-5;
-const C4: f64 = -2.755_731_435_139_066_330_35e-7;
-const C5: f64 = 2.087_572_321_298_174_827_90e-9;
-const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+use fdlibm::*;
+
+/// The fdlibm constants as published, digits and all: they are the reference's text, and each
+/// rounds to the bit pattern the algorithm was derived for.
+#[allow(clippy::excessive_precision)]
+mod fdlibm {
+    // π/2 as 33-bit parts with tails (fdlibm `e_rem_pio2.c`).
+    pub(super) const PIO2_1: f64 = 1.570_796_326_734_125_614_17;
+    pub(super) const PIO2_2: f64 = 6.077_100_506_303_965_976_60e-11;
+    pub(super) const PIO2_2T: f64 = 2.022_266_248_795_950_631_54e-21;
+    pub(super) const PIO2_3: f64 = 2.022_266_248_711_166_455_80e-21;
+    pub(super) const PIO2_3T: f64 = 8.478_427_660_368_899_569_97e-32;
+    pub(super) const TWO_POW_49: f64 = 562_949_953_421_312.0;
+    /// `(y + 1.5·2⁵²) − 1.5·2⁵²` rounds |y| < 2⁵¹ to the nearest integer (ties to even).
+    pub(super) const ROUND: f64 = 6_755_399_441_055_744.0;
+
+    // Minimax coefficients of sin and cos on [−π/4, π/4] (fdlibm `k_sin.c`, `k_cos.c`).
+    pub(super) const S1: f64 = -1.666_666_666_666_663_243_48e-1;
+    pub(super) const S2: f64 = 8.333_333_333_322_489_461_24e-3;
+    pub(super) const S3: f64 = -1.984_126_982_985_794_931_34e-4;
+    pub(super) const S4: f64 = 2.755_731_370_707_006_767_89e-6;
+    pub(super) const S5: f64 = -2.505_076_025_340_686_341_95e-8;
+    pub(super) const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+    pub(super) const C1: f64 = 4.166_666_666_666_660_190_37e-2;
+    pub(super) const C2: f64 = -1.388_888_888_887_410_957_49e-3;
+    pub(super) const C3: f64 = 2.480_158_728_947_672_941_78e-5;
+    pub(super) const C4: f64 = -2.755_731_435_139_066_330_35e-7;
+    pub(super) const C5: f64 = 2.087_572_321_298_174_827_90e-9;
+    pub(super) const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+}
 
 /// `(sin x, cos x)` of every lane.
 #[inline(always)]
@@ -92,7 +101,7 @@ pub fn sin_cos<S: Lane>(x: S) -> (S, S) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::lane::{F64x4, BATCH};
+    use crate::model::lane::F64x4;
     use proptest::prelude::*;
 
     /// Distance in units in the last place (of the larger magnitude).
@@ -118,8 +127,8 @@ mod tests {
         #[test]
         fn lanes_equal_the_one_sample_call(xs in proptest::array::uniform4(-2e6..2e6_f64)) {
             let (s, c) = sin_cos(F64x4(xs));
-            for j in 0..BATCH {
-                let (s1, c1) = sin_cos(xs[j]);
+            for (j, &x) in xs.iter().enumerate() {
+                let (s1, c1) = sin_cos(x);
                 prop_assert_eq!((s.0[j].to_bits(), c.0[j].to_bits()), (s1.to_bits(), c1.to_bits()));
             }
         }

@@ -240,7 +240,7 @@ fn piece_root(mantle: &LinerProfile, a: &Vec3, b: &Vec3, guess: f64, r_c: f64) -
     let qb = a.x * b.x + a.y * b.y - v0 * v1;
     let qc = b.x * b.x + b.y * b.y - v0 * v0;
     let discriminant = qb * qb - qa * qc;
-    if !(discriminant >= 0.0) || qa == 0.0 {
+    if discriminant.is_nan() || discriminant < 0.0 || qa == 0.0 {
         return None;
     }
     // Both roots without cancellation: q/qa and qc/q.

@@ -275,6 +275,8 @@ fn largest_magnitude<S: Lane>(m: &Matrix6<S>) -> S {
 
 /// `(J/scale)ᵀ(J/scale)`: the Gram matrix of the Jacobian scaled by `1/scale` (`scale` finite, > 0).
 #[inline(always)]
+// Index loops over the fixed six keep the unrolled operation order of the lockstep kernel visible.
+#[allow(clippy::needless_range_loop)]
 fn scaled_gram<S: Lane>(j: &Matrix6<S>, scale: S) -> Sym6<S> {
     // Multiply by the reciprocal unless it overflows (a subnormal `scale`).
     let inv = S::one() / scale;
@@ -381,6 +383,8 @@ fn rayleigh_quotient_steps<S: Lane>(a: &Sym6<S>, x: &PairVec6<S>) -> (Pair<S>, P
 /// lower part of `m` holds the unit lower-triangular `L`s; the pivots `D` are returned, with
 /// their reciprocals (for [`ldlt_solve`]: divisions are the slowest vector operation).
 #[inline(always)]
+// Index loops over the fixed six keep the unrolled operation order of the lockstep kernel visible.
+#[allow(clippy::needless_range_loop)]
 fn ldlt_in_place<S: Lane>(l: &mut PairSym6<S>) -> (PairVec6<S>, PairVec6<S>) {
     let mut d = [[S::zero(); 2]; 6];
     let mut inv_d = [[S::zero(); 2]; 6];

@@ -174,7 +174,8 @@ fn solve(t: &[f64], q: &[Vec6], omega: f64, order: usize) -> Result<Solution, Va
     }
     let r_a = tri.view((0, 0), (p, p)).into_owned();
     let diag = r_a.diagonal().map(f64::abs);
-    if !(diag.min() > RANK_TOL * diag.max()) {
+    // Rank deficient unless min > tol·max; a NaN on either side also fails the test.
+    if !matches!(diag.min().partial_cmp(&(RANK_TOL * diag.max())), Some(std::cmp::Ordering::Greater)) {
         return Err(ValidationError::new(
             "omega",
             format!(
@@ -256,7 +257,8 @@ fn estimate_omega(
                 .sum()
         })
         .collect();
-    if !(scores.iter().copied().fold(0.0, f64::max) > 0.0) {
+    // `f64::max` skips NaN and the fold starts at 0, so the maximum is a number, never NaN.
+    if scores.iter().copied().fold(0.0, f64::max) <= 0.0 {
         return Err(ValidationError::new(
             "t",
             "the samples do not vary: there is no frequency to estimate; give `omega`",

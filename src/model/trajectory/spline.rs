@@ -56,7 +56,7 @@ impl CubicSpline6 {
             if !tk.is_finite() {
                 return Err(ValidationError::new(format!("t[{k}]"), "must be a finite number"));
             }
-            if k > 0 && !(*tk > t[k - 1]) {
+            if k > 0 && *tk <= t[k - 1] {
                 return Err(ValidationError::new(
                     format!("t[{k}]"),
                     format!("times must be strictly increasing: {tk} s follows {} s", t[k - 1]),
