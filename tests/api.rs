@@ -116,10 +116,13 @@ async fn malformed_json_is_400() {
     assert!(trailing.status == 400 || trailing.status == 422);
 }
 
+/// A change made to a valid request.
+type Mutation = Box<dyn Fn(&mut Value)>;
+
 /// Each case: a mutation of the paper example, the status and the field the problem must name.
 #[tokio::test]
 async fn invalid_requests_name_the_field() {
-    let cases: Vec<(&str, Box<dyn Fn(&mut Value)>, &str)> = vec![
+    let cases: Vec<(&str, Mutation, &str)> = vec![
         ("wrong array length", Box::new(|r| r["design"]["base_joints"] = json!([[0, 0, 0]])), "design.base_joints"),
         (
             "wrong inner length",

@@ -129,8 +129,8 @@ proptest! {
         prop_assert!((kin.euler_rate_jacobian() * state.q_dot - l_dot).norm() < 1e-12);
         prop_assert!((kin.twist_jacobian * twist - l_dot).norm() < 1e-12);
         let direct = independent_lengths(&design, &state.q);
-        for i in 0..6 {
-            prop_assert!((kin.legs[i].length - direct[i]).abs() < 1e-14);
+        for (leg, length) in kin.legs.iter().zip(direct) {
+            prop_assert!((leg.length - length).abs() < 1e-14);
         }
         prop_assert!(kin.condition() >= 1.0 && kin.condition().is_finite());
     }

@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 const FIGURES: [&str; 6] =
     ["leg-lengths", "leg-velocities", "leg-accelerations", "forces", "power", "size-distribution"];
 
-fn header_of<'a>(reply: &'a Reply, name: header::HeaderName) -> Option<&'a str> {
+fn header_of(reply: &Reply, name: header::HeaderName) -> Option<&str> {
     reply.headers.get(name).and_then(|v| v.to_str().ok())
 }
 
