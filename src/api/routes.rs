@@ -14,7 +14,7 @@ use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
 use crate::engine::calibration::CalibrationReport;
 use crate::engine::progress::{self, CancelFlag};
-use crate::engine::EngineError;
+use crate::engine::{EngineError, Warning};
 use crate::wire::analysis;
 use crate::wire::output::render;
 use crate::wire::RequestError;
@@ -155,7 +155,7 @@ pub async fn size_reduction(
 ) -> Result<Json<SizeReductionResponse>, ApiError> {
     run_blocking(&state, move || {
         let mut response = analysis::size_reduction(&body.value, None)?;
-        response.warnings.extend(analysis::ignored_field_warnings(&body.ignored_fields));
+        response.warnings.extend(Warning::unknown_fields(&body.ignored_fields));
         Ok(response)
     })
     .await

@@ -26,7 +26,7 @@ pub fn kinematics(
 ) -> Result<KinematicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let mut response = KinematicsResponse::from(run_kinematics(&input)?);
-    response.summary.warnings.extend(ignored_field_warnings(ignored_fields));
+    response.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(response)
 }
 
@@ -40,7 +40,7 @@ pub fn workspace(
     let input = request.to_model(limits.max_samples)?;
     let series = run_kinematics(&input)?;
     let mut response = WorkspaceResponse::new(&series, &input.design, input.max_condition);
-    response.warnings.extend(ignored_field_warnings(ignored_fields));
+    response.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(response)
 }
 
@@ -79,7 +79,7 @@ pub fn trajectory_fit(
     for (name, column) in [("residual_rms", &response.residual_rms), ("r_squared", &response.r_squared)] {
         check_finite(name, column, &[])?;
     }
-    response.warnings.extend(ignored_field_warnings(ignored_fields));
+    response.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(response)
 }
 
@@ -116,7 +116,7 @@ pub fn forward_kinematics(
     }
     let mut warnings =
         stroke_warnings(&rows, design.actuator.stroke_min, design.actuator.stroke_max, request.t.as_deref());
-    warnings.extend(ignored_field_warnings(ignored_fields));
+    warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(ForwardKinematicsResponse {
         t: request.t.clone(),
         pose,
@@ -166,7 +166,7 @@ pub fn dynamics(
 ) -> Result<DynamicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let mut response = DynamicsResponse::from(run_dynamics(&input, None)?);
-    response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
+    response.summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(response)
 }
 
@@ -184,7 +184,7 @@ pub fn cycle(
     let period = crate::engine::period(&input);
     let Some(crushing) = &request.crushing else {
         let mut response = CycleResponse::new(DynamicsResponse::from(run_dynamics(&input, None)?), None, period);
-        response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
+        response.summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
         return Ok(response);
     };
     let Some(period) = period else {
@@ -256,7 +256,7 @@ pub fn cycle(
     };
     check_finite("crushing results", &response.added_numbers(), &[])?;
     let mut response = response;
-    response.summary.kinematics.warnings.extend(ignored_field_warnings(ignored_fields));
+    response.summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(response)
 }
 
@@ -268,11 +268,6 @@ fn prefix(e: RequestError, parent: &str) -> RequestError {
     }
 }
 
-/// One `unknown_field` warning per request field that was not recognised (likely a typo).
-pub fn ignored_field_warnings(ignored_fields: &[String]) -> impl Iterator<Item = Warning> + '_ {
-    Warning::unknown_fields(ignored_fields)
-}
-
 /// `POST /v1/calibrate` (and `crusher-cycle calibrate`): fit the crushing parameters to the
 /// surveys (engine::calibration); unrecognised request fields become `unknown_field` warnings.
 pub fn calibrate(
@@ -280,7 +275,7 @@ pub fn calibrate(
     ignored_fields: &[String],
 ) -> Result<crate::engine::calibration::CalibrationReport, RequestError> {
     let mut report = crate::engine::calibration::calibrate(&request.to_model()?)?;
-    report.warnings.extend(ignored_field_warnings(ignored_fields));
+    report.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(report)
 }
 
