@@ -4,7 +4,7 @@
 use std::f64::consts::{PI, TAU};
 
 use crusher_cycle::model::chamber::{
-    Capacity, Chamber, ChamberCycle, ChamberWarning, CrushingLoad, CycleMotion, LinerProfile, PressureLaw,
+    Capacity, Chamber, ChamberCycle, ChamberWarning, CrushingLoad, CycleMotion, HeightGaps, LinerProfile, PressureLaw,
     DEFAULT_BULK_DENSITY, STANDARD_GRAVITY,
 };
 use crusher_cycle::model::math::{euler_rate_matrix, Mat3, Vec3, Vec6};
@@ -94,20 +94,27 @@ fn tilted_cylinder_gap_matches_the_ellipse_and_css_oss_by_hand() {
     let chamber = cylinder_chamber(sectors);
     for i in [0, 5, 17] {
         for (z, az) in [(0.4, 0.3), (0.6, 2.0), (0.8, 4.4)] {
-            let g = chamber.gap_at(&motion, i, z, az).unwrap().gap;
+            let g = chamber.horizontal_gap_at(&motion, i, z, az).unwrap().gap;
             let exact = 0.35 - tilted_cylinder_radius(0.30, theta, omega * motion.time(i), az, z);
             assert!((g - exact).abs() < GAP_ROUNDOFF, "t {} z {z} az {az}: {g} vs {exact}", motion.time(i));
         }
     }
     let cycle = ChamberCycle::new(&chamber, &motion, STANDARD_GRAVITY, 11).unwrap();
-    // At the discharge: closest approach |c| + a on the side opposite the tilt, farthest a − |c|.
+    // Normal gaps at an inner height: the distance from a concave point to the tilted axis is
+    // its horizontal offset times cos θ (in the tilt plane, where the extremes lie), so the
+    // smallest and largest gaps are (0.35 ∓ c) cos θ − 0.30, c = (z_p − z) tan θ.
+    let z = 0.6;
+    let gaps = HeightGaps::at(&chamber, &motion, z).unwrap();
+    let c = (PIVOT[2] - z) * theta.tan();
+    let smallest = gaps.closed.iter().copied().fold(f64::INFINITY, f64::min);
+    let largest = gaps.open.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert!((smallest - ((0.35 - c) * theta.cos() - 0.30)).abs() < GAP_ROUNDOFF, "{smallest}");
+    assert!((largest - ((0.35 + c) * theta.cos() - 0.30)).abs() < GAP_ROUNDOFF, "{largest}");
+    // CSS/OSS: the extremes of the same normal gaps at the discharge level.
+    let d = cycle.profile.discharge();
+    assert_eq!(cycle.profile.css, d.closed.iter().copied().fold(f64::INFINITY, f64::min));
+    assert_eq!(cycle.profile.oss, d.open.iter().copied().fold(f64::NEG_INFINITY, f64::max));
     let zd = cycle.range.discharge;
-    let c = (PIVOT[2] - zd) * theta.tan();
-    let a = 0.30 / theta.cos();
-    assert!((cycle.profile.css - (0.35 - (c + a))).abs() < GAP_ROUNDOFF);
-    assert!((cycle.profile.oss - (0.35 - (a - c))).abs() < GAP_ROUNDOFF);
-    // Throw = OSS − CSS = 2 (z_p − z_d) tan θ.
-    assert!((cycle.profile.oss - cycle.profile.css - 2.0 * c).abs() < GAP_ROUNDOFF);
     // The discharge is the mantle's lower rim at its highest: p_z + cos θ ζ0 + r0 sin θ.
     let rim = PIVOT[2] + (HOME[2] - PIVOT[2]) * theta.cos() - 0.20 * theta.cos() + 0.30 * theta.sin();
     assert!((zd - rim.max(0.30)).abs() < 1e-12);
@@ -144,8 +151,9 @@ fn gyration_gap_is_a_sinusoid_with_the_throw_of_the_geometry() {
     for i in [0, 7, 30] {
         let tilt_az = omega * motion.time(i);
         for z in [0.45, 0.6, 0.75] {
-            let gaps: Vec<f64> =
-                (0..144).map(|k| chamber.gap_at(&motion, i, z, TAU * k as f64 / 144.0).unwrap().gap).collect();
+            let gaps: Vec<f64> = (0..144)
+                .map(|k| chamber.horizontal_gap_at(&motion, i, z, TAU * k as f64 / 144.0).unwrap().gap)
+                .collect();
             let (mean, a1, b1, rms) = first_harmonic(&gaps);
             let rho = chamber.concave.radius_clamped(z).0 - mean;
             let half_throw = theta * (PIVOT[2] - z - slope * rho);
@@ -401,7 +409,7 @@ proptest::proptest! {
         let chamber = cone_chamber(4, 1);
         let pose = gyration_pose(omega, theta, t);
         let motion = CycleMotion::new(&[0.0, 0.5, 1.0], &[pose; 3], 1.0).unwrap();
-        let pt = chamber.gap_at(&motion, 0, z, az).unwrap();
+        let pt = chamber.horizontal_gap_at(&motion, 0, z, az).unwrap();
         proptest::prop_assert!(pt.gap > 0.0);
         let (r, p) = (pose.rotation(), pose.position());
         let x = Vec3::new(pt.rho * az.cos(), pt.rho * az.sin(), z);
@@ -428,9 +436,99 @@ fn zone_liner_areas_add_up_to_the_mantle_band() {
     // At home O1 is at z = 0.45 m; the gyration moves it by O(θ²) vertically.
     let band = chamber.mantle.lateral_area(cycle.range.discharge - HOME[2], chamber.feed_level - HOME[2]);
     assert!((total - band).abs() < 1e-5 * band, "{total} vs {band}");
-    // E1_k = A_k b_k ∫p dε with A_k b_k the open bed volume (seed eq. 53).
+    // E1_k = strokes · A_k b_k ∫p dε with A_k b_k the open bed volume per stroke (seed eq. 53),
+    // and that is the sum over the cells' strokes.
+    let law = PressureLaw::default();
     for z in &cycle.zones {
-        let v_open: f64 = z.cells.iter().map(|c| c.open_volume).sum();
-        assert!((z.area * z.bed_height - v_open).abs() < 1e-12 * v_open);
+        let v_open: f64 = z.cells.iter().flat_map(|c| c.strokes.iter()).map(|s| s.open_volume).sum();
+        assert!((z.area * z.open_volume_per_area() * z.strokes - v_open).abs() < 1e-12 * v_open);
+        let by_zone = z.strokes * z.open_volume * law.energy_density(z.epsilon, 0.0);
+        assert!((by_zone - z.energy(&law, 0.0)).abs() < 1e-12 * by_zone, "{by_zone} vs {}", z.energy(&law, 0.0));
     }
+}
+
+/// Translation of O1 on a circle of radius `delta` at ω in the horizontal plane (no tilt),
+/// declared with period `period` (a multiple of 2π/ω) and sampled at `m` equal steps: harmonic,
+/// not a gyration.
+fn circle_motion(omega: f64, delta: f64, period: f64, m: usize) -> CycleMotion {
+    let times: Vec<f64> = (0..=m).map(|i| i as f64 * period / m as f64).collect();
+    let poses: Vec<PoseState> = times
+        .iter()
+        .map(|&t| {
+            let (s, c) = (omega * t).sin_cos();
+            PoseState {
+                q: Vec6::new(delta * c, delta * s, HOME[2], 0.0, 0.0, 0.0),
+                q_dot: Vec6::new(-delta * omega * s, delta * omega * c, 0.0, 0.0, 0.0, 0.0),
+                q_ddot: Vec6::zeros(),
+            }
+        })
+        .collect();
+    CycleMotion::new(&times, &poses, period).unwrap()
+}
+
+fn circle_cycle(omega: f64, delta: f64, m: usize) -> CycleMotion {
+    circle_motion(omega, delta, TAU / omega, m)
+}
+
+/// Parallel cones, slope dr/dz = −tan φ: the normal gap is the horizontal offset times cos φ,
+/// `g = (|P_⊥ − p_⊥| − r_m(z − z_O1)) cos φ`, and CSS/OSS are `(Δ ∓ δ) cos φ` for a horizontal
+/// gap Δ and a translation δ.
+#[test]
+fn conical_chamber_normal_gap_is_the_closed_form() {
+    let tan_phi = 0.35;
+    let cos_phi = 1.0 / (1.0 + tan_phi * tan_phi as f64).sqrt();
+    let r_c = |z: f64| 0.33 - tan_phi * (z - 0.42);
+    let r_m = |zeta: f64| 0.28 - tan_phi * (zeta + 0.03);
+    let concave = LinerProfile::new(&[(0.42, r_c(0.42)), (0.62, r_c(0.62)), (0.82, r_c(0.82))]).unwrap();
+    let mantle = LinerProfile::new(&[(-0.10, r_m(-0.10)), (0.45, r_m(0.45))]).unwrap();
+    let chamber = Chamber::new(concave, mantle, 0.80, 36, 4).unwrap();
+    let (delta, delta_h) = (0.005, 0.05);
+    let motion = circle_cycle(30.0, delta, 72);
+    for i in [0, 9, 40] {
+        let p = motion.sample(i).position;
+        for (z, az) in [(0.45, 0.3), (0.6, 2.0), (0.78, 4.4)] {
+            let g = chamber.gap_at(&motion, i, z, az).unwrap();
+            let rho = (r_c(z) * az.cos() - p.x).hypot(r_c(z) * az.sin() - p.y);
+            let exact = (rho - r_m(z - HOME[2])) * cos_phi;
+            assert!((g - exact).abs() < 1e-14, "z {z} az {az}: {g} vs {exact}");
+        }
+    }
+    // 72 samples: the offset direction passes every sector's mid-azimuth.
+    let cycle = ChamberCycle::new(&chamber, &motion, STANDARD_GRAVITY, 5).unwrap();
+    assert!((cycle.profile.css - (delta_h - delta) * cos_phi).abs() < 1e-14, "{}", cycle.profile.css);
+    assert!((cycle.profile.oss - (delta_h + delta) * cos_phi).abs() < 1e-14, "{}", cycle.profile.oss);
+    // The zone's selection scale is the normal closed gap: at most (Δ − δ)/… never the horizontal one.
+    for z in &cycle.zones {
+        assert!(z.closed_gap < delta_h * cos_phi && z.open_gap > z.closed_gap);
+    }
+}
+
+/// Two strokes per declared period: the circle declared at ω/2 (period 2T, two strokes) has
+/// the zones of the circle declared at ω, twice the energy per declared period, and its load
+/// still does the work E1 on the beds.
+#[test]
+fn two_strokes_per_period_give_the_same_zones_and_twice_the_energy() {
+    let chamber = cone_chamber(12, 4);
+    let law = PressureLaw::default();
+    let t = TAU / 30.0;
+    let one = circle_motion(30.0, 0.004, t, 200);
+    let two = circle_motion(30.0, 0.004, 2.0 * t, 400);
+    let (a, b) = (
+        ChamberCycle::new(&chamber, &one, STANDARD_GRAVITY, 5).unwrap(),
+        ChamberCycle::new(&chamber, &two, STANDARD_GRAVITY, 5).unwrap(),
+    );
+    assert!(a.zone_count() > 2);
+    assert_eq!(a.zone_count(), b.zone_count());
+    for (x, y) in a.zones.iter().zip(&b.zones) {
+        assert_eq!((x.strokes, y.strokes), (1.0, 2.0));
+        assert!((x.bottom - y.bottom).abs() < 1e-12 && (x.fall_time - y.fall_time).abs() < 1e-12);
+        assert!((x.epsilon - y.epsilon).abs() < 1e-12 * x.epsilon, "{} vs {}", x.epsilon, y.epsilon);
+        assert!((x.closed_gap - y.closed_gap).abs() < 1e-15 && (x.share - y.share).abs() < 1e-12);
+        let (ex, ey) = (x.energy(&law, 0.0), y.energy(&law, 0.0));
+        assert!((ey - 2.0 * ex).abs() < 1e-9 * ex, "{ey} vs 2 × {ex}");
+    }
+    let (ea, la) = energy_error(&chamber, &one, &law);
+    let (eb, lb) = energy_error(&chamber, &two, &law);
+    assert!(ea < 1e-3 && eb < 1e-3, "work vs E1: {ea}, {eb}");
+    assert!((lb.energy - 2.0 * la.energy).abs() < 1e-9 * la.energy);
 }

@@ -225,7 +225,20 @@ async fn loaded_example_reports_loaded_forces_chamber_and_energy() {
     let c = &r["chamber"];
     let eps = column(&c["zones"]["epsilon"]);
     assert!(eps.len() > 1);
-    for key in ["top", "bottom", "fall_time", "closed_gap", "open_gap", "area", "bed_height", "energy"] {
+    for key in [
+        "top",
+        "bottom",
+        "fall_time",
+        "closed_gap",
+        "open_gap",
+        "area",
+        "open_volume_per_area",
+        "open_volume",
+        "closed_volume",
+        "strokes",
+        "share",
+        "energy",
+    ] {
         assert_eq!(column(&c["zones"][key]).len(), eps.len(), "{key}");
     }
     assert!(eps.iter().all(|&x| x > 0.0 && x < 0.3), "{eps:?}");
@@ -317,4 +330,109 @@ async fn paper_example_with_zones_by_hand_goes_through_http() {
     let mut bare = common::paper_example()["crushing"].clone();
     bare.as_object_mut().unwrap().remove("zones");
     assert_problem(&post_json("/v1/size-reduction", &bare).await, 422, None);
+}
+
+/// The loaded example's gyration to first order in θ as a harmonic trajectory (MODEL.md §2):
+/// `α = −θ sin ωt`, `β = θ cos ωt`, `x = −L θ cos ωt`, `y = −L θ sin ωt` about the home point,
+/// L = 0.75 m the pivot height above O1. Declared at `omega / k` with the terms in harmonic k:
+/// the same motion, k strokes per declared period. One declared period, 400 steps per stroke.
+fn harmonic_request(omega: f64, k: usize) -> Value {
+    let (theta, arm) = (0.003, 0.75);
+    let mut r = loaded_example();
+    let mut cos = vec![[0.0; 6]; k];
+    let mut sin = vec![[0.0; 6]; k];
+    cos[k - 1] = [-arm * theta, 0.0, 0.0, 0.0, theta, 0.0];
+    sin[k - 1] = [0.0, -arm * theta, 0.0, -theta, 0.0, 0.0];
+    let declared = omega / k as f64;
+    r["trajectory"] =
+        json!({ "harmonic": { "omega": declared, "mean": [0.0, 0.0, 0.45, 0.0, 0.0, 0.0], "cos": cos, "sin": sin } });
+    let period = TAU / declared;
+    r["time"] = json!({ "start": 0.0, "end": period, "step": period / (400 * k) as f64 });
+    r
+}
+
+/// Point 1 of issue 14: one or two strokes per declared period give the same zones, P80 and
+/// crushing power; E1 per declared period doubles; and for this non-gyration periodic motion the
+/// actuators' extra work under load is E1.
+#[test]
+fn one_or_two_strokes_per_declared_period_give_the_same_crushing() {
+    let (a, b) = (cycle(&harmonic_request(30.0, 1)), cycle(&harmonic_request(30.0, 2)));
+    let (za, zb) = (&a["chamber"]["zones"], &b["chamber"]["zones"]);
+    let (ba, bb) = (column(&za["bottom"]), column(&zb["bottom"]));
+    assert!(ba.len() > 3);
+    assert_eq!(ba.len(), bb.len());
+    for (x, y) in ba.iter().zip(&bb) {
+        assert!((x - y).abs() < 1e-9, "zone bottoms {ba:?} vs {bb:?}");
+    }
+    for (x, y) in column(&za["epsilon"]).iter().zip(&column(&zb["epsilon"])) {
+        assert!((x - y).abs() < 1e-9 * x, "epsilon {x} vs {y}");
+    }
+    assert_eq!(column(&zb["strokes"]), vec![2.0; bb.len()]);
+    let p80 = |r: &Value| num(&r["size_reduction"]["p80"]);
+    assert!((p80(&a) - p80(&b)).abs() < 1e-9 * p80(&a), "P80 {} vs {}", p80(&a), p80(&b));
+    let power = |r: &Value| num(&r["energy"]["crushing_power"]);
+    assert!((power(&a) - power(&b)).abs() < 1e-6 * power(&a), "power {} vs {}", power(&a), power(&b));
+    let e1 = |r: &Value| num(&r["energy"]["crushing"]);
+    assert!((e1(&b) - 2.0 * e1(&a)).abs() < 1e-6 * e1(&a), "E1 {} vs 2 × {}", e1(&b), e1(&a));
+    let capacity = |r: &Value| num(&r["chamber"]["capacity"]["mass_flow"]);
+    assert!((capacity(&a) - capacity(&b)).abs() < 1e-6 * capacity(&a));
+    for r in [&a, &b] {
+        let err = energy_error(r);
+        assert!(err < 0.02, "loaded − no-load work vs E1: {err}");
+    }
+}
+
+/// The energy identity (loaded − no-load actuator work per period = E1 within 2 %) for a sampled
+/// periodic trajectory: the harmonic motion above as a sample table (periodic spline).
+#[test]
+fn energy_identity_holds_for_a_sampled_trajectory() {
+    let r = harmonic_request(30.0, 1);
+    let h = &r["trajectory"]["harmonic"];
+    let (w, theta, arm) = (30.0f64, 0.003, 0.75);
+    let period = TAU / w;
+    let _ = h;
+    let n = 200;
+    let t: Vec<f64> = (0..=n).map(|i| period * i as f64 / n as f64).collect();
+    let pose: Vec<Vec<f64>> = t
+        .iter()
+        .map(|&t| {
+            let (s, c) = (w * t).sin_cos();
+            vec![-arm * theta * c, -arm * theta * s, 0.45, -theta * s, theta * c, 0.0]
+        })
+        .collect();
+    let mut sampled = r.clone();
+    sampled["trajectory"] = json!({ "samples": { "t": t, "pose": pose, "periodic": true } });
+    let response = cycle(&sampled);
+    let err = energy_error(&response);
+    assert!(err < 0.02, "loaded − no-load work vs E1: {err}");
+}
+
+/// Point 2 of issue 14: a feed-level scan in 20 µm steps across the feed level where a zone
+/// appears moves P80 by less than 0.2 % per step, and E1 with it.
+#[test]
+fn feed_level_scan_across_a_zone_appearance_is_smooth() {
+    let at = |feed: f64| {
+        let mut r = gyration_request(30.0, 0.003, 200, 12, 4);
+        r["crushing"]["chamber"]["feed_level"] = json!(feed);
+        cycle(&r)
+    };
+    // Where the last zone's share is 1 a new zone appears: feed − (1 − share)·fall below here,
+    // with fall = top − discharge of that zone over its share.
+    let r = at(0.8);
+    let z = &r["chamber"]["zones"];
+    let share = *column(&z["share"]).last().unwrap();
+    let top = *column(&z["top"]).last().unwrap();
+    let fall = (top - num(&r["chamber"]["discharge_level"])) / share;
+    let appear = 0.8 - share * fall;
+    let scan: Vec<Value> = (-3..=3).map(|j| at(appear + 20e-6 * j as f64 + 10e-6)).collect();
+    let counts: Vec<usize> = scan.iter().map(|r| r["chamber"]["zones"]["top"].as_array().unwrap().len()).collect();
+    assert!(counts.first() != counts.last(), "the scan crosses a zone appearance: {counts:?}");
+    let p80: Vec<f64> = scan.iter().map(|r| num(&r["size_reduction"]["p80"])).collect();
+    let e1: Vec<f64> = scan.iter().map(|r| num(&r["energy"]["crushing"])).collect();
+    for k in 1..scan.len() {
+        let dp = (p80[k] - p80[k - 1]).abs() / p80[k - 1];
+        assert!(dp < 2e-3, "P80 step {k}: {:.3e} ({p80:?})", dp);
+        let de = (e1[k] - e1[k - 1]).abs() / e1[k - 1];
+        assert!(de < 2e-3, "E1 step {k}: {:.3e} ({e1:?})", de);
+    }
 }

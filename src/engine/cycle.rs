@@ -8,8 +8,9 @@
 //! [[`MIN_PERIOD_INTERVALS`], [`MAX_PERIOD_INTERVALS`]], so its step is at most the analysis step
 //! (when the analysis grid is one period at `step = T/m`, the two grids coincide). The crushing
 //! wrench is then evaluated directly at every analysis sample from the pose there and the zones'
-//! open volumes (no interpolation), so any analysis interval — shorter or longer than a period —
-//! gets the load of the same periodic chamber.
+//! strokes (no interpolation), so any analysis interval — shorter or longer than a period — gets
+//! the load of the same periodic chamber; analysis samples at the phase of a period-grid sample
+//! reuse the wrench computed with the zones (the loaded example: the two grids coincide).
 
 use std::f64::consts::TAU;
 
@@ -38,8 +39,9 @@ pub struct ChamberPeriod {
 }
 
 impl ChamberPeriod {
-    /// Zones of `chamber` over one period `period` (s) of the input's trajectory; `gravity` is
-    /// the fall acceleration (m/s²), `profile_levels` the heights of the gap profile. Field paths
+    /// Zones of `chamber` over one period `period` (s) of the input's trajectory, the beds pressed
+    /// by `law`; `gravity` is the fall acceleration (m/s²), `profile_levels` the heights of the
+    /// gap profile. Field paths
     /// are relative to the chamber (`sectors`, `mantle`, `feed_level`, …), as
     /// [`ChamberCycle::new`] gives them.
     pub fn new(
@@ -48,6 +50,7 @@ impl ChamberPeriod {
         period: f64,
         gravity: f64,
         profile_levels: usize,
+        law: &PressureLaw,
     ) -> Result<Self, ValidationError> {
         let intervals = ((period / input.time.step) * (1.0 - 1e-9)).ceil();
         let m = if intervals.is_finite() {
@@ -74,7 +77,7 @@ impl ChamberPeriod {
         let times: Vec<f64> = (0..=m).map(|i| t0 + period * i as f64 / m as f64).collect();
         let poses: Vec<PoseState> = times.iter().map(|&t| input.trajectory.state(t)).collect();
         let motion = CycleMotion::new(&times, &poses, period).map_err(|e| e.at("motion"))?;
-        let cycle = ChamberCycle::new(chamber, &motion, gravity, profile_levels)?;
+        let cycle = ChamberCycle::with_pressure(chamber, &motion, gravity, profile_levels, law)?;
         Ok(Self { period, motion, cycle })
     }
 

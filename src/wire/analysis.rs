@@ -224,8 +224,9 @@ pub fn cycle(
         (None, Some(dto)) => {
             let at_chamber = |e: ValidationError| e.at("crushing.chamber");
             let chamber = dto.to_model().map_err(at_chamber)?;
-            let chamber_period =
-                ChamberPeriod::new(&input, &chamber, period, dto.gravity, dto.profile_levels).map_err(at_chamber)?;
+            let law = crushing.pressure.to_model().map_err(|e| e.at("crushing.pressure"))?;
+            let chamber_period = ChamberPeriod::new(&input, &chamber, period, dto.gravity, dto.profile_levels, &law)
+                .map_err(at_chamber)?;
             let zones = chamber_zones(&chamber_period, &mut remarks);
             let mut sr =
                 size_reduction(&crushing.size_reduction_request(zones), Some(frequency)).map_err(|e| match e {
@@ -236,7 +237,6 @@ pub fn cycle(
                     other => prefix(other, "crushing"),
                 })?;
             sr.warnings.append(&mut remarks);
-            let law = crushing.pressure.to_model().map_err(|e| e.at("crushing.pressure"))?;
             let spreads: Vec<f64> = sr.zones.iter().map(|z| z.feed_sigma).collect();
             let load = chamber_period.load(&input, &chamber, &law, &spreads).map_err(|e| match e {
                 LoadError::Chamber(v) => v.at("crushing.chamber"),

@@ -224,7 +224,9 @@ pub struct CycleEnergyDto {
     pub loaded: Option<f64>,
 }
 
-/// Geometry-derived zones, columnar (one value per zone, feed end first).
+/// Geometry-derived zones, columnar (one value per zone, feed end first); docs/MODEL.md §7 gives
+/// the definitions: `energy = strokes · open_volume · ∫_0^epsilon p dε` at the zone's feed spread,
+/// `open_volume = area · open_volume_per_area`.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 #[schema(as = ChamberZones)]
 pub struct ChamberZonesDto {
@@ -232,31 +234,39 @@ pub struct ChamberZonesDto {
     pub top: Vec<f64>,
     /// Lower edge, the compression height (m); the last zone ends at the discharge level.
     pub bottom: Vec<f64>,
-    /// Opening time at the upper edge, the free fall that set the zone's height (s).
+    /// Mean opening time per stroke at the upper edge, the free fall that set the zone's height (s).
     pub fall_time: Vec<f64>,
-    /// Volumetric bed compression ε_k = 1 − ΣV_c/ΣV_o (dimensionless).
+    /// Share of the stream the zone compresses (dimensionless, 0..=1): 1 except for the last zone, `(top − discharge) / fall`.
+    pub share: Vec<f64>,
+    /// Compression strokes per declared period (dimensionless), mean over the sectors.
+    pub strokes: Vec<f64>,
+    /// Energy-equivalent volumetric bed compression ε_k (dimensionless): the ε of the breakage law; ∫_0^ε_k p dε is the open-volume-weighted mean of the sector beds' strokes.
     pub epsilon: Vec<f64>,
-    /// Sector-mean horizontal closed gap at the compression height (m).
+    /// Normal closed gap at the compression height, mean over sectors and strokes (m): the selection scale.
     pub closed_gap: Vec<f64>,
-    /// Sector-mean horizontal open gap at the compression height (m).
+    /// Normal open gap at the compression height, mean over sectors and strokes (m).
     pub open_gap: Vec<f64>,
-    /// Mantle liner area in the zone A_k (m²), cycle mean.
+    /// Open bed volume of the zone per stroke, all sectors (m³).
+    pub open_volume: Vec<f64>,
+    /// Closed bed volume of the zone per stroke, all sectors (m³).
+    pub closed_volume: Vec<f64>,
+    /// Mantle liner area in the zone A_k (m²), mean over the period.
     pub area: Vec<f64>,
-    /// Bed height b_k = open bed volume / A_k (m), the mean bed thickness normal to the liner.
-    pub bed_height: Vec<f64>,
-    /// E1_k per cycle from the sector beds' pressure integral (J).
+    /// Open bed volume per mantle area, open_volume / area (m): the b_k of E1_k = A_k b_k ∫p dε (was `bed_height`).
+    pub open_volume_per_area: Vec<f64>,
+    /// E1_k per declared period from the sector beds' pressure integral (J).
     pub energy: Vec<f64>,
 }
 
-/// Sector-mean gaps over the chamber height (discharge first).
+/// Sector-mean normal gaps over the chamber height (discharge first).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 #[schema(as = GapProfile)]
 pub struct GapProfileDto {
     /// Heights, base frame (m).
     pub z: Vec<f64>,
-    /// Sector-mean open gap (m).
+    /// Sector mean of the largest normal gap over the period (m).
     pub open_gap: Vec<f64>,
-    /// Sector-mean closed gap (m).
+    /// Sector mean of the smallest normal gap over the period (m).
     pub closed_gap: Vec<f64>,
 }
 
@@ -278,7 +288,8 @@ pub struct CapacityDto {
     pub specific_energy_kwh_per_t: f64,
 }
 
-/// The chamber over one period of the trajectory. Gaps are horizontal (base radial direction).
+/// The chamber over one declared period of the trajectory. Gaps are normal to the liners: the
+/// shortest distance from a concave point to the mantle surface (what a lead plug measures).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 #[schema(as = ChamberReport)]
 pub struct ChamberReportDto {
@@ -288,9 +299,9 @@ pub struct ChamberReportDto {
     pub top_level: f64,
     /// Feed level (m).
     pub feed_level: f64,
-    /// Closed side setting: smallest closed gap at the discharge (m).
+    /// Closed side setting: smallest normal gap at the discharge level over the period (m).
     pub css: f64,
-    /// Open side setting: largest open gap at the discharge (m).
+    /// Open side setting: largest normal gap at the discharge level over the period (m).
     pub oss: f64,
     /// Samples of the one-period grid the zones were built on.
     pub period_samples: usize,
@@ -338,11 +349,15 @@ impl ChamberReportDto {
                 top: col(&|z| z.top),
                 bottom: col(&|z| z.bottom),
                 fall_time: col(&|z| z.fall_time),
+                share: col(&|z| z.share),
+                strokes: col(&|z| z.strokes),
                 epsilon: col(&|z| z.epsilon),
                 closed_gap: col(&|z| z.closed_gap),
                 open_gap: col(&|z| z.open_gap),
+                open_volume: col(&|z| z.open_volume),
+                closed_volume: col(&|z| z.closed_volume),
                 area: col(&|z| z.area),
-                bed_height: col(&|z| z.bed_height),
+                open_volume_per_area: col(&|z| z.open_volume_per_area()),
                 energy: load.zone_energy.clone(),
             },
             profile: GapProfileDto {
@@ -372,11 +387,15 @@ impl ChamberReportDto {
             &z.top,
             &z.bottom,
             &z.fall_time,
+            &z.share,
+            &z.strokes,
             &z.epsilon,
             &z.closed_gap,
             &z.open_gap,
+            &z.open_volume,
+            &z.closed_volume,
             &z.area,
-            &z.bed_height,
+            &z.open_volume_per_area,
             &z.energy,
             &p.open_gap,
             &p.closed_gap,
@@ -521,10 +540,10 @@ impl CycleResponse {
     }
 }
 
-/// The zones of a chamber as size-reduction zones (MODEL.md §7 → §6): ε_k, the horizontal
-/// closed gap at the compression height (the selection scale), b_k and A_k. A closed gap above
-/// b_k (a nearly still gap on a flat liner: b_k is a thickness normal to the liner) is limited
-/// to b_k, with a warning.
+/// The zones of a chamber as size-reduction zones (MODEL.md §7 → §6): ε_k, the normal closed gap
+/// at the compression height (the selection scale), b_k = open volume per area, A_k, the strokes
+/// per period and the share of the stream. A closed gap above b_k (a nearly still gap) is
+/// limited to b_k, with a warning.
 pub fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<Warning>) -> Vec<ZoneDto> {
     period
         .cycle
@@ -532,22 +551,26 @@ pub fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<Warning>) -> Vec
         .iter()
         .enumerate()
         .map(|(k, z)| {
-            if z.closed_gap > z.bed_height {
+            let b = z.open_volume_per_area();
+            if z.closed_gap > b {
                 warnings.push(Warning::remark(
                     WarningCode::ClosedGapLimited,
                     format!(
-                        "zone {}: the horizontal closed gap {:.4e} m exceeds the bed height {:.4e} m; the selection uses the bed height",
+                        "zone {}: the closed gap {:.4e} m exceeds the open bed volume per area {:.4e} m; the selection uses the latter",
                         k + 1,
                         z.closed_gap,
-                        z.bed_height
+                        b
                     ),
                 ).about([(k + 1).to_string()]));
             }
             ZoneDto {
                 compression_ratio: z.epsilon,
-                closed_gap: z.closed_gap.min(z.bed_height),
-                bed_height: z.bed_height,
+                closed_gap: z.closed_gap.min(b),
+                bed_height: b,
                 area: z.area,
+                // A zone that never closes has no strokes; it breaks nothing and takes no energy.
+                strokes: Some(if z.strokes > 0.0 { z.strokes } else { 1.0 }),
+                share: Some(z.share),
             }
         })
         .collect()

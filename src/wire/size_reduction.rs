@@ -106,7 +106,7 @@ pub enum FractionUnitDto {
     Percent,
 }
 
-/// One crushing zone: one compression of the bed per cycle.
+/// One crushing zone: by default one compression of the bed per cycle, acting on the whole stream.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[schema(as = CrushingZone)]
 pub struct ZoneDto {
@@ -118,6 +118,12 @@ pub struct ZoneDto {
     pub bed_height: f64,
     /// Liner area A_k of the zone (m²), > 0.
     pub area: f64,
+    /// Compression strokes of the bed per cycle (dimensionless), > 0, default 1; E1_k = strokes · A_k b_k ∫p dε.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strokes: Option<f64>,
+    /// Share of the stream the zone compresses (dimensionless), 0..=1, default 1; the selection is scaled by it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub share: Option<f64>,
 }
 
 /// King/Whiten selection ramp on the closed gap (MODEL.md §6). Defaults: King (2001).
@@ -255,6 +261,7 @@ impl SizeReductionRequest {
             .enumerate()
             .map(|(k, z)| {
                 Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area)
+                    .and_then(|zone| zone.with_strokes_and_share(z.strokes.unwrap_or(1.0), z.share.unwrap_or(1.0)))
                     .map_err(|e| e.at(&format!("zones[{k}]")))
             })
             .collect::<Result<Vec<_>, _>>()?;

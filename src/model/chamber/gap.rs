@@ -1,25 +1,28 @@
 //! The chamber geometry, the mantle motion over a cycle and the gap between the liners
 //! (MODEL.md §7).
 //!
-//! **Gap definition.** At base height `z` and azimuth `θ` the gap is the *horizontal* distance,
-//! along the base radial direction `e_r(θ)`, from the mantle surface to the concave surface:
-//! `g(z, θ, t) = r_c(z) − ρ_m(z, θ, t)`, where `ρ_m` is where the horizontal half-line
-//! `{ρ e_r(θ) + z e_z, ρ ≥ 0}` meets the mantle surface of revolution moved by the pose `(R, p)`.
-//! CSS and OSS are quoted the same way (horizontal, at the discharge level), the way a setting
-//! is measured with a lead plug dropped past the discharge; the normal gap is `g cos φ` for a
-//! liner at half-angle φ to the axis.
+//! **Gap definition.** The gap at base height `z` and azimuth `θ` is the *normal* gap: the
+//! shortest 3-D distance from the concave point `P = (r_c(z) cos θ, r_c(z) sin θ, z)` to the
+//! moved mantle surface, what a lead plug squeezed at that point measures. The mantle is a
+//! surface of revolution in its own frame, so the nearest point lies in the meridional half-plane
+//! of `X = Rᵀ(P − p)`: the gap is the plane distance from `(|X_⊥|, X_3)` to the profile polyline
+//! `(r_m(ζ), ζ)`, exact per liner piece ([`LinerProfile::signed_distance`]). CSS and OSS are the
+//! smallest and largest normal gap at the discharge level over the period.
 //!
-//! `ρ_m` solves `f(ρ) = |X_⊥(ρ)| − r_m(X_3(ρ)) = 0` with `X(ρ) = Rᵀ(ρ e_r + z e_z − p)` the point
-//! in the mantle frame. `f(0) < 0` (the base axis is inside the mantle) and `f(r_c) > 0` (the
-//! concave is outside it) bracket the root; a bracketing Illinois iteration converges in a few
-//! steps because `f` is nearly linear in ρ. A non-positive `f(r_c)` means the liners touch or cross.
+//! **Horizontal ray (named as such).** The bed volumes and the load quadrature integrate over the
+//! mantle surface written as `ρ_m(z, θ, t)`, where the horizontal half-line
+//! `{ρ e_r(θ) + z e_z, ρ ≥ 0}` meets it ([`SurfacePoint`], [`Chamber::horizontal_gap_at`]): a
+//! parametrisation of the surface, not a gap measure. `ρ_m` solves
+//! `f(ρ) = |X_⊥(ρ)| − r_m(X_3(ρ)) = 0`, exactly on the linear mantle piece the ray crosses (a
+//! quadratic in ρ), with a bracketing Illinois iteration as the fallback.
 
 use crate::model::math::{Mat3, Vec3};
 use crate::model::pose::PoseState;
 use crate::model::trajectory::TimeGrid;
 use crate::model::validation::{finite, finite_slice, positive, ValidationError};
 
-use super::liner::LinerProfile;
+use super::liner::{LinearPiece, LinerProfile};
+use super::strokes::{opening_times, strokes};
 
 /// Most azimuth sectors: 0.5° resolution, far finer than a crusher's gap varies.
 pub const MAX_SECTORS: usize = 720;
@@ -36,7 +39,7 @@ const MAX_ROOT_ITERATIONS: usize = 200;
 /// Heights within this distance (m) of a profile end count as on the profile (root round-off).
 const PROFILE_TOLERANCE: f64 = 1e-9;
 /// `n̂·e_r` below this: the mantle surface is horizontal there and `ρ_m(z, θ)` is not a graph.
-const MIN_RADIAL_NORMAL: f64 = 1e-6;
+pub(crate) const MIN_RADIAL_NORMAL: f64 = 1e-6;
 
 /// The crushing chamber: liners, feed level and the azimuth/height resolution of the load model.
 #[derive(Debug, Clone, PartialEq)]
@@ -116,6 +119,7 @@ impl Chamber {
         // The exact root on the mantle piece the ray crosses (verified), else the iterative search.
         let guess = r_c * f_lo / (f_lo - f_hi);
         let rho = piece_root(&self.mantle, &a, &b, guess, r_c)
+            .map(|(rho, _)| rho)
             .filter(|&rho| f(rho).abs() <= ROOT_TOLERANCE * r_c)
             .unwrap_or_else(|| illinois_root(f, r_c, f_lo, f_hi));
         let x = b + a * rho;
@@ -134,12 +138,36 @@ impl Chamber {
         Ok(SurfacePoint { rho, gap: r_c - rho, concave_radius: r_c, normal, radial_normal })
     }
 
-    /// The gap at height `z`, azimuth `theta`, at sample `i` of `motion`, with errors that name
-    /// the field and say when and where.
-    pub fn gap_at(&self, motion: &CycleMotion, i: usize, z: f64, theta: f64) -> Result<SurfacePoint, ValidationError> {
+    /// The mantle surface point on the horizontal ray at height `z`, azimuth `theta`, at sample
+    /// `i` of `motion` (its `gap` is the horizontal gap), with errors that name the field and say
+    /// when and where.
+    pub fn horizontal_gap_at(
+        &self,
+        motion: &CycleMotion,
+        i: usize,
+        z: f64,
+        theta: f64,
+    ) -> Result<SurfacePoint, ValidationError> {
         let m = motion.sample(i);
         let t = motion.time(i);
         self.mantle_point(&m, z, (theta.cos(), theta.sin())).map_err(|e| e.at(t, z, theta))
+    }
+
+    /// The normal gap (m) at height `z`, azimuth `(cos θ, sin θ)`: the shortest distance from the
+    /// concave point there to the mantle surface at pose `m` (see the module docs).
+    pub(crate) fn normal_gap(&self, m: &MantleSample, z: f64, cs: (f64, f64)) -> Result<f64, GapFailure> {
+        let (r_c, _) = self.concave.radius_clamped(z);
+        let x = m.rotation.transpose() * (Vec3::new(r_c * cs.0, r_c * cs.1, z) - m.position);
+        let d = self.mantle.signed_distance(horizontal_distance(&x), x.z);
+        if d <= 0.0 {
+            return Err(GapFailure::Touch { gap: -d });
+        }
+        Ok(d)
+    }
+
+    /// The normal gap at height `z`, azimuth `theta`, at sample `i` of `motion` (m).
+    pub fn gap_at(&self, motion: &CycleMotion, i: usize, z: f64, theta: f64) -> Result<f64, ValidationError> {
+        self.normal_gap(&motion.sample(i), z, (theta.cos(), theta.sin())).map_err(|e| e.at(motion.time(i), z, theta))
     }
 }
 
@@ -195,7 +223,8 @@ pub(crate) struct GapFailureAt {
     pub theta: f64,
 }
 
-/// The mantle surface where the horizontal half-line at (z, θ) meets it.
+/// The mantle surface where the horizontal half-line at (z, θ) meets it (the quadrature's
+/// parametrisation of the surface).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SurfacePoint {
     /// Radius of the mantle surface point, `ρ_m` (m).
@@ -231,7 +260,13 @@ const ROOT_TOLERANCE: f64 = 64.0 * f64::EPSILON;
 /// exactly on the one linear piece of the profile that holds the ray at `guess`: there
 /// `r(ρ) = v0 + v1 ρ`, and `|x_xy|² = r²` is a quadratic in `ρ`. `None` unless exactly one root
 /// with `r ≥ 0` lies inside `(0, r_c)` and on that piece (then the iterative search decides).
-fn piece_root(mantle: &LinerProfile, a: &Vec3, b: &Vec3, guess: f64, r_c: f64) -> Option<f64> {
+pub(crate) fn piece_root(
+    mantle: &LinerProfile,
+    a: &Vec3,
+    b: &Vec3,
+    guess: f64,
+    r_c: f64,
+) -> Option<(f64, LinearPiece)> {
     let piece = mantle.piece(b.z + a.z * guess);
     let v1 = piece.slope * a.z;
     let v0 = piece.r0 + piece.slope * (b.z - piece.z0);
@@ -257,8 +292,8 @@ fn piece_root(mantle: &LinerProfile, a: &Vec3, b: &Vec3, guess: f64, r_c: f64) -
             && zeta <= piece.to + PROFILE_TOLERANCE
     };
     match (q / qa, qc / q) {
-        (r1, r2) if on_piece(r1) && !on_piece(r2) => Some(r1),
-        (r1, r2) if on_piece(r2) && !on_piece(r1) => Some(r2),
+        (r1, r2) if on_piece(r1) && !on_piece(r2) => Some((r1, piece)),
+        (r1, r2) if on_piece(r2) && !on_piece(r1) => Some((r2, piece)),
         _ => None,
     }
 }
@@ -398,6 +433,13 @@ impl CycleMotion {
         &self.times
     }
 
+    /// Samples in the first period `[t0, t0 + T)`: the cyclic signal of the period, sample
+    /// `period_len()` being (or following) the first again.
+    pub fn period_len(&self) -> usize {
+        let end = self.times[0] + self.period * (1.0 - 1e-9);
+        self.times.partition_point(|&t| t < end).max(2)
+    }
+
     /// Sample `i`; `i < len()`.
     pub fn sample(&self, i: usize) -> MantleSample {
         self.samples[i]
@@ -462,70 +504,105 @@ impl ChamberRange {
     }
 }
 
-/// Open/closed gap and opening time per sector at one height, over all samples.
+/// Normal gaps and strokes per sector at one height over the period.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeightGaps {
     /// Height (m).
     pub z: f64,
-    /// Open gap `g_o = max_t g` per sector (m).
+    /// Largest normal gap over the period, per sector (m).
     pub open: Vec<f64>,
-    /// Closed gap `g_c = min_t g` per sector (m).
+    /// Smallest normal gap over the period, per sector (m).
     pub closed: Vec<f64>,
-    /// Time from the closed to the open position, `(t_open − t_closed) mod T`, per sector (s).
-    pub opening_time: Vec<f64>,
+    /// Mean over the sector's strokes of the gap at their open positions (m).
+    pub stroke_open: Vec<f64>,
+    /// Mean over the sector's strokes of the gap at their closed positions (m).
+    pub stroke_closed: Vec<f64>,
+    /// Durations of every opening (closed → next open position) per sector (s); one per stroke.
+    pub opening_times: Vec<Vec<f64>>,
+    /// Period-grid sample of the largest gap, per sector.
+    pub open_index: Vec<usize>,
 }
 
 impl HeightGaps {
-    /// Gap statistics at height `z` over every sample of `motion`.
+    /// Gap statistics at height `z` over one period of `motion`.
     pub fn at(chamber: &Chamber, motion: &CycleMotion, z: f64) -> Result<Self, ValidationError> {
         let n = chamber.sectors;
-        let (mut open, mut closed, mut opening_time) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let samples = motion.period_len();
+        let times = &motion.times()[..samples];
+        let mut out = Self {
+            z,
+            open: vec![0.0; n],
+            closed: vec![0.0; n],
+            stroke_open: vec![0.0; n],
+            stroke_closed: vec![0.0; n],
+            opening_times: Vec::with_capacity(n),
+            open_index: vec![0; n],
+        };
+        let mut g = vec![0.0; samples];
         for s in 0..n {
             let theta = chamber.sector_angle(s);
-            let (mut g_max, mut g_min, mut i_max, mut i_min) = (f64::NEG_INFINITY, f64::INFINITY, 0, 0);
-            for i in 0..motion.len() {
-                let g = chamber.gap_at(motion, i, z, theta)?.gap;
-                if g > g_max {
-                    (g_max, i_max) = (g, i);
-                }
-                if g < g_min {
-                    (g_min, i_min) = (g, i);
-                }
+            let cs = (theta.cos(), theta.sin());
+            for (i, gi) in g.iter_mut().enumerate() {
+                *gi = chamber.normal_gap(&motion.samples[i], z, cs).map_err(|e| e.at(motion.time(i), z, theta))?;
             }
-            open[s] = g_max;
-            closed[s] = g_min;
-            opening_time[s] = (motion.time(i_max) - motion.time(i_min)).rem_euclid(motion.period());
+            out.open_index[s] = (0..samples).fold(0, |best, i| if g[i] > g[best] { i } else { best });
+            out.open[s] = g[out.open_index[s]];
+            out.closed[s] = g.iter().copied().fold(f64::INFINITY, f64::min);
+            let st = strokes(&g);
+            if st.is_empty() {
+                (out.stroke_open[s], out.stroke_closed[s]) = (out.open[s], out.closed[s]);
+                out.opening_times.push(Vec::new());
+            } else {
+                let k = st.len() as f64;
+                out.stroke_open[s] = st.iter().map(|x| x.open).sum::<f64>() / k;
+                out.stroke_closed[s] = st.iter().map(|x| x.closed).sum::<f64>() / k;
+                out.opening_times.push(opening_times(&g, &st, times, motion.period()));
+            }
         }
-        Ok(Self { z, open, closed, opening_time })
+        Ok(out)
     }
 
-    /// `ε = (g_o − g_c)/g_o` of sector `s` (dimensionless).
-    pub fn epsilon(&self, s: usize) -> f64 {
-        (self.open[s] - self.closed[s]) / self.open[s]
-    }
-
-    /// Sector mean of the opening time (s); zero when the gap does not move.
+    /// Mean opening time over every sector's strokes (s); zero when the gap does not move.
     pub fn mean_opening_time(&self) -> f64 {
-        self.opening_time.iter().sum::<f64>() / self.opening_time.len() as f64
+        let count: usize = self.opening_times.iter().map(Vec::len).sum();
+        if count == 0 {
+            return 0.0;
+        }
+        self.opening_times.iter().flatten().sum::<f64>() / count as f64
     }
 
-    /// Whether the gap moves at all at this height (relative to the open gap, beyond round-off).
+    /// Strokes per period, mean over the sectors.
+    pub fn strokes_per_period(&self) -> f64 {
+        self.opening_times.iter().map(Vec::len).sum::<usize>() as f64 / self.opening_times.len() as f64
+    }
+
+    /// Whether the gap moves at all at this height (some sector has a stroke).
     pub fn moves(&self) -> bool {
-        (0..self.open.len()).any(|s| self.open[s] - self.closed[s] > 1e-12 * self.open[s])
+        self.opening_times.iter().any(|t| !t.is_empty())
     }
 
     fn mean(xs: &[f64]) -> f64 {
         xs.iter().sum::<f64>() / xs.len() as f64
     }
 
-    /// Sector mean of the open gap (m).
+    /// Sector mean of the largest gap (m).
     pub fn mean_open(&self) -> f64 {
         Self::mean(&self.open)
     }
 
-    /// Sector mean of the closed gap (m).
+    /// Sector mean of the smallest gap (m).
     pub fn mean_closed(&self) -> f64 {
         Self::mean(&self.closed)
+    }
+
+    /// Sector mean of the strokes' open gaps (m).
+    pub fn mean_stroke_open(&self) -> f64 {
+        Self::mean(&self.stroke_open)
+    }
+
+    /// Sector mean of the strokes' closed gaps (m): the selection scale of a zone.
+    pub fn mean_stroke_closed(&self) -> f64 {
+        Self::mean(&self.stroke_closed)
     }
 }
 
@@ -534,9 +611,9 @@ impl HeightGaps {
 #[derive(Debug, Clone, PartialEq)]
 pub struct GapProfile {
     pub levels: Vec<HeightGaps>,
-    /// Closed side setting: the smallest closed gap at the discharge over the sectors (m).
+    /// Closed side setting: the smallest normal gap at the discharge level over the period (m).
     pub css: f64,
-    /// Open side setting: the largest open gap at the discharge over the sectors (m).
+    /// Open side setting: the largest normal gap at the discharge level over the period (m).
     pub oss: f64,
 }
 
@@ -620,6 +697,7 @@ mod tests {
             cases += 1;
             let iterative = illinois_root(f, r_c, f_lo, f_hi);
             let exact = piece_root(&mantle, &a, &b, r_c * f_lo / (f_lo - f_hi), r_c)
+                .map(|(rho, _)| rho)
                 .filter(|&rho| f(rho).abs() <= ROOT_TOLERANCE * r_c);
             if let Some(exact) = exact {
                 exact_used += 1;

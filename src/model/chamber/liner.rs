@@ -130,6 +130,41 @@ impl LinerProfile {
         LinearPiece { z0: self.z[i], r0: self.r[i], slope, from: self.z[i], to: self.z[i + 1] }
     }
 
+    /// Shortest distance (m) from the point at radius `rho` and height `zeta` of a meridional
+    /// half-plane to the profile curve, negative when the point lies inside the surface (`rho <
+    /// r(zeta)` on the profile). For a surface of revolution this is the 3-D distance to the
+    /// surface (the nearest point lies in the same meridional half-plane). Exact on the polyline:
+    /// the pieces are searched outward from the one holding `zeta` while they can still be nearer.
+    pub fn signed_distance(&self, rho: f64, zeta: f64) -> f64 {
+        let n = self.z.len();
+        let segment_distance = |i: usize| {
+            let (z0, r0, z1, r1) = (self.z[i], self.r[i], self.z[i + 1], self.r[i + 1]);
+            let (dz, dr) = (z1 - z0, r1 - r0);
+            let u = (((zeta - z0) * dz + (rho - r0) * dr) / (dz * dz + dr * dr)).clamp(0.0, 1.0);
+            let (ez, er) = (zeta - z0 - u * dz, rho - r0 - u * dr);
+            (ez * ez + er * er).sqrt()
+        };
+        let start = self.segment(zeta);
+        let mut best = segment_distance(start);
+        // Pieces below: their highest point is z[i + 1]; stop once that is farther than `best`.
+        let mut i = start;
+        while i > 0 && zeta - self.z[i] < best {
+            i -= 1;
+            best = best.min(segment_distance(i));
+        }
+        let mut i = start;
+        while i + 2 < n && self.z[i + 1] - zeta < best {
+            i += 1;
+            best = best.min(segment_distance(i));
+        }
+        let inside = zeta >= self.z_min() && zeta <= self.z_max() && rho < self.radius_clamped(zeta).0;
+        if inside {
+            -best
+        } else {
+            best
+        }
+    }
+
     /// Lateral area of the surface between heights `a < b` (m²), `2π ∫ r √(1 + r'²) dz` on the
     /// polyline (exact for conical bands), clipped to the profile.
     pub fn lateral_area(&self, a: f64, b: f64) -> f64 {
@@ -173,6 +208,20 @@ mod tests {
         // Additive over a split at an interior height.
         let split = p.lateral_area(0.0, 0.037) + p.lateral_area(0.037, 0.2);
         assert!((split - exact).abs() < 1e-14);
+    }
+
+    #[test]
+    fn signed_distance_to_a_cone_is_the_normal_offset() {
+        // r = 0.3 − 0.5 z: a point dr outside along the horizontal is dr cos φ away, tan φ = 0.5.
+        let p = LinerProfile::new(&[(0.0, 0.3), (0.1, 0.25), (0.4, 0.1)]).unwrap();
+        let cos_phi = 1.0 / (1.0f64 + 0.25).sqrt();
+        for (z, dr) in [(0.05, 0.01), (0.2, 0.03), (0.3, -0.02)] {
+            let r = 0.3 - 0.5 * z;
+            assert!((p.signed_distance(r + dr, z) - dr * cos_phi).abs() < 1e-15, "z {z}");
+        }
+        // Beyond the top: the distance to the rim point.
+        let d = p.signed_distance(0.2, 0.5);
+        assert!((d - (0.1f64.powi(2) + 0.1f64.powi(2)).sqrt()).abs() < 1e-15);
     }
 
     #[test]

@@ -33,18 +33,12 @@
 //! It is an upper bound set by the discharge opening (a choke-fed chamber can pass no more);
 //! calibrate it with plant data.
 
-use std::f64::consts::TAU;
-
 use crate::model::math::Vec3;
 use crate::model::validation::{non_negative, positive, ValidationError};
 
 use super::gap::{Chamber, CycleMotion};
 use super::pressure::PressureLaw;
 use super::zones::ChamberCycle;
-
-/// A bed expands (opens) when `dV/dt` exceeds this fraction of its cycle rate scale
-/// `(V_o − V_c) 2π/T`; below it the rate is round-off around the closed position.
-const OPENING_RATE_TOLERANCE: f64 = 1e-9;
 
 /// Default bulk density of crushed rock in the chamber (kg/m³), a typical 1.6 t/m³.
 pub const DEFAULT_BULK_DENSITY: f64 = 1600.0;
@@ -65,8 +59,11 @@ pub struct CrushingLoad {
 }
 
 impl CrushingLoad {
-    /// Load of the beds of `cycle` under `motion`. `spreads` are the zones' feed spreads σ_k
-    /// (dimensionless, field `spreads`), one per zone, or empty for σ = 0 everywhere.
+    /// Load of the beds of `cycle` under `motion` (any samples: the phase of each in the period
+    /// selects the stroke of every cell). `spreads` are the zones' feed spreads σ_k
+    /// (dimensionless, field `spreads`), one per zone, or empty for σ = 0 everywhere. Samples on
+    /// the cycle's period grid (same phase within 1e-9 T) with the cycle's own law reuse the
+    /// wrench the zones were built with; others are evaluated from their pose.
     pub fn new(
         chamber: &Chamber,
         motion: &CycleMotion,
@@ -87,46 +84,62 @@ impl CrushingLoad {
         let sigma = |k: usize| spreads.get(k).copied().unwrap_or(0.0);
         chamber.check_work(motion.len(), zones.len())?;
 
-        // E1 from the pressure integral, seed eq. 53: A b ∫_0^ε p dε per cell (A b = V_o).
-        let zone_energy: Vec<f64> = zones
-            .iter()
-            .enumerate()
-            .map(|(k, z)| z.cells.iter().map(|c| law.zone_energy(c.area, c.bed_height(), c.epsilon(), sigma(k))).sum())
-            .collect();
+        // E1 from the pressure integral, seed eq. 53: V_o ∫_0^ε p dε per cell stroke.
+        let zone_energy: Vec<f64> = zones.iter().enumerate().map(|(k, z)| z.energy(law, sigma(k))).collect();
         let energy = zone_energy.iter().sum();
 
+        let (t0, period, n) = (cycle.grid[0], cycle.period, cycle.grid.len());
+        let reuse = *law == cycle.law;
         let mut force = Vec::with_capacity(motion.len());
         let mut moment = Vec::with_capacity(motion.len());
         for (i, m) in motion.samples().iter().enumerate() {
-            let (mut f, mut n) = (Vec3::zeros(), Vec3::zeros());
-            for (k, zone) in zones.iter().enumerate() {
-                for (s, cell) in zone.cells.iter().enumerate() {
-                    if cell.epsilon() <= 0.0 {
-                        continue;
+            let t = motion.time(i);
+            let phase = (t - t0).rem_euclid(period);
+            let j = cycle.grid.partition_point(|&g| g - t0 < phase - 1e-9 * period);
+            let on_grid = |j: usize| {
+                let g = if j == n { period } else { cycle.grid[j] - t0 };
+                ((g - phase).abs() <= 1e-9 * period).then_some(j % n)
+            };
+            let (mut f, mut nm) = (Vec3::zeros(), Vec3::zeros());
+            match on_grid(j).filter(|_| reuse) {
+                Some(j) => {
+                    for (k, w) in cycle.unit_wrench.iter().enumerate() {
+                        let scale = 1.0 + law.k_sigma * sigma(k);
+                        f += w[j].0 * scale;
+                        nm += w[j].1 * scale;
                     }
-                    let st = chamber
-                        .cell_state(m, zone.bottom, zone.top, s)
-                        .map_err(|e| e.failure.at(motion.time(i), e.z, e.theta))?;
-                    // Opening: no load. At the closed position itself (rate zero up to round-off)
-                    // the bed carries its peak pressure, so the sampled series does not depend
-                    // on the sign of a round-off rate.
-                    let rate_scale = (cell.open_volume - cell.closed_volume) * TAU / motion.period();
-                    if st.volume_rate > OPENING_RATE_TOLERANCE * rate_scale {
-                        continue;
+                }
+                None => {
+                    for (k, zone) in zones.iter().enumerate() {
+                        for (s, cell) in zone.cells.iter().enumerate() {
+                            // The stroke whose closing part holds this phase, if any.
+                            let Some(stroke) = cell.strokes.iter().find(|st| {
+                                let open = cycle.grid[st.open_index] - t0;
+                                let length =
+                                    (cycle.grid[st.closed_index] - cycle.grid[st.open_index]).rem_euclid(period);
+                                let since = (phase - open).rem_euclid(period);
+                                st.epsilon() > 0.0 && since > 0.0 && since <= length
+                            }) else {
+                                continue;
+                            };
+                            let st = chamber
+                                .cell_state(m, zone.bottom, zone.top, s)
+                                .map_err(|e| e.failure.at(t, e.z, e.theta))?;
+                            let p = law.pressure(1.0 - st.volume / stroke.open_volume, sigma(k));
+                            f += st.force * p;
+                            nm += st.moment * p;
+                        }
                     }
-                    let p = law.pressure(1.0 - st.volume / cell.open_volume, sigma(k));
-                    f += st.force * p;
-                    n += st.moment * p;
                 }
             }
-            if !(f.iter().all(|x| x.is_finite()) && n.iter().all(|x| x.is_finite())) {
+            if !(f.iter().all(|x| x.is_finite()) && nm.iter().all(|x| x.is_finite())) {
                 return Err(ValidationError::new(
                     "",
-                    format!("the crushing wrench is not a finite number at t = {} s", motion.time(i)),
+                    format!("the crushing wrench is not a finite number at t = {t} s"),
                 ));
             }
             force.push(f);
-            moment.push(n);
+            moment.push(nm);
         }
         Ok(Self { times: motion.times().to_vec(), force, moment, zone_energy, energy })
     }
@@ -144,7 +157,8 @@ pub struct Capacity {
 }
 
 impl Capacity {
-    /// Field path: `bulk_density` (kg/m³, > 0). `energy` is E1 per cycle (J).
+    /// Field path: `bulk_density` (kg/m³, > 0). `energy` is E1 per declared period (J),
+    /// `period` that period (s).
     pub fn new(
         chamber: &Chamber,
         cycle: &ChamberCycle,
@@ -154,14 +168,13 @@ impl Capacity {
     ) -> Result<Self, ValidationError> {
         positive("bulk_density", bulk_density)?;
         let discharge = cycle.profile.discharge();
-        let (r_c, _) = chamber.concave.radius_clamped(cycle.range.discharge);
         let height = chamber.feed_level - cycle.range.discharge;
+        // Every opening of every sector in the period lets a slug fall (strokes per period).
         let volume_per_cycle: f64 = (0..chamber.sectors)
             .map(|s| {
-                let rho_open = r_c - discharge.open[s];
-                let annulus = 0.5 * (r_c * r_c - rho_open * rho_open) * chamber.sector_width();
-                let t = discharge.opening_time[s];
-                annulus * (0.5 * cycle.gravity * t * t).min(height)
+                let falls: f64 =
+                    discharge.opening_times[s].iter().map(|t| (0.5 * cycle.gravity * t * t).min(height)).sum();
+                cycle.discharge_open_area[s] * falls
             })
             .sum();
         let mass = bulk_density * volume_per_cycle;

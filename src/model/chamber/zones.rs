@@ -26,7 +26,11 @@
 use crate::model::math::Vec3;
 use crate::model::validation::{positive, ValidationError};
 
-use super::gap::{Chamber, ChamberRange, CycleMotion, GapProfile, HeightGaps, MantleSample};
+use super::gap::{
+    piece_root, Chamber, ChamberRange, CycleMotion, GapProfile, HeightGaps, MantleSample, MIN_RADIAL_NORMAL,
+};
+use super::pressure::PressureLaw;
+use super::strokes::strokes;
 
 /// Most zones a chamber may stack; reaching it means the fall per opening is tiny compared
 /// with the chamber (a gyration far faster than any crusher runs).
@@ -39,19 +43,21 @@ pub const STANDARD_GRAVITY: f64 = 9.80665;
 /// (round-off of a gap that does not move).
 const MIN_COMPRESSION: f64 = 1e-12;
 
-/// One zone-sector bed.
+/// One closing stroke of a zone-sector bed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ZoneCell {
-    /// Bed volume at the open position, `V_o = max_t V` (m³).
+pub struct CellStroke {
+    /// Bed volume at the stroke's open position (m³).
     pub open_volume: f64,
-    /// Bed volume at the closed position, `V_c = min_t V` (m³).
+    /// Bed volume at its closed position (m³).
     pub closed_volume: f64,
-    /// Mantle liner area in the cell, cycle mean (m²).
-    pub area: f64,
+    /// Period-grid sample of the open position.
+    pub open_index: usize,
+    /// Period-grid sample of the closed position.
+    pub closed_index: usize,
 }
 
-impl ZoneCell {
-    /// Volumetric compression `1 − V_c/V_o` (dimensionless).
+impl CellStroke {
+    /// Volumetric compression of the stroke, `1 − V_c/V_o` (dimensionless).
     pub fn epsilon(&self) -> f64 {
         let e = 1.0 - self.closed_volume / self.open_volume;
         if e > MIN_COMPRESSION {
@@ -60,34 +66,67 @@ impl ZoneCell {
             0.0
         }
     }
+}
 
-    /// Mean bed thickness at the open position, `V_o / A` (m).
-    pub fn bed_height(&self) -> f64 {
-        self.open_volume / self.area
+/// One zone-sector bed and its strokes over the declared period.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZoneCell {
+    /// The closing strokes in the period, in time order.
+    pub strokes: Vec<CellStroke>,
+    /// Mantle liner area in the cell, mean over the period (m²).
+    pub area: f64,
+}
+
+impl ZoneCell {
+    /// Work the mantle does on this bed per declared period, `Σ_strokes V_o ∫_0^ε p dε` (J).
+    pub fn energy(&self, law: &PressureLaw, sigma: f64) -> f64 {
+        self.strokes.iter().map(|st| st.open_volume * law.energy_density(st.epsilon(), sigma)).sum()
     }
 }
 
-/// A crushing zone (MODEL.md §6–7).
+/// A crushing zone (MODEL.md §6–7), docs/MODEL.md §7 for the definitions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Zone {
     /// Upper edge (m): the feed level or the previous zone's compression height.
     pub top: f64,
     /// Lower edge (m): the compression height, or the discharge level for the last zone.
     pub bottom: f64,
-    /// Opening time at the upper edge, the free fall that set the zone's height (s).
+    /// Mean opening time per stroke at the upper edge, the free fall that set the zone's height (s).
     pub fall_time: f64,
-    /// Sector-mean horizontal open gap at the compression height (m).
+    /// Share of the stream the zone compresses (dimensionless, 0..=1): 1, except for the last
+    /// zone, whose full fall would end below the discharge: `(top − discharge) / fall`.
+    pub share: f64,
+    /// Compression strokes per declared period, mean over the sectors.
+    pub strokes: f64,
+    /// Normal open gap at the compression height, mean over sectors and strokes (m).
     pub open_gap: f64,
-    /// Sector-mean horizontal closed gap at the compression height (m); §6's `g_c`.
+    /// Normal closed gap at the compression height, mean over sectors and strokes (m); §6's
+    /// selection scale `g_c`.
     pub closed_gap: f64,
-    /// Bed compression ratio `1 − ΣV_c/ΣV_o` (dimensionless); §6–7's `ε_k`.
+    /// Open bed volume of the zone per stroke, `V_o = Σ_cells Σ_strokes V_o,cs / strokes` (m³).
+    pub open_volume: f64,
+    /// Closed bed volume per stroke, likewise (m³).
+    pub closed_volume: f64,
+    /// Compression ratio ε_k (dimensionless): the energy-equivalent volumetric compression of
+    /// the zone's beds, `w(ε_k) = Σ V_o,cs w(ε_cs) / Σ V_o,cs` with `w(ε) = ∫_0^ε p dε`, so that
+    /// `E1_k = strokes · V_o · w(ε_k, σ_k)`; it feeds the breakage law.
     pub epsilon: f64,
     /// Mantle liner area in the zone, `A_k` (m²).
     pub area: f64,
-    /// Bed height `b_k = ΣV_o / A_k` (m).
-    pub bed_height: f64,
     /// The zone's beds, one per azimuth sector.
     pub cells: Vec<ZoneCell>,
+}
+
+impl Zone {
+    /// Open bed volume per mantle area `V_o / A_k` (m): the `b_k` of `E1_k = A_k b_k ∫p dε`.
+    pub fn open_volume_per_area(&self) -> f64 {
+        self.open_volume / self.area
+    }
+
+    /// `E1_k` per declared period (J) at the feed spread `sigma`: the sum over the cells' strokes.
+    pub fn energy(&self, law: &PressureLaw, sigma: f64) -> f64 {
+        self.cells.iter().map(|c| c.energy(law, sigma)).sum()
+    }
 }
 
 /// Something the caller should know about the chamber result.
@@ -98,7 +137,10 @@ pub enum ChamberWarning {
     FallsThrough { fall: f64, chamber_height: f64 },
 }
 
-/// The chamber over one cycle: height range, gap profile, zones, warnings.
+/// The crushing wrench of one zone at one period-grid sample, at σ = 0 (N, N·m, base frame).
+pub(crate) type UnitWrench = (Vec3, Vec3);
+
+/// The chamber over one period: height range, gap profile, zones, warnings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChamberCycle {
     pub range: ChamberRange,
@@ -107,6 +149,16 @@ pub struct ChamberCycle {
     /// Fall acceleration used for the stacking (m/s²).
     pub gravity: f64,
     pub warnings: Vec<ChamberWarning>,
+    /// The pressure law the zones' ε_k and the stored wrench were computed with.
+    pub law: PressureLaw,
+    /// Horizontal open area between the liners at the discharge, per sector, at its widest (m²).
+    pub discharge_open_area: Vec<f64>,
+    /// Times of the period grid (s).
+    pub(crate) grid: Vec<f64>,
+    /// Period (s).
+    pub(crate) period: f64,
+    /// Per zone, per period-grid sample: the crushing wrench at σ = 0.
+    pub(crate) unit_wrench: Vec<Vec<UnitWrench>>,
 }
 
 /// Per-unit-pressure load and bed-volume state of one cell at one sample (quadrature of §7).
@@ -124,6 +176,26 @@ pub(crate) struct CellState {
     pub area: f64,
 }
 
+/// The heights (m) and concave radii (m) of a zone's quadrature bands (midpoint rule in z).
+pub(crate) struct Bands {
+    nodes: Vec<(f64, f64)>,
+    /// Sector width × band height (rad·m).
+    weight: f64,
+}
+
+impl Bands {
+    pub(crate) fn new(chamber: &Chamber, bottom: f64, top: f64) -> Self {
+        let dz = (top - bottom) / chamber.bands_per_zone as f64;
+        let nodes = (0..chamber.bands_per_zone)
+            .map(|j| {
+                let z = bottom + (j as f64 + 0.5) * dz;
+                (z, chamber.concave.radius_clamped(z).0)
+            })
+            .collect();
+        Self { nodes, weight: chamber.sector_width() * dz }
+    }
+}
+
 impl Chamber {
     /// Quadrature over cell (zone `[bottom, top]`, sector `s`) at one sample. On the mantle
     /// surface written as `ρ_m(z, θ)`, `n̂ dA = ρ n̂/(n̂·e_r) dθ dz` and the normal velocity gives
@@ -135,22 +207,59 @@ impl Chamber {
         top: f64,
         s: usize,
     ) -> Result<CellState, super::gap::GapFailureAt> {
+        self.cell_state_on(m, &Bands::new(self, bottom, top), s)
+    }
+
+    /// [`Self::cell_state`] on precomputed bands. Per node the exact crossing of the horizontal
+    /// ray with the linear mantle piece (a quadratic, [`piece_root`]); where that does not give
+    /// a root on the profile, the general search of [`Chamber::mantle_point`] (which also names
+    /// touching liners and other failures).
+    pub(crate) fn cell_state_on(
+        &self,
+        m: &MantleSample,
+        bands: &Bands,
+        s: usize,
+    ) -> Result<CellState, super::gap::GapFailureAt> {
         let theta = self.sector_angle(s);
         let cs = (theta.cos(), theta.sin());
-        let dz = (top - bottom) / self.bands_per_zone as f64;
-        let w = self.sector_width() * dz;
+        let w = bands.weight;
+        let rt = m.rotation.transpose();
+        let a = rt * Vec3::new(cs.0, cs.1, 0.0);
+        let ez = rt * Vec3::z();
+        let b0 = -(rt * m.position);
         let mut st =
             CellState { volume: 0.0, volume_rate: 0.0, force: Vec3::zeros(), moment: Vec3::zeros(), area: 0.0 };
-        for j in 0..self.bands_per_zone {
-            let z = bottom + (j as f64 + 0.5) * dz;
-            let pt = self.mantle_point(m, z, cs).map_err(|f| super::gap::GapFailureAt { failure: f, z, theta })?;
-            let x = Vec3::new(pt.rho * cs.0, pt.rho * cs.1, z);
-            let da = pt.rho / pt.radial_normal * w;
-            let f = -pt.normal * da;
-            st.volume += 0.5 * (pt.concave_radius.powi(2) - pt.rho.powi(2)) * w;
-            st.volume_rate -= pt.normal.dot(&m.point_velocity(&x)) * da;
+        let mut guess = bands.nodes.first().map_or(0.0, |n| n.1);
+        for &(z, r_c) in &bands.nodes {
+            let b = b0 + ez * z;
+            let fast = piece_root(&self.mantle, &a, &b, guess, r_c).and_then(|(rho, piece)| {
+                let x = b + a * rho;
+                let r = piece.r0 + piece.slope * (x.z - piece.z0);
+                if !(piece.from.is_finite() && piece.to.is_finite()) || !(r > 0.0) {
+                    return None;
+                }
+                let normal =
+                    m.rotation * Vec3::new(x.x / r, x.y / r, -piece.slope) / (1.0 + piece.slope.powi(2)).sqrt();
+                let radial_normal = normal.x * cs.0 + normal.y * cs.1;
+                (radial_normal >= MIN_RADIAL_NORMAL).then_some((rho, normal, radial_normal))
+            });
+            let (rho, normal, radial_normal) = match fast {
+                Some(f) => f,
+                None => {
+                    let pt =
+                        self.mantle_point(m, z, cs).map_err(|f| super::gap::GapFailureAt { failure: f, z, theta })?;
+                    (pt.rho, pt.normal, pt.radial_normal)
+                }
+            };
+            guess = rho;
+            let x = Vec3::new(rho * cs.0, rho * cs.1, z);
+            let da = rho / radial_normal * w;
+            let f = -normal * da;
+            let arm = x - m.position;
+            st.volume += 0.5 * (r_c * r_c - rho * rho) * w;
+            st.volume_rate -= normal.dot(&(m.velocity + m.angular_velocity.cross(&arm))) * da;
             st.force += f;
-            st.moment += (x - m.position).cross(&f);
+            st.moment += arm.cross(&f);
             st.area += da;
         }
         Ok(st)
@@ -178,32 +287,39 @@ struct ZoneEdge {
     bottom: f64,
     top: f64,
     fall_time: f64,
+    share: f64,
     bottom_gaps: HeightGaps,
 }
 
-/// Zone edges by the free-fall rule, from the feed level down.
+/// Zone edges by the free-fall rule, from the feed level down (module docs).
 fn stack(
     chamber: &Chamber,
     motion: &CycleMotion,
     range: &ChamberRange,
     gravity: f64,
 ) -> Result<(Vec<ZoneEdge>, Option<ChamberWarning>), ValidationError> {
-    let mut edges = Vec::new();
+    let mut edges: Vec<ZoneEdge> = Vec::new();
     let mut top = chamber.feed_level;
+    let mut top_gaps = HeightGaps::at(chamber, motion, top)?;
     for k in 0..MAX_ZONES {
-        let gaps = HeightGaps::at(chamber, motion, top)?;
-        let fall_time = gaps.mean_opening_time();
-        // MODEL.md §7: the next compression starts ½ g t_open² lower. A gap that does not move
-        // lets the material fall straight through.
-        let fall = if gaps.moves() { 0.5 * gravity * fall_time * fall_time } else { f64::INFINITY };
-        let bottom = (top - fall).max(range.discharge);
-        edges.push(ZoneEdge { bottom, top, fall_time, bottom_gaps: HeightGaps::at(chamber, motion, bottom)? });
-        if bottom <= range.discharge {
+        let fall_time = top_gaps.mean_opening_time();
+        // MODEL.md §7: the next compression starts ½ g t_open² lower (per stroke). A gap that
+        // does not move lets the material fall straight through.
+        let fall = if top_gaps.moves() { 0.5 * gravity * fall_time * fall_time } else { f64::INFINITY };
+        let catch = top - fall;
+        let last = catch <= range.discharge;
+        // The last zone is caught below the discharge: only the share of its stream that is
+        // still between the liners, (top − discharge)/fall, is compressed (docs/MODEL.md §7).
+        let (bottom, share) = if last { (range.discharge, (top - range.discharge) / fall) } else { (catch, 1.0) };
+        let bottom_gaps = HeightGaps::at(chamber, motion, bottom)?;
+        edges.push(ZoneEdge { bottom, top, fall_time, share, bottom_gaps });
+        if last {
             let warning = (k == 0)
                 .then_some(ChamberWarning::FallsThrough { fall, chamber_height: chamber.feed_level - range.discharge });
             return Ok((edges, warning));
         }
         top = bottom;
+        top_gaps = edges[k].bottom_gaps.clone();
     }
     Err(ValidationError::new(
         "period",
@@ -214,52 +330,123 @@ fn stack(
     ))
 }
 
+/// The ε with `w(ε) = target` for `w(ε) = k1 ε²/2 + k2 ε³/3` (σ = 0), increasing on `[0, hi]`;
+/// bisection to round-off (a hundred halvings of `[0, 1]` is below one ulp).
+fn energy_equivalent_epsilon(law: &PressureLaw, target: f64, hi: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, hi);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if law.energy_density(mid, 0.0) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 impl ChamberCycle {
-    /// Zones, gap profile and warnings of `chamber` under `motion`. `gravity` is the fall
-    /// acceleration (m/s², field `gravity`), `profile_levels` the heights of the gap profile.
-    /// A chamber in which no zone is compressed is an error (field `poses`).
+    /// [`Self::with_pressure`] with the default pressure law.
     pub fn new(
         chamber: &Chamber,
         motion: &CycleMotion,
         gravity: f64,
         profile_levels: usize,
     ) -> Result<Self, ValidationError> {
+        Self::with_pressure(chamber, motion, gravity, profile_levels, &PressureLaw::default())
+    }
+
+    /// Zones, gap profile and warnings of `chamber` under one period of `motion`, the beds pressed
+    /// by `law`. `gravity` is the fall acceleration (m/s², field `gravity`), `profile_levels` the
+    /// heights of the gap profile. A chamber in which no zone is compressed is an error (field
+    /// `poses`).
+    pub fn with_pressure(
+        chamber: &Chamber,
+        motion: &CycleMotion,
+        gravity: f64,
+        profile_levels: usize,
+        law: &PressureLaw,
+    ) -> Result<Self, ValidationError> {
         positive("gravity", gravity)?;
         let range = ChamberRange::new(chamber, motion)?;
         let profile = GapProfile::new(chamber, motion, &range, profile_levels)?;
         let (edges, warning) = stack(chamber, motion, &range, gravity)?;
-        chamber.check_work(motion.len(), edges.len())?;
+        let n = motion.period_len();
+        chamber.check_work(n, edges.len())?;
         let mut zones = Vec::with_capacity(edges.len());
-        for ZoneEdge { bottom, top, fall_time, bottom_gaps: gaps } in &edges {
-            let (bottom, top, fall_time) = (*bottom, *top, *fall_time);
+        let mut unit_wrench = Vec::with_capacity(edges.len());
+        let mut states = Vec::with_capacity(n);
+        let mut volumes = vec![0.0; n];
+        for ZoneEdge { bottom, top, fall_time, share, bottom_gaps: gaps } in &edges {
+            let bands = Bands::new(chamber, *bottom, *top);
             let mut cells = Vec::with_capacity(chamber.sectors);
+            let mut wrench = vec![(Vec3::zeros(), Vec3::zeros()); n];
             for s in 0..chamber.sectors {
-                let (mut v_max, mut v_min, mut area) = (f64::NEG_INFINITY, f64::INFINITY, 0.0);
-                for i in 0..motion.len() {
-                    let st = chamber
-                        .cell_state(&motion.sample(i), bottom, top, s)
-                        .map_err(|f| f.failure.at(motion.time(i), f.z, f.theta))?;
-                    v_max = v_max.max(st.volume);
-                    v_min = v_min.min(st.volume);
-                    area += st.area;
+                states.clear();
+                for (i, m) in motion.samples()[..n].iter().enumerate() {
+                    let st =
+                        chamber.cell_state_on(m, &bands, s).map_err(|f| f.failure.at(motion.time(i), f.z, f.theta))?;
+                    volumes[i] = st.volume;
+                    states.push(st);
                 }
-                cells.push(ZoneCell { open_volume: v_max, closed_volume: v_min, area: area / motion.len() as f64 });
+                let cell_strokes: Vec<CellStroke> = strokes(&volumes)
+                    .into_iter()
+                    .map(|st| CellStroke {
+                        open_volume: st.open,
+                        closed_volume: st.closed,
+                        open_index: st.open_index,
+                        closed_index: st.closed_index,
+                    })
+                    .collect();
+                // The bed presses while it closes, p(1 − V/V_o) of its stroke (load.rs).
+                for cs in cell_strokes.iter().filter(|c| c.epsilon() > 0.0) {
+                    let mut i = cs.open_index;
+                    while i != cs.closed_index {
+                        i = (i + 1) % n;
+                        let st = &states[i];
+                        let p = law.pressure(1.0 - st.volume / cs.open_volume, 0.0);
+                        wrench[i].0 += st.force * p;
+                        wrench[i].1 += st.moment * p;
+                    }
+                }
+                let area = states.iter().map(|st| st.area).sum::<f64>() / n as f64;
+                cells.push(ZoneCell { strokes: cell_strokes, area });
             }
-            let v_open: f64 = cells.iter().map(|c| c.open_volume).sum();
-            let v_closed: f64 = cells.iter().map(|c| c.closed_volume).sum();
+            let stroke_count: usize = cells.iter().map(|c| c.strokes.len()).sum();
+            let strokes_per_period = stroke_count as f64 / chamber.sectors as f64;
+            let all = || cells.iter().flat_map(|c| c.strokes.iter());
+            let v_open: f64 = all().map(|c| c.open_volume).sum();
+            let v_closed: f64 = all().map(|c| c.closed_volume).sum();
             let area: f64 = cells.iter().map(|c| c.area).sum();
-            let eps = 1.0 - v_closed / v_open;
+            let work: f64 = cells.iter().map(|c| c.energy(law, 0.0)).sum();
+            let eps_max = all().map(|c| c.epsilon()).fold(0.0, f64::max);
+            let epsilon = if eps_max <= 0.0 || v_open <= 0.0 {
+                0.0
+            } else if law.energy_density(eps_max, 0.0) > 0.0 {
+                energy_equivalent_epsilon(law, work / v_open, eps_max)
+            } else {
+                // A law without pressure: no energy to match, the plain volumetric compression.
+                (1.0 - v_closed / v_open).max(0.0)
+            };
+            let per_stroke = if stroke_count > 0 { strokes_per_period } else { 1.0 };
             zones.push(Zone {
-                top,
-                bottom,
-                fall_time,
-                open_gap: gaps.mean_open(),
-                closed_gap: gaps.mean_closed(),
-                epsilon: if eps > MIN_COMPRESSION { eps } else { 0.0 },
+                top: *top,
+                bottom: *bottom,
+                fall_time: *fall_time,
+                share: *share,
+                strokes: strokes_per_period,
+                open_gap: gaps.mean_stroke_open(),
+                closed_gap: gaps.mean_stroke_closed(),
+                open_volume: if stroke_count > 0 { v_open / per_stroke } else { 0.0 },
+                closed_volume: if stroke_count > 0 { v_closed / per_stroke } else { 0.0 },
+                epsilon,
                 area,
-                bed_height: v_open / area,
                 cells,
             });
+            unit_wrench.push(wrench);
         }
         if zones.iter().all(|z| z.epsilon <= 0.0) {
             return Err(ValidationError::new(
@@ -267,7 +454,31 @@ impl ChamberCycle {
                 "no zone is compressed over the cycle (the gap never closes anywhere): nothing is crushed",
             ));
         }
-        Ok(Self { range, profile, zones, gravity, warnings: warning.into_iter().collect() })
+        let discharge = profile.discharge();
+        let (r_c, _) = chamber.concave.radius_clamped(range.discharge);
+        let discharge_open_area = (0..chamber.sectors)
+            .map(|s| {
+                let pt = chamber.horizontal_gap_at(
+                    motion,
+                    discharge.open_index[s],
+                    range.discharge,
+                    chamber.sector_angle(s),
+                )?;
+                Ok(0.5 * (r_c * r_c - pt.rho * pt.rho) * chamber.sector_width())
+            })
+            .collect::<Result<Vec<f64>, ValidationError>>()?;
+        Ok(Self {
+            range,
+            profile,
+            zones,
+            gravity,
+            warnings: warning.into_iter().collect(),
+            law: *law,
+            discharge_open_area,
+            grid: motion.times()[..n].to_vec(),
+            period: motion.period(),
+            unit_wrench,
+        })
     }
 
     /// Number of zones.

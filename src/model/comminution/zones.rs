@@ -15,7 +15,8 @@ use crate::model::validation::{finite, positive, ValidationError};
 /// (1000 × (N+1)² ≈ 4e7 multiply-adds at the sieve cap).
 pub const MAX_ZONES: usize = 1000;
 
-/// One crushing zone (one compression event per cycle).
+/// One crushing zone: a bed compressed `strokes` times per cycle, acting on the share `share` of
+/// the stream (1 and 1 by default).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Zone {
     /// Compression ratio ε (dimensionless), `< 1`; ε ≤ 0 means not compressed.
@@ -26,6 +27,11 @@ pub struct Zone {
     pub bed_height: f64,
     /// Liner area A_k of the zone (m²).
     pub area: f64,
+    /// Compression strokes of the bed per cycle (dimensionless, > 0): E1_k counts each.
+    pub strokes: f64,
+    /// Share of the stream the zone compresses (dimensionless, 0..=1): its selection is scaled
+    /// by it, `A_k = B_k (share S_k) + (I − share S_k)` (docs/MODEL.md §7, a partial last zone).
+    pub share: f64,
 }
 
 impl Zone {
@@ -50,7 +56,25 @@ impl Zone {
                 format!("the closed gap {closed_gap} m cannot exceed the open gap (bed_height) {bed_height} m"),
             ));
         }
-        Ok(Self { compression_ratio, closed_gap, bed_height, area })
+        Ok(Self { compression_ratio, closed_gap, bed_height, area, strokes: 1.0, share: 1.0 })
+    }
+
+    /// The zone compressed `strokes` times per cycle (> 0, field `strokes`) acting on the share
+    /// `share` of the stream (0..=1, field `share`).
+    pub fn with_strokes_and_share(mut self, strokes: f64, share: f64) -> Result<Self, ValidationError> {
+        positive("strokes", strokes)?;
+        finite("share", share)?;
+        if !(0.0..=1.0).contains(&share) {
+            return Err(ValidationError::new("share", format!("must be in [0, 1], got {share}")));
+        }
+        self.strokes = strokes;
+        self.share = share;
+        Ok(self)
+    }
+
+    /// `E1_k = strokes · A_k b_k ∫_0^{ε_k} p dε` per cycle (J) at the feed spread `sigma`.
+    pub fn energy(&self, law: &PressureLaw, sigma: f64) -> f64 {
+        self.strokes * law.zone_energy(self.area, self.bed_height, self.compression_ratio, sigma)
     }
 
     /// True when the zone compresses its bed (ε > 0).
@@ -165,7 +189,7 @@ impl SizeReduction {
         let zone = self.zones.get(k)?;
         let shape = self.shapes.get(k)?;
         Some(ZoneTransfer {
-            selection: self.selection.diagonal(&self.classes, zone.closed_gap, zone.compression_ratio),
+            selection: self.selection.diagonal(&self.classes, zone.closed_gap, zone.compression_ratio) * zone.share,
             breakage: shape.map(|s| s.matrix(&self.classes)),
         })
     }
@@ -178,10 +202,10 @@ impl SizeReduction {
         let mut current = self.feed.retained().clone();
         let mut outcomes = Vec::with_capacity(self.zones.len());
         let mut mass_balance_error: f64 = 0.0;
-        let mut energy_per_cycle = 0.0;
+        let mut energy_per_cycle: f64 = 0.0;
         for (k, zone) in self.zones.iter().enumerate() {
             let feed_spread = Distribution::from_vector(current.clone()).spread(&self.classes);
-            let energy = self.pressure.zone_energy(zone.area, zone.bed_height, zone.compression_ratio, feed_spread);
+            let energy = zone.energy(&self.pressure, feed_spread);
             if !energy.is_finite() {
                 return Err(ValidationError::new(
                     format!("zones[{k}]"),

@@ -1,0 +1,155 @@
+//! Compression strokes of a periodic signal (MODEL.md §7): a stroke is one closing from a local
+//! maximum to the next local minimum. A declared period may hold several; the zones, fall times
+//! and E1 count them all (docs/MODEL.md §7 "Strokes").
+//!
+//! The signal is one period sampled at `n` samples `v[0..n)`, cyclic (`v[n] ≡ v[0]`). Extremes
+//! are found with a hysteresis of [`STROKE_HYSTERESIS`] of the signal's range, so round-off
+//! wiggles of a still or monotone stretch are not strokes, while any real reversal is.
+
+/// A reversal smaller than this fraction of the signal's range (max − min over the period) is
+/// round-off, not a stroke.
+pub const STROKE_HYSTERESIS: f64 = 1e-6;
+/// A signal whose range is below this fraction of its largest magnitude does not move.
+const STILL: f64 = 1e-12;
+
+/// One closing stroke: from the local maximum at sample `open_index` to the local minimum at
+/// sample `closed_index` (cyclic indices into the period's samples).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stroke {
+    pub open_index: usize,
+    pub closed_index: usize,
+    /// Signal at the open position (the local maximum).
+    pub open: f64,
+    /// Signal at the closed position (the local minimum).
+    pub closed: f64,
+}
+
+impl Stroke {
+    /// Whether sample `i` lies in the closing part `(open_index, closed_index]` (cyclic, `n`
+    /// samples per period).
+    pub fn closing_at(&self, i: usize, n: usize) -> bool {
+        let from_open = (i + n - self.open_index) % n;
+        let length = (self.closed_index + n - self.open_index) % n;
+        from_open != 0 && from_open <= length
+    }
+}
+
+/// The strokes of the cyclic signal `v` in time order, the first starting at the global maximum.
+/// Empty when the signal does not move.
+pub fn strokes(v: &[f64]) -> Vec<Stroke> {
+    let n = v.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let (mut i_max, mut i_min) = (0, 0);
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[i_max] {
+            i_max = i;
+        }
+        if x < v[i_min] {
+            i_min = i;
+        }
+    }
+    let range = v[i_max] - v[i_min];
+    let scale = v[i_max].abs().max(v[i_min].abs());
+    if !(range > STILL * scale) {
+        return Vec::new();
+    }
+    let h = STROKE_HYSTERESIS * range;
+    let mut out = Vec::new();
+    // Walk once round from the global maximum: descending until a rise of more than h confirms
+    // the minimum, ascending until a fall of more than h confirms the maximum.
+    let (mut open, mut open_index) = (v[i_max], i_max);
+    let (mut cand, mut cand_index) = (v[i_max], i_max);
+    let mut descending = true;
+    for step in 1..=n {
+        let i = (i_max + step) % n;
+        let x = v[i];
+        if descending {
+            if x < cand {
+                (cand, cand_index) = (x, i);
+            } else if x > cand + h {
+                out.push(Stroke { open_index, closed_index: cand_index, open, closed: cand });
+                descending = false;
+                (cand, cand_index) = (x, i);
+            }
+        } else if x > cand {
+            (cand, cand_index) = (x, i);
+        } else if x < cand - h {
+            (open, open_index) = (cand, cand_index);
+            descending = true;
+            (cand, cand_index) = (x, i);
+        }
+    }
+    out
+}
+
+/// Offset (in samples, within ±½) of the vertex of the parabola through three samples around an
+/// extreme: sub-sample extreme times, so fall times move continuously with the geometry.
+pub fn vertex_offset(prev: f64, at: f64, next: f64) -> f64 {
+    let curvature = prev - 2.0 * at + next;
+    if curvature == 0.0 {
+        return 0.0;
+    }
+    (0.5 * (prev - next) / curvature).clamp(-0.5, 0.5)
+}
+
+/// Durations of the openings (each stroke's closed position to the next stroke's open
+/// position), with sub-sample extreme times; `times` are the period's sample times, `period`
+/// its length (s).
+pub fn opening_times(v: &[f64], strokes: &[Stroke], times: &[f64], period: f64) -> Vec<f64> {
+    let n = v.len();
+    let refined = |i: usize| {
+        let (p, q) = ((i + n - 1) % n, (i + 1) % n);
+        let step = period / n as f64;
+        times[i] + vertex_offset(v[p], v[i], v[q]) * step
+    };
+    (0..strokes.len())
+        .map(|k| {
+            let next = &strokes[(k + 1) % strokes.len()];
+            let d = (refined(next.open_index) - refined(strokes[k].closed_index)).rem_euclid(period);
+            if d == 0.0 {
+                period
+            } else {
+                d
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::TAU;
+
+    fn signal(n: usize, f: impl Fn(f64) -> f64) -> Vec<f64> {
+        (0..n).map(|i| f(TAU * i as f64 / n as f64)).collect()
+    }
+
+    #[test]
+    fn counts_one_two_and_no_strokes() {
+        assert_eq!(strokes(&signal(400, |x| 1.0 + 0.1 * x.cos())).len(), 1);
+        let two = strokes(&signal(400, |x| 1.0 + 0.1 * (2.0 * x).cos()));
+        assert_eq!(two.len(), 2);
+        assert!((two[0].open - two[1].open).abs() < 1e-12 && (two[0].closed - two[1].closed).abs() < 1e-12);
+        assert!(strokes(&vec![2.0; 50]).is_empty());
+        // Round-off wiggles are not strokes.
+        assert_eq!(strokes(&signal(400, |x| 1.0 + 0.1 * x.cos() + 1e-12 * (37.0 * x).sin())).len(), 1);
+    }
+
+    #[test]
+    fn openings_of_a_cosine_last_half_a_period() {
+        let n = 64;
+        let v = signal(n, |x| 1.0 + 0.1 * (x - 0.3).cos());
+        let s = strokes(&v);
+        let times: Vec<f64> = (0..n).map(|i| i as f64 / n as f64).collect();
+        let t = opening_times(&v, &s, &times, 1.0);
+        assert_eq!(t.len(), 1);
+        assert!((t[0] - 0.5).abs() < 1e-3, "{}", t[0]);
+        for i in 0..n {
+            let closing = s[0].closing_at(i, n);
+            let falling = v[(i + n - 1) % n] > v[i];
+            assert_eq!(closing, falling, "sample {i}");
+        }
+    }
+}
