@@ -475,8 +475,8 @@ fn circle_cycle(omega: f64, delta: f64, m: usize) -> CycleMotion {
 /// gap Δ and a translation δ.
 #[test]
 fn conical_chamber_normal_gap_is_the_closed_form() {
-    let tan_phi = 0.35;
-    let cos_phi = 1.0 / (1.0 + tan_phi * tan_phi as f64).sqrt();
+    let tan_phi: f64 = 0.35;
+    let cos_phi = 1.0 / (1.0 + tan_phi * tan_phi).sqrt();
     let r_c = |z: f64| 0.33 - tan_phi * (z - 0.42);
     let r_m = |zeta: f64| 0.28 - tan_phi * (zeta + 0.03);
     let concave = LinerProfile::new(&[(0.42, r_c(0.42)), (0.62, r_c(0.62)), (0.82, r_c(0.82))]).unwrap();

@@ -52,7 +52,8 @@ pub fn strokes(v: &[f64]) -> Vec<Stroke> {
     }
     let range = v[i_max] - v[i_min];
     let scale = v[i_max].abs().max(v[i_min].abs());
-    if !(range > STILL * scale) {
+    // NaN-explicit: a NaN range is still too.
+    if range.is_nan() || range <= STILL * scale {
         return Vec::new();
     }
     let h = STROKE_HYSTERESIS * range;

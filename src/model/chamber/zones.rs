@@ -235,7 +235,7 @@ impl Chamber {
             let fast = piece_root(&self.mantle, &a, &b, guess, r_c).and_then(|(rho, piece)| {
                 let x = b + a * rho;
                 let r = piece.r0 + piece.slope * (x.z - piece.z0);
-                if !(piece.from.is_finite() && piece.to.is_finite()) || !(r > 0.0) {
+                if !(piece.from.is_finite() && piece.to.is_finite()) || r.is_nan() || r <= 0.0 {
                     return None;
                 }
                 let normal =
