@@ -211,10 +211,11 @@ async fn loaded_example_reports_loaded_forces_chamber_and_energy() {
     }
     // Energy: per cycle identity, power and specific energy from the throughput.
     let e = &r["energy"];
+    // E1 + E0 is `crushing_plus_no_load` (issue 14: `total` is what the actuators draw, tested below).
     let total = num(&e["crushing"]) + num(&e["no_load_per_cycle"]);
-    assert!((num(&e["total"]) - total).abs() < 1e-9 * total);
+    assert!((num(&e["crushing_plus_no_load"]) - total).abs() < 1e-9 * total);
     let period = num(&e["period"]);
-    assert!((num(&e["total_power"]) - total / period).abs() < 1e-9 * total / period);
+    assert!((num(&e["total_power"]) - num(&e["total"]) / period).abs() < 1e-9 * num(&e["total"]) / period);
     let throughput = num(&r["size_reduction"]["power"]) / num(&r["size_reduction"]["specific_energy"]) / 3600.0;
     assert!((num(&e["specific_energy"]) - num(&e["crushing_power"]) / throughput / 3600.0).abs() < 1e-12);
     for key in ["loaded_net", "loaded_motoring", "loaded_braking", "loaded"] {
@@ -435,4 +436,52 @@ fn feed_level_scan_across_a_zone_appearance_is_smooth() {
         let de = (e1[k] - e1[k - 1]).abs() / e1[k - 1];
         assert!(de < 2e-3, "E1 step {k}: {:.3e} ({e1:?})", de);
     }
+}
+
+/// Issue 14 point 5: with a chamber `energy.total` is the loaded actuator energy per cycle and
+/// E1 + E0 is `crushing_plus_no_load`; with zones by hand the total is E1 + E0, and
+/// `total_basis` says which.
+#[test]
+fn total_energy_is_what_the_actuators_draw_under_load() {
+    let r = cycle(&loaded_example());
+    let e = &r["energy"];
+    assert_eq!(e["total_basis"], "loaded_actuators");
+    let period = num(&e["period"]);
+    // `loaded` integrates the loaded forces' ∫ Σ (P_i⁺ − η P_i⁻) dt over the analysed interval.
+    let loaded = num(&e["loaded"]) * period / num(&e["integrated_time"]);
+    assert!((num(&e["total"]) - loaded).abs() <= 1e-12 * loaded);
+    assert_eq!(num(&e["loaded_per_cycle"]), num(&e["total"]));
+    let e1_e0 = num(&e["crushing"]) + num(&e["no_load_per_cycle"]);
+    assert!((num(&e["crushing_plus_no_load"]) - e1_e0).abs() <= 1e-12 * e1_e0);
+    // η = 0 here: legs braking under load give nothing back, so the total exceeds E1 + E0.
+    assert_eq!(num(&e["regeneration_efficiency"]), 0.0);
+    assert!(num(&e["total"]) > e1_e0);
+    assert!((num(&e["total_power"]) - num(&e["total"]) / period).abs() <= 1e-12 * num(&e["total_power"]));
+
+    // Zones by hand (the paper example): no loaded forces, the total is E1 + E0.
+    let h = cycle(&serde_json::from_str(crusher_cycle::api::routes::PAPER_EXAMPLE).unwrap());
+    let e = &h["energy"];
+    assert_eq!(e["total_basis"], "crushing_plus_no_load");
+    assert!(e.get("loaded_per_cycle").is_none());
+    assert_eq!(num(&e["total"]), num(&e["crushing_plus_no_load"]));
+    assert_eq!(num(&e["total"]), num(&e["crushing"]) + num(&e["no_load_per_cycle"]));
+}
+
+/// Issue 14 point 6: the default breakage law at ε outside [0.1, 0.3] says so, naming the zones
+/// (1-based); the same parameters given in the request carry no range.
+#[test]
+fn default_breakage_outside_its_range_is_flagged() {
+    let r = cycle(&loaded_example());
+    let eps = column(&r["chamber"]["zones"]["epsilon"]);
+    let warnings = r["size_reduction"]["warnings"].as_array().unwrap();
+    let w = warnings.iter().find(|w| w["code"] == "outside_calibrated_range").expect("warning present");
+    let items: Vec<String> = w["items"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect();
+    let expected: Vec<String> =
+        (0..eps.len()).filter(|&k| eps[k] > 0.0 && !(0.1..=0.3).contains(&eps[k])).map(|k| (k + 1).to_string()).collect();
+    assert!(!expected.is_empty());
+    assert_eq!(items, expected);
+    let mut given = loaded_example();
+    given["crushing"]["breakage"] = json!({ "a1": 5.74, "a2": -14.35, "a3": 0.152, "a4": -0.505 });
+    let g = cycle(&given);
+    assert!(g["size_reduction"]["warnings"].as_array().unwrap().iter().all(|w| w["code"] != "outside_calibrated_range"));
 }

@@ -169,7 +169,9 @@
     add("e0", "E0, no-load energy per cycle", e.no_load_per_cycle, "J", "actuators, Σ (P⁺ − η P⁻)");
     if (!isNum(e.no_load_per_cycle)) add("e0-interval", "E0 over the analysed interval", e.no_load, "J", "trajectory not periodic");
     add("e1", "E1, crushing energy per cycle", e.crushing, "J", ch.zones ? "chamber pressure integral" : "size-reduction zones");
-    add("e-total", "E = E1 + E0 per cycle", e.total, "J", "");
+    const loadedBasis = e.total_basis === "loaded_actuators";
+    add("e-total", loadedBasis ? "E, actuator energy under load per cycle" : "E = E1 + E0 per cycle", e.total, "J", loadedBasis ? "loaded forces, Σ (P⁺ − η P⁻)" : "");
+    if (loadedBasis) add("e1-e0", "E1 + E0 per cycle", e.crushing_plus_no_load, "J", "the seed's decomposition (eq. 53)");
     add("crushing-power", "Crushing power E1/T", e.crushing_power, "W", "");
     add("total-power", "Total power E/T", e.total_power, "W", "");
     add("power-peak", "Peak actuator power Σ P_i", s.power_peak, "W", isNum(s.power_peak_time) ? `at t = ${fmt(s.power_peak_time)} s` : "");

@@ -52,6 +52,8 @@ warning_codes! {
     CycleFrequencyOverridden => "cycle_frequency_overridden",
     /// A zone's horizontal closed gap exceeds its bed height; the selection uses the bed height.
     ClosedGapLimited => "closed_gap_limited",
+    /// A default law runs outside the range it was fitted over (the default breakage parameters: ε in [0.1, 0.3]); `items` holds the zone numbers (1-based). Calibrate the law for this chamber.
+    OutsideCalibratedRange => "outside_calibrated_range",
     /// The first free fall passes the discharge: the whole chamber is one zone.
     ChamberFallsThrough => "chamber_falls_through",
     /// A size quantile (F80, P80, …) lies below the finest sieve and is extrapolated.

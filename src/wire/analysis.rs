@@ -319,6 +319,28 @@ pub fn size_reduction(
             p80,
         });
     }
+    // MODEL.md §6: the default breakage law holds for ε ≈ 0.1–0.3; say where it extrapolates.
+    // Parameters given in the request carry no range (the request states none).
+    if request.breakage.is_none() {
+        let (lo, hi) = crate::model::comminution::breakage::DEFAULT_EPSILON_RANGE;
+        let outside: Vec<String> = (model.zones.iter().enumerate())
+            .filter(|(_, z)| z.compression_ratio > 0.0 && !(lo..=hi).contains(&z.compression_ratio))
+            .map(|(k, _)| (k + 1).to_string())
+            .collect();
+        if !outside.is_empty() {
+            warnings.push(
+                Warning::remark(
+                    WarningCode::OutsideCalibratedRange,
+                    format!(
+                        "the default breakage parameters hold for ε in [{lo}, {hi}]; {} zone(s) (numbers in `items`) \
+                         run outside it, so their breakage is an extrapolation: calibrate `breakage` for this chamber",
+                        outside.len()
+                    ),
+                )
+                .about(outside),
+            );
+        }
+    }
     let f80 = quantile_size(model.feed.quantile(classes, 0.8), "F80", finest, &mut warnings);
     let f50 = quantile_size(model.feed.quantile(classes, 0.5), "F50", finest, &mut warnings);
     let p80 = quantile_size(result.product.quantile(classes, 0.8), "P80", finest, &mut warnings);

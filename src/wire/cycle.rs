@@ -33,8 +33,9 @@ pub struct CrushingDto {
     pub zones: Option<Vec<ZoneDto>>,
     #[serde(default)]
     pub selection: SelectionDto,
-    #[serde(default)]
-    pub breakage: BreakageDto,
+    /// Breakage law (seed eq. 49); absent: the defaults, fitted for ε in [0.1, 0.3] (warning `outside_calibrated_range` beyond).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub breakage: Option<BreakageDto>,
     #[serde(default)]
     pub pressure: PressureDto,
     /// Mass throughput (kg/s), > 0; gives the specific crushing energy (kWh/t).
@@ -198,13 +199,24 @@ pub struct CycleEnergyDto {
     /// Crushing energy E1 per cycle (J): from the chamber's pressure integral with a `crushing.chamber`, else `size_reduction.energy.crushing_per_cycle`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub crushing: Option<f64>,
-    /// Total energy per cycle E = E1 + E0 (J) = `crushing + no_load_per_cycle` (seed eq. 53).
+    /// Total energy per cycle (J): what the actuators draw, per `total_basis`. With a `crushing.chamber`
+    /// (`loaded_actuators`): ∫ Σ (P_i⁺ − η P_i⁻) dt per cycle with the loaded forces (MODEL.md §5), which
+    /// exceeds E1 + E0 when η < 1; with zones by hand there are no loaded forces (`crushing_plus_no_load`): E1 + E0.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub total: Option<f64>,
+    /// What `total` holds: `loaded_actuators` or `crushing_plus_no_load`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub total_basis: Option<TotalBasis>,
+    /// E1 + E0 per cycle (J) = `crushing + no_load_per_cycle`, the seed's decomposition (eq. 53).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crushing_plus_no_load: Option<f64>,
+    /// Loaded actuator energy per cycle (J): `loaded × period / integrated_time`; with a `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_per_cycle: Option<f64>,
     /// Crushing power E1/T (W).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub crushing_power: Option<f64>,
-    /// Total power E/T (W).
+    /// Total power `total`/T (W).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub total_power: Option<f64>,
     /// Specific crushing energy E1/T / `crushing.throughput` (kWh/t); with a throughput.
@@ -222,6 +234,16 @@ pub struct CycleEnergyDto {
     /// Loaded energy ∫ Σ (P_i⁺ − η P_i⁻) dt over the analysed interval (J), η = `regeneration_efficiency`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loaded: Option<f64>,
+}
+
+/// What `energy.total` holds (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TotalBasis {
+    /// ∫ Σ (P_i⁺ − η P_i⁻) dt per cycle with the loaded forces (a `crushing.chamber`).
+    LoadedActuators,
+    /// E1 + E0 (zones by hand: no loaded forces).
+    CrushingPlusNoLoad,
 }
 
 /// Geometry-derived zones, columnar (one value per zone, feed end first); docs/MODEL.md §7 gives
@@ -451,6 +473,10 @@ impl CycleResponse {
             .collect();
         let no_load_per_cycle =
             period.filter(|_| energy.integrated_time > 0.0).map(|t| energy.no_load * t / energy.integrated_time);
+        let loaded_per_cycle = period
+            .zip(loaded_energy.as_ref())
+            .filter(|(_, e)| e.integrated_time > 0.0)
+            .map(|(t, e)| e.no_load * t / e.integrated_time);
         Self {
             series: CycleSeriesDto {
                 t: s.t,
@@ -467,6 +493,9 @@ impl CycleResponse {
                 no_load_per_cycle,
                 crushing: None,
                 total: None,
+                total_basis: None,
+                crushing_plus_no_load: None,
+                loaded_per_cycle,
                 crushing_power: None,
                 total_power: None,
                 specific_energy: None,
@@ -487,7 +516,12 @@ impl CycleResponse {
     pub fn set_crushing_energy(&mut self, e1: f64, throughput: Option<f64>) {
         let e = &mut self.energy;
         e.crushing = Some(e1);
-        e.total = e.no_load_per_cycle.map(|e0| e1 + e0);
+        e.crushing_plus_no_load = e.no_load_per_cycle.map(|e0| e1 + e0);
+        // MODEL.md §5: the total is what the actuators draw under load, where there are loaded forces.
+        (e.total, e.total_basis) = match e.loaded_per_cycle {
+            Some(loaded) => (Some(loaded), Some(TotalBasis::LoadedActuators)),
+            None => (e.crushing_plus_no_load, e.crushing_plus_no_load.map(|_| TotalBasis::CrushingPlusNoLoad)),
+        };
         if let Some(t) = e.period {
             e.crushing_power = Some(e1 / t);
             e.total_power = e.total.map(|total| total / t);
@@ -517,6 +551,8 @@ impl CycleResponse {
             e.no_load_per_cycle,
             e.crushing,
             e.total,
+            e.crushing_plus_no_load,
+            e.loaded_per_cycle,
             e.crushing_power,
             e.total_power,
             e.specific_energy,

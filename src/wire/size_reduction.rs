@@ -21,8 +21,9 @@ pub struct SizeReductionRequest {
     pub zones: Vec<ZoneDto>,
     #[serde(default)]
     pub selection: SelectionDto,
-    #[serde(default)]
-    pub breakage: BreakageDto,
+    /// Breakage law (seed eq. 49); absent: the defaults, fitted for ε in [0.1, 0.3] (warning `outside_calibrated_range` beyond).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub breakage: Option<BreakageDto>,
     #[serde(default)]
     pub pressure: PressureDto,
     /// Mass throughput (kg/s), > 0; with a cycle frequency gives the crushing power's specific energy (kWh/t).
@@ -267,7 +268,7 @@ impl SizeReductionRequest {
             .collect::<Result<Vec<_>, _>>()?;
         let s = &self.selection;
         let selection = Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?;
-        let b = &self.breakage;
+        let b = self.breakage.clone().unwrap_or_default();
         let breakage = Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?;
         let pressure = self.pressure.to_model().map_err(|e| e.at("pressure"))?;
         if let Some(t) = self.throughput {

@@ -17,6 +17,10 @@ pub const DEFAULT_A3: f64 = 0.152;
 /// Default a4 (dimensionless), MODEL.md §6.
 pub const DEFAULT_A4: f64 = -0.505;
 
+/// The ε range the default a1..a4 were fitted over (MODEL.md §6: ε ≈ 0.1–0.3); outside it the
+/// defaults extrapolate (warning `outside_calibrated_range`).
+pub const DEFAULT_EPSILON_RANGE: (f64, f64) = (0.1, 0.3);
+
 /// The breakage parameters a1..a4 of seed eq. 49.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Breakage {
