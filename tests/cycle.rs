@@ -476,12 +476,18 @@ fn default_breakage_outside_its_range_is_flagged() {
     let warnings = r["size_reduction"]["warnings"].as_array().unwrap();
     let w = warnings.iter().find(|w| w["code"] == "outside_calibrated_range").expect("warning present");
     let items: Vec<String> = w["items"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect();
-    let expected: Vec<String> =
-        (0..eps.len()).filter(|&k| eps[k] > 0.0 && !(0.1..=0.3).contains(&eps[k])).map(|k| (k + 1).to_string()).collect();
+    let expected: Vec<String> = (0..eps.len())
+        .filter(|&k| eps[k] > 0.0 && !(0.1..=0.3).contains(&eps[k]))
+        .map(|k| (k + 1).to_string())
+        .collect();
     assert!(!expected.is_empty());
     assert_eq!(items, expected);
     let mut given = loaded_example();
     given["crushing"]["breakage"] = json!({ "a1": 5.74, "a2": -14.35, "a3": 0.152, "a4": -0.505 });
     let g = cycle(&given);
-    assert!(g["size_reduction"]["warnings"].as_array().unwrap().iter().all(|w| w["code"] != "outside_calibrated_range"));
+    assert!(g["size_reduction"]["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|w| w["code"] != "outside_calibrated_range"));
 }
