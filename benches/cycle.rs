@@ -14,8 +14,8 @@ use crusher_cycle::model::kinematics::{inverse_kinematics, inverse_kinematics_in
 use crusher_cycle::model::math::{condition_number, condition_number_svd, ConditionTracker};
 use crusher_cycle::model::pose::PoseState;
 use crusher_cycle::wire::analysis;
-use crusher_cycle::wire::output::render;
-use crusher_cycle::wire::{CycleRequest, OutputDto};
+use crusher_cycle::wire::output::to_json;
+use crusher_cycle::wire::CycleRequest;
 
 /// Run `work` over a few representative samples of the cycle, one per iteration.
 fn bench_samples<R>(
@@ -110,22 +110,14 @@ fn whole_cycle(c: &mut Criterion) {
             serde_json::to_writer(&mut bytes, black_box(&response)).map(|_| bytes)
         })
     });
-    let summary: OutputDto = serde_json::from_str(r#"{"fields": ["summary"]}"#).expect("parses");
-    group.bench_function("summary_only_render", |b| b.iter(|| render(black_box(&response), Some(&summary), false)));
-    // Baseline in the same run: the whole response as a Value, then filtered (the method before).
-    group.bench_function("summary_only_via_full_value", |b| {
-        b.iter(|| {
-            let serde_json::Value::Object(map) = serde_json::to_value(black_box(&response)).expect("serialises") else {
-                unreachable!("an object")
-            };
-            let kept: serde_json::Map<_, _> = map.into_iter().filter(|(k, _)| k == "summary").collect();
-            serde_json::to_vec(&serde_json::Value::Object(kept))
-        })
-    });
+    // Summary only, shaped before computing (the engine keeps no series) against the full
+    // answer in the same run.
+    let mut summary_request = request.clone();
+    summary_request.output = Some(serde_json::from_str(r#"{"fields": ["summary", "energy"]}"#).expect("parses"));
     group.bench_function("paper_example_summary_only_with_engine", |b| {
         b.iter(|| {
-            let response = analysis::cycle(black_box(&request), &[], &limits).expect("analysable");
-            render(&response, Some(&summary), false).expect("serialises")
+            let response = analysis::cycle(black_box(&summary_request), &[], &limits).expect("analysable");
+            to_json(&response, false).expect("serialises")
         })
     });
     // A loaded cycle (chamber, crushing wrench, loaded and no-load forces): `/v1/examples/loaded`.

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use crate::config::RunArgs;
 use crate::wire::analysis;
-use crate::wire::output::render;
+use crate::wire::output::to_json;
 use crate::wire::{parse_json, CalibrateRequest, CycleRequest, RequestError};
 
 /// Exit code: the input is invalid or cannot be analysed (problem JSON on standard error).
@@ -46,7 +46,7 @@ pub fn run_to_json(args: &RunArgs) -> Result<String, CliError> {
     }
     let body = parse_json::<CycleRequest>(&bytes)?;
     let response = analysis::cycle(&body.value, &body.ignored_fields, &args.limits)?;
-    let bytes = render(&response, body.value.output.as_ref(), args.pretty)?;
+    let bytes = to_json(&response, args.pretty)?;
     String::from_utf8(bytes).map_err(|e| RequestError::Internal(format!("serialising the response: {e}")).into())
 }
 
@@ -58,7 +58,7 @@ pub fn calibrate_to_json(args: &RunArgs) -> Result<String, CliError> {
     }
     let body = parse_json::<CalibrateRequest>(&bytes)?;
     let report = analysis::calibrate(&body.value, &body.ignored_fields)?;
-    let bytes = render(&report, None, args.pretty)?;
+    let bytes = to_json(&report, args.pretty)?;
     String::from_utf8(bytes).map_err(|e| RequestError::Internal(format!("serialising the response: {e}")).into())
 }
 

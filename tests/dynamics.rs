@@ -5,7 +5,7 @@ mod common;
 
 use std::f64::consts::PI;
 
-use crusher_cycle::engine::{run_dynamics, CycleInput};
+use crusher_cycle::engine::{run_dynamics, CycleInput, SeriesSpec};
 use crusher_cycle::model::design::{Actuator, Design, Mantle, LEG_COUNT};
 use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crusher_cycle::model::kinematics::inverse_kinematics;
@@ -375,7 +375,7 @@ const PAPER_FORCE_REL: f64 = 0.01;
 
 #[test]
 fn paper_example_forces_match_the_model_contract() {
-    let d = run_dynamics(&paper_input(), None).expect("analysable");
+    let d = run_dynamics(&paper_input(), None, &SeriesSpec::ALL).expect("analysable");
     let lo = d.summary.force_min.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = d.summary.force_max.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     assert!((lo / PAPER_FORCE_RANGE_N.0 - 1.0).abs() < PAPER_FORCE_REL, "min {lo} N");
@@ -390,7 +390,7 @@ fn paper_example_forces_match_the_model_contract() {
 #[test]
 fn no_load_energy_is_the_change_of_mechanical_energy() {
     let input = paper_input();
-    let d = run_dynamics(&input, None).expect("analysable");
+    let d = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
     let (t0, t1) = (d.kinematics.t[0], *d.kinematics.t.last().unwrap());
     let traj = paper_harmonic(&input);
     let delta = full_energy(&input.design, &traj.state(t1), &G) - full_energy(&input.design, &traj.state(t0), &G);
@@ -409,7 +409,7 @@ fn no_load_net_energy_vanishes_over_whole_periods() {
     assert_eq!(input.time.count, 2001);
     for model in [LegModel::Full, LegModel::Paper, LegModel::Massless] {
         input.leg_model = model;
-        let d = run_dynamics(&input, None).expect("analysable");
+        let d = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
         // The trapezoid rule is spectrally accurate for a smooth periodic integrand over whole
         // periods, and the exact value is 0 (conservative system): only round-off remains.
         assert!(d.energy.net.abs() < 1e-9 * d.energy.motoring, "{model:?}: net {} J", d.energy.net);

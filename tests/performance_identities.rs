@@ -1,17 +1,18 @@
 //! The speed-ups change no result: the warm-started cond(J_x) of the cycle collector equals the
 //! SVD's, and shaped output (`output.fields`, `output.every`) equals the full response filtered.
 
-use crusher_cycle::api::routes::PAPER_EXAMPLE;
+use crusher_cycle::api::routes::{LOADED_EXAMPLE, PAPER_EXAMPLE};
 use crusher_cycle::config::Limits;
-use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics};
+use crusher_cycle::engine::BLOCK_SAMPLES;
+use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics, SeriesSpec};
 use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::lane::BATCH;
 use crusher_cycle::model::math::Vec3;
 use crusher_cycle::model::math::{condition_number_svd, ConditionTracker};
 use crusher_cycle::wire::analysis;
-use crusher_cycle::wire::output::render;
-use crusher_cycle::wire::{CycleRequest, OutputDto};
+use crusher_cycle::wire::output::to_json;
+use crusher_cycle::wire::CycleRequest;
 use serde_json::{json, Map, Value};
 
 /// cond(J_x) of the paper cycle is moderate (≈ 10), where ~1e-10 relative is asked; the SVD is
@@ -25,7 +26,7 @@ fn paper_request() -> CycleRequest {
 #[test]
 fn collector_condition_equals_the_svd_over_the_paper_cycle() {
     let input = paper_request().to_model(1_000_000).expect("example is valid");
-    let series = run_kinematics(&input).expect("analysable");
+    let series = run_kinematics(&input, &SeriesSpec::ALL).expect("analysable");
     // The engine walks the grid in BATCH contiguous runs, one lockstep lane each: every lane
     // must equal a scalar tracker walking the same run, bit for bit.
     let run = input.time.count.div_ceil(BATCH);
@@ -55,7 +56,7 @@ fn lockstep_cycle_equals_the_one_sample_kernels_bit_for_bit() {
     for model in [LegModel::Full, LegModel::Paper, LegModel::Massless] {
         let mut input = paper_request().to_model(1_000_000).expect("example is valid");
         input.leg_model = model;
-        let series = run_dynamics(&input, None).expect("analysable");
+        let series = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
         for (k, t) in input.time.times().enumerate() {
             let state = input.trajectory.state(t);
             let kin = inverse_kinematics(&input.design, &state).expect("regular");
@@ -87,18 +88,22 @@ fn one_pass_loaded_dynamics_equals_two_independent_runs() {
             moment: Vec3::new(60.0 * t.cos(), 45.0 * (5.0 * t).sin(), -20.0),
         })
         .collect();
-    let (loaded, no_load) = run_loaded_dynamics(&input, &load).expect("analysable");
-    assert_eq!(loaded, run_dynamics(&input, Some(&load)).expect("analysable"));
-    assert_eq!(no_load, run_dynamics(&input, None).expect("analysable"));
+    let (loaded, no_load) = run_loaded_dynamics(&input, &load, &SeriesSpec::ALL).expect("analysable");
+    assert_eq!(loaded, run_dynamics(&input, Some(&load), &SeriesSpec::ALL).expect("analysable"));
+    assert_eq!(no_load, run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable"));
     assert_ne!(loaded.force, no_load.force, "the load changes the forces");
     // A wrench series of the wrong length names the field, as for one run.
-    let short = run_loaded_dynamics(&input, &load[1..]).expect_err("one wrench short");
-    assert_eq!(short.to_string(), run_dynamics(&input, Some(&load[1..])).expect_err("one wrench short").to_string());
+    let short = run_loaded_dynamics(&input, &load[1..], &SeriesSpec::ALL).expect_err("one wrench short");
+    assert_eq!(
+        short.to_string(),
+        run_dynamics(&input, Some(&load[1..]), &SeriesSpec::ALL).expect_err("one wrench short").to_string()
+    );
 }
 
 fn shaped_reference(full: &Value, every: usize, fields: Option<&[&str]>) -> Value {
     let Value::Object(map) = full else { panic!("an object") };
     let samples = map["t"].as_array().expect("t").len();
+    let every = every.max(1);
     fn decimate(v: &Value, samples: usize, every: usize) -> Value {
         match v {
             Value::Array(items) if items.len() == samples => {
@@ -122,22 +127,53 @@ fn shaped_reference(full: &Value, every: usize, fields: Option<&[&str]>) -> Valu
     Value::Object(shaped)
 }
 
+/// `request` answered with `output` {every, fields} (`None`: no `output`), as JSON.
+fn answer(request: &Value, output: Option<(usize, Option<&[&str]>)>) -> Value {
+    let mut request = request.clone();
+    if let Some((every, fields)) = output {
+        request["output"] = json!({"every": every, "fields": fields});
+    }
+    let request: CycleRequest = serde_json::from_value(request).expect("request parses");
+    let response = analysis::cycle(&request, &[], &Limits::default()).expect("analysable");
+    serde_json::from_slice(&to_json(&response, false).expect("serialises")).expect("JSON")
+}
+
+/// A shaped answer (shaped before computing: the engine keeps only the returned series) equals
+/// the full answer filtered and decimated afterwards, exactly; the summary and energies of a
+/// summary-only answer are those of the full answer bit for bit (the same reductions, in the
+/// same order). Paper example (hand zones) and loaded example (chamber), and a grid of several
+/// engine blocks.
 #[test]
 fn shaped_output_equals_the_filtered_full_response() {
-    let response = analysis::cycle(&paper_request(), &[], &Limits::default()).expect("analysable");
-    let full: Value = serde_json::from_slice(&render(&response, None, false).expect("renders")).expect("JSON");
-    let cases: [(usize, Option<&[&str]>); 5] = [
-        (1, Some(&["summary"])),
-        (1, Some(&["energy", "summary", "legs"])),
-        (7, None),
-        (7, Some(&["summary", "power"])),
-        (10, Some(&["t", "legs"])),
-    ];
-    for (every, fields) in cases {
-        let output: OutputDto =
-            serde_json::from_value(json!({"every": every, "fields": fields})).expect("valid output");
-        let bytes = render(&response, Some(&output), false).expect("renders");
-        let shaped: Value = serde_json::from_slice(&bytes).expect("JSON");
-        assert_eq!(shaped, shaped_reference(&full, every, fields), "every {every}, fields {fields:?}");
+    let paper: Value = serde_json::from_str(PAPER_EXAMPLE).expect("example parses");
+    let loaded: Value = serde_json::from_str(LOADED_EXAMPLE).expect("example parses");
+    let mut long = paper.clone();
+    // 2.5 engine blocks of samples.
+    long["time"] = json!({"start": 0.0, "end": 0.01 * (5 * BLOCK_SAMPLES / 2) as f64, "step": 0.01});
+    for request in [&paper, &loaded, &long] {
+        let full = answer(request, None);
+        let cases: [(usize, Option<&[&str]>); 6] = [
+            (1, Some(&["summary", "energy"])),
+            (1, Some(&["energy", "summary", "legs"])),
+            (7, None),
+            (7, Some(&["summary", "power"])),
+            (10, Some(&["t", "legs"])),
+            (3, Some(&["crushing_wrench", "chamber", "size_reduction", "power_no_load"])),
+        ];
+        for (every, fields) in cases {
+            let shaped = answer(request, Some((every, fields)));
+            assert_eq!(shaped, shaped_reference(&full, every, fields), "every {every}, fields {fields:?}");
+        }
     }
+}
+
+/// An unknown `output.fields` name is refused before anything is computed, naming the entry.
+#[test]
+fn unknown_output_field_is_a_422_naming_it() {
+    let mut request: Value = serde_json::from_str(PAPER_EXAMPLE).expect("example parses");
+    request["output"] = json!({"fields": ["summary", "forces"]});
+    let request: CycleRequest = serde_json::from_value(request).expect("request parses");
+    let error = analysis::cycle(&request, &[], &Limits::default()).expect_err("unknown field");
+    let problem = error.problem();
+    assert_eq!(problem.field.as_deref(), Some("output.fields[1]"), "{problem:?}");
 }

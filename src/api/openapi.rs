@@ -1,7 +1,7 @@
 //! The OpenAPI document, generated from the handlers and DTOs. Checked in at
 //! `openapi/openapi.json`; `tests/openapi_sync.rs` fails when the two differ.
 
-use utoipa::openapi::{RefOr, Schema};
+use utoipa::openapi::RefOr;
 use utoipa::{Modify, OpenApi};
 
 use super::error::Problem;
@@ -16,7 +16,7 @@ use crate::wire::*;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
-    modifiers(&PaperExample, &ShapeableResponses),
+    modifiers(&PaperExample),
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
         routes::calibrate,
@@ -55,33 +55,6 @@ impl Modify for PaperExample {
                         content.example = Some(example.clone());
                     }
                 }
-            }
-        }
-    }
-}
-
-/// `output.fields` may leave out any top-level field of a cycle-analysis response, so those
-/// fields are not `required` in the response schemas (their flattened parts included).
-struct ShapeableResponses;
-
-/// The response schemas `output.fields` applies to, and the series structs flattened into them.
-const SHAPEABLE: [&str; 5] =
-    ["KinematicsResponse", "DynamicsResponse", "CycleResponse", "DynamicsSeries", "CycleSeries"];
-
-impl Modify for ShapeableResponses {
-    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
-        let Some(components) = openapi.components.as_mut() else { return };
-        for name in SHAPEABLE {
-            match components.schemas.get_mut(name) {
-                Some(RefOr::T(Schema::Object(object))) => object.required.clear(),
-                Some(RefOr::T(Schema::AllOf(all_of))) => {
-                    for item in all_of.items.iter_mut() {
-                        if let RefOr::T(Schema::Object(object)) = item {
-                            object.required.clear();
-                        }
-                    }
-                }
-                _ => {}
             }
         }
     }

@@ -16,7 +16,7 @@ use crate::engine::calibration::CalibrationReport;
 use crate::engine::progress::{self, CancelFlag};
 use crate::engine::{EngineError, Warning};
 use crate::wire::analysis;
-use crate::wire::output::render;
+use crate::wire::output::to_json;
 use crate::wire::RequestError;
 use crate::wire::{
     CalibrateRequest, CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse,
@@ -238,7 +238,7 @@ async fn shaped_analysis<T: serde::Serialize + 'static>(
     let limits = state.limits.clone();
     run_blocking(&state, move || {
         let response = analysis(&body.value, &body.ignored_fields, &limits)?;
-        Ok(render(&response, body.value.output.as_ref(), false)?)
+        Ok(to_json(&response, false)?)
     })
     .await
     .map(json_bytes)

@@ -1,12 +1,13 @@
 //! Driving forces, power and no-load energy of a whole cycle (MODEL.md §4–5), built on the
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
+use super::blocks::{blocks, SeriesSpec};
 use super::columns::{self, Steps};
-use super::kinematics::{for_each_batch, Batch, Occurrences};
+use super::kinematics::{for_each_batch, Batch, KinematicsBlock, KinematicsReducer, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics_lanes, LegModel, Wrench};
-use crate::model::energy::{no_load_energy, NoLoadEnergy};
+use crate::model::energy::{EnergyIntegrator, NoLoadEnergy};
 use crate::model::kinematics::Kinematics;
 use crate::model::lane::{with_widest_lanes, F64x4, Lane, Mask4, BATCH};
 use crate::model::math::Vec3;
@@ -33,7 +34,9 @@ pub struct DynamicsSummary {
     pub force_within_rating: bool,
 }
 
-/// Columnar dynamics of a cycle: the kinematics plus forces, power and energy.
+/// Columnar dynamics of a cycle: the kinematics plus forces, power and energy. The columns hold
+/// the samples the [`SeriesSpec`] keeps (empty when not selected); summary and energy cover
+/// every sample.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DynamicsSeries {
     /// The kinematic columns; dynamics warnings are appended to `kinematics.summary.warnings`.
@@ -50,57 +53,42 @@ pub struct DynamicsSeries {
     pub summary: DynamicsSummary,
 }
 
-/// Accumulates the kinematics, forces and power of a cycle batch by batch.
-pub struct DynamicsCollector<'d> {
-    kinematics: KinematicsCollector<'d>,
-    forces: ForceCollector<'d>,
-}
-
-impl<'d> DynamicsCollector<'d> {
-    pub fn new(input: &'d CycleInput) -> Self {
-        Self { kinematics: KinematicsCollector::for_input(input), forces: ForceCollector::new(input) }
-    }
-
-    /// Record one batch under the external wrenches `external` (zero for the no-load cycle).
-    /// Poses above the condition bound, or with a singular `J_x`, get no forces.
-    #[inline(always)]
-    pub fn push(&mut self, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>, external: &Wrench<F64x4>) {
-        let condition = self.kinematics.push(state, kin);
-        self.forces.push(state, kin, condition, external);
-    }
-
-    pub fn finish(self) -> Result<DynamicsSeries, EngineError> {
-        self.forces.finish(self.kinematics.finish()?)
-    }
-}
-
-/// Accumulates forces and power batch by batch, given each sample's `cond(J_x)` from a
-/// [`KinematicsCollector`]: several force runs (loaded, no-load) can share one kinematics pass.
+/// Accumulates forces and power of one block batch by batch, given each sample's `cond(J_x)`
+/// from a [`KinematicsCollector`]: several force runs (loaded, no-load) can share one
+/// kinematics pass.
 struct ForceCollector<'d> {
     design: &'d Design,
     model: LegModel,
     gravity: Vec3,
     max_condition: f64,
-    regeneration_efficiency: f64,
+    samples: usize,
     force: [Steps<F64x4>; LEG_COUNT],
     leg_power: [Steps<F64x4>; LEG_COUNT],
     power: Steps<F64x4>,
     valid: Steps<Mask4>,
 }
 
+/// One block's force columns, in time order.
+struct ForceBlock {
+    force: [Vec<f64>; LEG_COUNT],
+    leg_power: [Vec<f64>; LEG_COUNT],
+    power: Vec<f64>,
+    valid: Vec<bool>,
+}
+
 impl<'d> ForceCollector<'d> {
-    fn new(input: &'d CycleInput) -> Self {
-        let column = || Steps::with_capacity(input.time.count.div_ceil(BATCH));
+    fn new(input: &'d CycleInput, samples: usize) -> Self {
+        let column = || Steps::with_capacity(samples.div_ceil(BATCH));
         Self {
             design: &input.design,
             model: input.leg_model,
             gravity: input.gravity,
             max_condition: input.max_condition,
-            regeneration_efficiency: input.regeneration_efficiency,
+            samples,
             force: std::array::from_fn(|_| column()),
             leg_power: std::array::from_fn(|_| column()),
             power: column(),
-            valid: Steps::with_capacity(input.time.count.div_ceil(BATCH)),
+            valid: Steps::with_capacity(samples.div_ceil(BATCH)),
         }
     }
 
@@ -125,53 +113,153 @@ impl<'d> ForceCollector<'d> {
         self.valid.push(valid);
     }
 
-    /// The dynamics series over `kinematics`, the finished columns of the same samples; the
+    fn finish(self) -> ForceBlock {
+        let count = self.samples;
+        ForceBlock {
+            force: self.force.map(|c| c.into_column(count)),
+            leg_power: self.leg_power.map(|c| c.into_column(count)),
+            power: self.power.into_column(count),
+            valid: self.valid.into_column(count),
+        }
+    }
+}
+
+/// The force summary, warnings, energy and kept columns from the blocks fed in time order.
+struct ForceReducer<'d> {
+    design: &'d Design,
+    max_condition: f64,
+    regeneration_efficiency: f64,
+    spec: SeriesSpec,
+    /// Keep the total power column (`power` or `power_no_load` of the spec).
+    keep_power: bool,
+    any_valid: bool,
+    non_finite: Option<EngineError>,
+    last_time: f64,
+    energy: EnergyIntegrator,
+    force_min: [f64; LEG_COUNT],
+    force_max: [f64; LEG_COUNT],
+    leg_power_max: [f64; LEG_COUNT],
+    /// Per leg: the largest |f| and the time of its first sample.
+    leg_peak: [(f64, f64); LEG_COUNT],
+    /// The largest total power and the time of its first sample.
+    power_peak: (f64, f64),
+    above_rating: [Occurrences; LEG_COUNT],
+    omitted: Occurrences,
+    force: [Vec<f64>; LEG_COUNT],
+    leg_power: [Vec<f64>; LEG_COUNT],
+    power: Vec<f64>,
+    valid: Vec<bool>,
+}
+
+impl<'d> ForceReducer<'d> {
+    fn new(input: &'d CycleInput, spec: &SeriesSpec, keep_power: bool) -> Self {
+        let start = input.time.start;
+        Self {
+            design: &input.design,
+            max_condition: input.max_condition,
+            regeneration_efficiency: input.regeneration_efficiency,
+            spec: *spec,
+            keep_power,
+            any_valid: false,
+            non_finite: None,
+            last_time: start,
+            energy: EnergyIntegrator::default(),
+            force_min: [f64::INFINITY; LEG_COUNT],
+            force_max: [f64::NEG_INFINITY; LEG_COUNT],
+            leg_power_max: [f64::NEG_INFINITY; LEG_COUNT],
+            leg_peak: [(f64::NEG_INFINITY, start); LEG_COUNT],
+            power_peak: (f64::NEG_INFINITY, start),
+            above_rating: [Occurrences::default(); LEG_COUNT],
+            omitted: Occurrences::default(),
+            force: Default::default(),
+            leg_power: Default::default(),
+            power: Vec::new(),
+            valid: Vec::new(),
+        }
+    }
+
+    /// Reduce the next block; `kinematics` is the same block's kinematic columns.
+    fn add(&mut self, block: ForceBlock, kinematics: &KinematicsBlock) {
+        let ForceBlock { force, leg_power, power, valid } = block;
+        let t = &kinematics.t;
+        self.any_valid |= valid.iter().any(|v| *v);
+        if self.non_finite.is_none() {
+            let columns = (0..LEG_COUNT)
+                .flat_map(|i| [(format!("legs[{i}].force"), &force[i]), (format!("legs[{i}].power"), &leg_power[i])])
+                .chain([("power".to_string(), &power)]);
+            self.non_finite = columns.map(|(name, c)| check_finite(&name, c, t)).find_map(Result::err);
+        }
+        self.last_time = t.last().copied().unwrap_or(self.last_time);
+        self.energy.add(t, &valid, &leg_power);
+        let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
+        for i in 0..LEG_COUNT {
+            let (lo, hi) = (columns::min_where(&force[i], &valid), columns::max_where(&force[i], &valid));
+            self.force_min[i] = self.force_min[i].min(lo);
+            self.force_max[i] = self.force_max[i].max(hi);
+            self.leg_power_max[i] = self.leg_power_max[i].max(columns::max_where(&leg_power[i], &valid));
+            let peak = columns::max_abs_where(&force[i], &valid);
+            if peak > self.leg_peak[i].0 {
+                let k = columns::first_index_of(&force[i], &valid, peak, f64::abs).unwrap_or(0);
+                self.leg_peak[i] = (peak, t[k]);
+            }
+            // The scan only runs when an extreme shows there is something to report.
+            if lo.abs().max(hi.abs()) > rating {
+                let f = &force[i];
+                let seen =
+                    Occurrences::scan(t, |k| (valid[k] && f[k].abs() > rating).then_some(f[k].abs()), |a, b| a > b);
+                self.above_rating[i] = self.above_rating[i].then(seen, |a, b| a > b);
+            }
+        }
+        let peak = columns::max_where(&power, &valid);
+        if peak > self.power_peak.0 {
+            let k = columns::first_index_of(&power, &valid, peak, |p| p).unwrap_or(0);
+            self.power_peak = (peak, t[k]);
+        }
+        if !valid.iter().all(|v| *v) {
+            let condition = &kinematics.condition;
+            let seen = Occurrences::scan(t, |k| (!valid[k]).then_some(condition[k]), |a, b| a > b);
+            self.omitted = self.omitted.then(seen, |a, b| a > b);
+        }
+        let (spec, start) = (self.spec, kinematics.start);
+        if spec.legs {
+            for i in 0..LEG_COUNT {
+                spec.keep(&mut self.force[i], force[i].clone(), start);
+                spec.keep(&mut self.leg_power[i], leg_power[i].clone(), start);
+            }
+        }
+        if self.keep_power {
+            spec.keep(&mut self.power, power, start);
+        }
+        if spec.force_valid {
+            spec.keep(&mut self.valid, valid, start);
+        }
+    }
+
+    /// The dynamics series over `kinematics` (the reduced kinematics of the same samples); the
     /// dynamics warnings are appended to its summary's.
     fn finish(self, mut kinematics: KinematicsSeries) -> Result<DynamicsSeries, EngineError> {
-        let count = kinematics.t.len();
-        let force = self.force.map(|c| c.into_column(count));
-        let leg_power = self.leg_power.map(|c| c.into_column(count));
-        let power = self.power.into_column(count);
-        let valid = self.valid.into_column(count);
-        if !valid.iter().any(|v| *v) {
+        if !self.any_valid {
             return Err(EngineError::Singular { max_condition: self.max_condition });
         }
-        let t = &kinematics.t;
-        for i in 0..LEG_COUNT {
-            check_finite(&format!("legs[{i}].force"), &force[i], t)?;
-            check_finite(&format!("legs[{i}].power"), &leg_power[i], t)?;
+        if let Some(e) = self.non_finite {
+            return Err(e);
         }
-        check_finite("power", &power, t)?;
-        let energy = no_load_energy(t, &valid, &leg_power, self.regeneration_efficiency);
-        let last = t.last().copied().unwrap_or(0.0);
-        check_finite("energy", &[energy.net, energy.motoring, energy.braking, energy.no_load], &[last])?;
-
-        let force_min = std::array::from_fn(|i| columns::min_where(&force[i], &valid));
-        let force_max = std::array::from_fn(|i| columns::max_where(&force[i], &valid));
-        let leg_power_max = std::array::from_fn(|i| columns::max_where(&leg_power[i], &valid));
-        // The largest |f| over all legs, at its earliest sample (on ties there, the lowest leg);
-        // then the largest P, at its earliest sample. Some sample is valid (checked above).
-        let leg_peak: [f64; LEG_COUNT] = std::array::from_fn(|i| columns::max_abs_where(&force[i], &valid));
-        let force_peak = leg_peak.into_iter().fold(f64::NEG_INFINITY, f64::max);
-        let (force_peak_sample, force_peak_leg) = (0..LEG_COUNT)
-            .filter(|&i| leg_peak[i] == force_peak)
-            .filter_map(|i| Some((columns::first_index_of(&force[i], &valid, force_peak, f64::abs)?, i)))
-            .min()
-            .unwrap_or((0, 0));
-        let power_peak = columns::max_where(&power, &valid);
-        let power_peak_sample = columns::first_index_of(&power, &valid, power_peak, |p| p).unwrap_or(0);
+        let energy = self.energy.finish(self.regeneration_efficiency);
+        check_finite("energy", &[energy.net, energy.motoring, energy.braking, energy.no_load], &[self.last_time])?;
+        // The largest |f| over all legs, at its earliest sample (on ties there, the lowest leg).
+        let force_peak = self.leg_peak.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+        let (force_peak_time, force_peak_leg) = (0..LEG_COUNT)
+            .filter(|&i| self.leg_peak[i].0 == force_peak)
+            .map(|i| (self.leg_peak[i].1, i))
+            .fold(None, |best: Option<(f64, usize)>, c| match best {
+                Some(b) if b.0 <= c.0 => Some(b),
+                _ => Some(c),
+            })
+            .unwrap_or((0.0, 0));
 
         let warnings = &mut kinematics.summary.warnings;
         let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
-        // The scans only run when an extreme shows there is something to report.
-        let above_rating: [Occurrences; LEG_COUNT] = std::array::from_fn(|i| {
-            let force = &force[i];
-            if force_min[i].abs().max(force_max[i].abs()) <= rating {
-                return Occurrences::default();
-            }
-            Occurrences::scan(t, |k| (valid[k] && force[k].abs() > rating).then_some(force[k].abs()), |a, b| a > b)
-        });
-        for (i, over) in above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
+        for (i, over) in self.above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
             warnings.push(over.warning(
                 WarningCode::ForceAboveMax,
                 Some(i),
@@ -181,11 +269,7 @@ impl<'d> ForceCollector<'d> {
                 ),
             ));
         }
-        let omitted = &if valid.iter().all(|v| *v) {
-            Occurrences::default()
-        } else {
-            Occurrences::scan(t, |k| (!valid[k]).then_some(kinematics.jacobian_condition[k]), |a, b| a > b)
-        };
+        let omitted = &self.omitted;
         if omitted.count > 0 {
             warnings.push(omitted.warning(
                 WarningCode::ForcesOmitted,
@@ -197,66 +281,102 @@ impl<'d> ForceCollector<'d> {
             ));
         }
         let summary = DynamicsSummary {
-            force_min,
-            force_max,
+            force_min: self.force_min,
+            force_max: self.force_max,
             force_peak,
             force_peak_leg,
-            force_peak_time: t[force_peak_sample],
-            power_peak,
-            power_peak_time: t[power_peak_sample],
-            leg_power_max,
-            force_within_rating: above_rating.iter().all(|o| o.count == 0),
+            force_peak_time,
+            power_peak: self.power_peak.0,
+            power_peak_time: self.power_peak.1,
+            leg_power_max: self.leg_power_max,
+            force_within_rating: self.above_rating.iter().all(|o| o.count == 0),
         };
-        Ok(DynamicsSeries { kinematics, force, leg_power, power, force_valid: valid, energy, summary })
+        Ok(DynamicsSeries {
+            kinematics,
+            force: self.force,
+            leg_power: self.leg_power,
+            power: self.power,
+            force_valid: self.valid,
+            energy,
+            summary,
+        })
     }
 }
 
-/// Dynamics of the whole cycle on the request's grid. `external` is the wrench on the mantle
-/// per sample (one per time sample, e.g. the crushing load of MODEL.md §7); `None` = no load.
-pub fn run_dynamics(input: &CycleInput, external: Option<&[Wrench]>) -> Result<DynamicsSeries, EngineError> {
+/// Dynamics of the whole cycle on the request's grid, block by block, keeping the series `spec`
+/// selects. `external` is the wrench on the mantle per sample (one per time sample, e.g. the
+/// crushing load of MODEL.md §7); `None` = no load.
+pub fn run_dynamics(
+    input: &CycleInput,
+    external: Option<&[Wrench]>,
+    spec: &SeriesSpec,
+) -> Result<DynamicsSeries, EngineError> {
     if let Some(w) = external {
         check_wrench_count(input, w)?;
     }
-    let mut collector = DynamicsCollector::new(input);
-    with_widest_lanes(
-        #[inline(always)]
-        || {
-            for_each_batch(
-                input,
-                #[inline(always)]
-                |batch, state, kin| {
-                    collector.push(state, kin, &batch_wrench(batch, external));
-                },
-            )
-        },
-    )?;
-    collector.finish()
+    let mut kinematics = KinematicsReducer::new(input, spec);
+    let mut forces = ForceReducer::new(input, spec, spec.power);
+    for samples in blocks(input.time.count) {
+        let mut kin_block = KinematicsCollector::for_block(input, samples.clone());
+        let mut force_block = ForceCollector::new(input, samples.len());
+        with_widest_lanes(
+            #[inline(always)]
+            || {
+                for_each_batch(
+                    input,
+                    samples.clone(),
+                    #[inline(always)]
+                    |batch, state, kin| {
+                        let condition = kin_block.push(state, kin);
+                        force_block.push(state, kin, condition, &batch_wrench(batch, external));
+                    },
+                )
+            },
+        )?;
+        let kin_block = kin_block.finish();
+        forces.add(force_block.finish(), &kin_block);
+        kinematics.add(kin_block);
+    }
+    forces.finish(kinematics.finish()?)
 }
 
 /// Loaded and no-load dynamics of the cycle in one pass over the grid: the kinematics and
 /// cond(J_x) are computed once, the forces twice, with the crushing wrench `load` (one per
-/// sample) and without it. Both series carry the same kinematic columns.
+/// sample) and without it. Both series carry the same kinematic columns; the no-load one keeps
+/// its total power as `spec.power_no_load` says.
 pub fn run_loaded_dynamics(
     input: &CycleInput,
     load: &[Wrench],
+    spec: &SeriesSpec,
 ) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
     check_wrench_count(input, load)?;
-    let mut kinematics = KinematicsCollector::for_input(input);
-    let (mut loaded, mut no_load) = (ForceCollector::new(input), ForceCollector::new(input));
-    with_widest_lanes(
-        #[inline(always)]
-        || {
-            for_each_batch(
-                input,
-                #[inline(always)]
-                |batch, state, kin| {
-                    let condition = kinematics.push(state, kin);
-                    loaded.push(state, kin, condition, &batch_wrench(batch, Some(load)));
-                    no_load.push(state, kin, condition, &Wrench::default());
-                },
-            )
-        },
-    )?;
+    let mut kinematics = KinematicsReducer::new(input, spec);
+    let mut loaded = ForceReducer::new(input, spec, spec.power);
+    let mut no_load = ForceReducer::new(input, spec, spec.power_no_load);
+    for samples in blocks(input.time.count) {
+        let mut kin_block = KinematicsCollector::for_block(input, samples.clone());
+        let (mut loaded_block, mut no_load_block) =
+            (ForceCollector::new(input, samples.len()), ForceCollector::new(input, samples.len()));
+        with_widest_lanes(
+            #[inline(always)]
+            || {
+                for_each_batch(
+                    input,
+                    samples.clone(),
+                    #[inline(always)]
+                    |batch, state, kin| {
+                        let condition = kin_block.push(state, kin);
+                        loaded_block.push(state, kin, condition, &batch_wrench(batch, Some(load)));
+                        no_load_block.push(state, kin, condition, &Wrench::default());
+                    },
+                )
+            },
+        )?;
+        let kin_block = kin_block.finish();
+        loaded.add(loaded_block.finish(), &kin_block);
+        no_load.add(no_load_block.finish(), &kin_block);
+        kinematics.add(kin_block);
+    }
     let kinematics = kinematics.finish()?;
     Ok((loaded.finish(kinematics.clone())?, no_load.finish(kinematics)?))
 }

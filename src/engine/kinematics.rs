@@ -1,5 +1,8 @@
 //! Kinematics of a whole cycle (MODEL.md §3): columns, extremes and warnings.
 
+use std::ops::Range;
+
+use super::blocks::{blocks, SeriesSpec};
 use super::columns::{self, Steps};
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
@@ -36,6 +39,22 @@ impl Occurrences {
         seen
     }
 
+    /// These occurrences followed by `later` ones (from samples after all of these).
+    pub(super) fn then(self, later: Self, worse: fn(f64, f64) -> bool) -> Self {
+        if later.count == 0 {
+            return self;
+        }
+        if self.count == 0 {
+            return later;
+        }
+        let (worst, worst_time) = if worse(later.worst, self.worst) {
+            (later.worst, later.worst_time)
+        } else {
+            (self.worst, self.worst_time)
+        };
+        Self { count: self.count + later.count, first: self.first, last: later.last, worst, worst_time }
+    }
+
     /// The warning reporting these occurrences (count and first/last time).
     pub(super) fn warning(&self, code: WarningCode, leg: Option<usize>, message: String) -> Warning {
         let (first_time, last_time) = (Some(self.first), Some(self.last));
@@ -68,12 +87,17 @@ pub struct KinematicsSummary {
     pub stroke_margin: [f64; LEG_COUNT],
     pub jacobian_condition_max: f64,
     pub jacobian_condition_max_time: f64,
+    /// The pose (x, y, z in m; α, β, γ in rad) at `jacobian_condition_max_time`.
+    pub jacobian_condition_max_pose: [f64; 6],
+    /// Samples analysed (all of them, whatever the series keep).
+    pub samples: usize,
     /// Whole cycle within stroke and away from singularities.
     pub feasible: bool,
     pub warnings: Vec<Warning>,
 }
 
-/// Columnar kinematics of a cycle: one vector per quantity.
+/// Columnar kinematics of a cycle: one vector per quantity, holding the samples the
+/// [`SeriesSpec`] keeps (empty when not selected); the summary covers every sample.
 #[derive(Debug, Clone, PartialEq)]
 pub struct KinematicsSeries {
     pub t: Vec<f64>,
@@ -84,11 +108,10 @@ pub struct KinematicsSeries {
     pub summary: KinematicsSummary,
 }
 
-/// The kinematic columns of a cycle, appended batch by batch ([`for_each_batch`]) and put in
-/// time order by [`Self::finish`]; extremes and warnings come from the finished columns.
-pub struct KinematicsCollector<'d> {
-    design: &'d Design,
-    max_condition: f64,
+/// The kinematic columns of one block of the grid, appended batch by batch ([`for_each_batch`])
+/// and put in time order by [`Self::finish`].
+pub struct KinematicsCollector {
+    samples: Range<usize>,
     t: Vec<f64>,
     pose: [Steps<F64x4>; 6],
     /// Per leg: length, velocity, acceleration.
@@ -98,15 +121,24 @@ pub struct KinematicsCollector<'d> {
     condition_tracker: ConditionTracker<F64x4>,
 }
 
-impl<'d> KinematicsCollector<'d> {
-    /// A collector for the input's design, condition bound and grid.
-    pub fn for_input(input: &'d CycleInput) -> Self {
-        let (design, max_condition) = (&input.design, input.max_condition);
-        let column = || Steps::with_capacity(input.time.count.div_ceil(BATCH));
+/// One block's kinematic columns, in time order.
+pub(super) struct KinematicsBlock {
+    /// Grid index of the first sample.
+    pub(super) start: usize,
+    pub(super) t: Vec<f64>,
+    pub(super) pose: [Vec<f64>; 6],
+    pub(super) legs: [LegSeries; LEG_COUNT],
+    pub(super) condition: Vec<f64>,
+}
+
+impl KinematicsCollector {
+    /// A collector for the samples `samples` of the input's grid.
+    pub(super) fn for_block(input: &CycleInput, samples: Range<usize>) -> Self {
+        let steps = samples.len().div_ceil(BATCH);
+        let column = || Steps::with_capacity(steps);
         Self {
-            design,
-            max_condition,
-            t: input.time.times().collect(),
+            t: samples.clone().map(|k| input.time.time(k)).collect(),
+            samples,
             pose: std::array::from_fn(|_| column()),
             legs: std::array::from_fn(|_| std::array::from_fn(|_| column())),
             condition: column(),
@@ -115,7 +147,7 @@ impl<'d> KinematicsCollector<'d> {
     }
 
     /// Record the next batch of [`for_each_batch`] (every lane: the repeats past the end of the
-    /// grid are dropped by [`Self::finish`]); returns its lanes' `cond(J_x)`.
+    /// block are dropped by [`Self::finish`]); returns its lanes' `cond(J_x)`.
     #[inline(always)]
     pub fn push(&mut self, state: &PoseState<F64x4>, kin: &Kinematics<F64x4>) -> F64x4 {
         // Exact σ_max/σ_min (as `Kinematics::condition`), warm-started from each lane's previous sample.
@@ -132,63 +164,174 @@ impl<'d> KinematicsCollector<'d> {
         condition
     }
 
-    pub fn finish(self) -> Result<KinematicsSeries, EngineError> {
-        let count = self.t.len();
-        let pose = self.pose.map(|c| c.into_column(count));
-        let legs = self.legs.map(|[length, velocity, acceleration]| LegSeries {
-            length: length.into_column(count),
-            velocity: velocity.into_column(count),
-            acceleration: acceleration.into_column(count),
-        });
-        let condition = self.condition.into_column(count);
-        if condition.iter().all(|c| *c >= CONDITION_CAP) {
-            return Err(EngineError::Singular { max_condition: CONDITION_CAP });
+    pub(super) fn finish(self) -> KinematicsBlock {
+        let count = self.samples.len();
+        KinematicsBlock {
+            start: self.samples.start,
+            t: self.t,
+            pose: self.pose.map(|c| c.into_column(count)),
+            legs: self.legs.map(|[length, velocity, acceleration]| LegSeries {
+                length: length.into_column(count),
+                velocity: velocity.into_column(count),
+                acceleration: acceleration.into_column(count),
+            }),
+            condition: self.condition.into_column(count),
         }
-        for (k, column) in pose.iter().enumerate() {
-            check_finite(&format!("pose.{}", POSE_COORDINATES[k]), column, &self.t)?;
+    }
+}
+
+/// The kinematics summary and the kept series, from the blocks fed in time order: extremes are
+/// exact whatever the blocking, occurrences keep the earliest sample on ties.
+pub(super) struct KinematicsReducer<'d> {
+    design: &'d Design,
+    max_condition: f64,
+    spec: SeriesSpec,
+    samples: usize,
+    length_min: [f64; LEG_COUNT],
+    length_max: [f64; LEG_COUNT],
+    velocity_max_abs: [f64; LEG_COUNT],
+    acceleration_max_abs: [f64; LEG_COUNT],
+    condition_max: f64,
+    condition_max_time: f64,
+    condition_max_pose: [f64; 6],
+    /// Every sample so far at the numerical cap of cond(J_x).
+    all_capped: bool,
+    /// The first non-finite column found (reported after the all-singular case, as one pass would).
+    non_finite: Option<EngineError>,
+    below_min: [Occurrences; LEG_COUNT],
+    above_max: [Occurrences; LEG_COUNT],
+    near_singular: Occurrences,
+    kept: KinematicsSeriesColumns,
+}
+
+/// The kept columns of [`KinematicsSeries`].
+#[derive(Default)]
+struct KinematicsSeriesColumns {
+    t: Vec<f64>,
+    pose: [Vec<f64>; 6],
+    legs: [LegSeries; LEG_COUNT],
+    condition: Vec<f64>,
+}
+
+impl<'d> KinematicsReducer<'d> {
+    pub(super) fn new(input: &'d CycleInput, spec: &SeriesSpec) -> Self {
+        Self {
+            design: &input.design,
+            max_condition: input.max_condition,
+            spec: *spec,
+            samples: 0,
+            length_min: [f64::INFINITY; LEG_COUNT],
+            length_max: [f64::NEG_INFINITY; LEG_COUNT],
+            velocity_max_abs: [0.0; LEG_COUNT],
+            acceleration_max_abs: [0.0; LEG_COUNT],
+            condition_max: f64::NEG_INFINITY,
+            condition_max_time: input.time.start,
+            condition_max_pose: [0.0; 6],
+            all_capped: true,
+            non_finite: None,
+            below_min: [Occurrences::default(); LEG_COUNT],
+            above_max: [Occurrences::default(); LEG_COUNT],
+            near_singular: Occurrences::default(),
+            kept: KinematicsSeriesColumns::default(),
         }
-        for (i, leg) in legs.iter().enumerate() {
-            check_finite(&format!("legs[{i}].length"), &leg.length, &self.t)?;
-            check_finite(&format!("legs[{i}].velocity"), &leg.velocity, &self.t)?;
-            check_finite(&format!("legs[{i}].acceleration"), &leg.acceleration, &self.t)?;
+    }
+
+    /// Reduce the next block (the one after those fed before) and keep what the spec returns.
+    pub(super) fn add(&mut self, block: KinematicsBlock) {
+        let KinematicsBlock { start, t, pose, legs, condition } = block;
+        self.samples += t.len();
+        self.all_capped &= condition.iter().all(|c| *c >= CONDITION_CAP);
+        if self.non_finite.is_none() {
+            let columns = pose.iter().enumerate().map(|(k, c)| (format!("pose.{}", POSE_COORDINATES[k]), c)).chain(
+                legs.iter().enumerate().flat_map(|(i, leg)| {
+                    [
+                        (format!("legs[{i}].length"), &leg.length),
+                        (format!("legs[{i}].velocity"), &leg.velocity),
+                        (format!("legs[{i}].acceleration"), &leg.acceleration),
+                    ]
+                }),
+            );
+            self.non_finite = columns.map(|(name, c)| check_finite(&name, c, &t)).find_map(Result::err);
         }
         let actuator = &self.design.actuator;
-        let length_min = std::array::from_fn(|i| columns::min(&legs[i].length));
-        let length_max = std::array::from_fn(|i| columns::max(&legs[i].length));
-        let velocity_max_abs = std::array::from_fn(|i| columns::max_abs(&legs[i].velocity));
-        let acceleration_max_abs = std::array::from_fn(|i| columns::max_abs(&legs[i].acceleration));
+        for (i, leg) in legs.iter().enumerate() {
+            let (lo, hi) = (columns::min(&leg.length), columns::max(&leg.length));
+            self.length_min[i] = self.length_min[i].min(lo);
+            self.length_max[i] = self.length_max[i].max(hi);
+            self.velocity_max_abs[i] = self.velocity_max_abs[i].max(columns::max_abs(&leg.velocity));
+            self.acceleration_max_abs[i] = self.acceleration_max_abs[i].max(columns::max_abs(&leg.acceleration));
+            let length = &leg.length;
+            // The scans only run when the extremes show there is something to report.
+            if lo < actuator.stroke_min {
+                let seen =
+                    Occurrences::scan(&t, |k| (length[k] < actuator.stroke_min).then_some(length[k]), |a, b| a < b);
+                self.below_min[i] = self.below_min[i].then(seen, |a, b| a < b);
+            }
+            if hi > actuator.stroke_max {
+                let seen =
+                    Occurrences::scan(&t, |k| (length[k] > actuator.stroke_max).then_some(length[k]), |a, b| a > b);
+                self.above_max[i] = self.above_max[i].then(seen, |a, b| a > b);
+            }
+        }
+        let worst = columns::max(&condition);
+        if worst > self.condition_max {
+            let k = condition.iter().position(|c| *c == worst).unwrap_or(0);
+            self.condition_max = worst;
+            self.condition_max_time = t[k];
+            self.condition_max_pose = std::array::from_fn(|j| pose[j][k]);
+        }
+        if worst > self.max_condition {
+            let limit = self.max_condition;
+            let seen = Occurrences::scan(&t, |k| (condition[k] > limit).then_some(condition[k]), |a, b| a > b);
+            self.near_singular = self.near_singular.then(seen, |a, b| a > b);
+        }
+        let (spec, kept) = (self.spec, &mut self.kept);
+        if spec.t {
+            spec.keep(&mut kept.t, t, start);
+        }
+        if spec.pose {
+            for (kept, column) in kept.pose.iter_mut().zip(pose) {
+                spec.keep(kept, column, start);
+            }
+        }
+        if spec.legs {
+            for (kept, leg) in kept.legs.iter_mut().zip(legs) {
+                spec.keep(&mut kept.length, leg.length, start);
+                spec.keep(&mut kept.velocity, leg.velocity, start);
+                spec.keep(&mut kept.acceleration, leg.acceleration, start);
+            }
+        }
+        if spec.jacobian_condition {
+            spec.keep(&mut kept.condition, condition, start);
+        }
+    }
+
+    pub(super) fn finish(self) -> Result<KinematicsSeries, EngineError> {
+        if self.all_capped {
+            return Err(EngineError::Singular { max_condition: CONDITION_CAP });
+        }
+        if let Some(e) = self.non_finite {
+            return Err(e);
+        }
+        let actuator = &self.design.actuator;
+        let (length_min, length_max) = (self.length_min, self.length_max);
         let range = actuator.stroke_max - actuator.stroke_min;
         let stroke_used = std::array::from_fn(|i: usize| (length_max[i] - length_min[i]) / range);
         let stroke_margin = std::array::from_fn(|i: usize| {
             (length_min[i] - actuator.stroke_min).min(actuator.stroke_max - length_max[i])
         });
-        let jacobian_condition_max = columns::max(&condition);
-        let worst_index = condition.iter().position(|c| *c == jacobian_condition_max).unwrap_or(0);
-
         let mut warnings = Vec::new();
         for i in 0..LEG_COUNT {
-            let length = &legs[i].length;
-            // The scans only run when the extremes show there is something to report.
-            let below_min = if length_min[i] < actuator.stroke_min {
-                Occurrences::scan(&self.t, |k| (length[k] < actuator.stroke_min).then_some(length[k]), |a, b| a < b)
-            } else {
-                Occurrences::default()
-            };
-            let above_max = if length_max[i] > actuator.stroke_max {
-                Occurrences::scan(&self.t, |k| (length[k] > actuator.stroke_max).then_some(length[k]), |a, b| a > b)
-            } else {
-                Occurrences::default()
-            };
             let sides = [
                 (
-                    &below_min,
+                    &self.below_min[i],
                     WarningCode::StrokeBelowMin,
                     "shorter than the stroke minimum",
                     actuator.stroke_min,
                     "shortest",
                 ),
                 (
-                    &above_max,
+                    &self.above_max[i],
                     WarningCode::StrokeAboveMax,
                     "longer than the stroke maximum",
                     actuator.stroke_max,
@@ -204,11 +347,7 @@ impl<'d> KinematicsCollector<'d> {
                 warnings.push(seen.warning(code, Some(i), message));
             }
         }
-        let ns = &if jacobian_condition_max > self.max_condition {
-            Occurrences::scan(&self.t, |k| (condition[k] > self.max_condition).then_some(condition[k]), |a, b| a > b)
-        } else {
-            Occurrences::default()
-        };
+        let ns = &self.near_singular;
         if ns.count > 0 {
             let message = format!(
                 "near-singular pose (cond(J_x) > {:e}) at {} samples from t = {} s to t = {} s; worst {:.3e} at t = {} s: forces there are unreliable",
@@ -217,49 +356,58 @@ impl<'d> KinematicsCollector<'d> {
             warnings.push(ns.warning(WarningCode::NearSingular, None, message));
         }
         let feasible = warnings.is_empty();
+        let kept = self.kept;
         Ok(KinematicsSeries {
             summary: KinematicsSummary {
                 length_min,
                 length_max,
-                velocity_max_abs,
-                acceleration_max_abs,
+                velocity_max_abs: self.velocity_max_abs,
+                acceleration_max_abs: self.acceleration_max_abs,
                 stroke_used,
                 stroke_margin,
-                jacobian_condition_max,
-                jacobian_condition_max_time: self.t[worst_index],
+                jacobian_condition_max: self.condition_max,
+                jacobian_condition_max_time: self.condition_max_time,
+                jacobian_condition_max_pose: self.condition_max_pose,
+                samples: self.samples,
                 feasible,
                 warnings,
             },
-            t: self.t,
-            pose,
-            legs,
-            jacobian_condition: condition,
+            t: kept.t,
+            pose: kept.pose,
+            legs: kept.legs,
+            jacobian_condition: kept.condition,
         })
     }
 }
 
-/// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid.
-pub fn run_kinematics(input: &CycleInput) -> Result<KinematicsSeries, EngineError> {
-    let mut collector = KinematicsCollector::for_input(input);
-    with_widest_lanes(
-        #[inline(always)]
-        || {
-            for_each_batch(
-                input,
-                #[inline(always)]
-                |_, state, kin| {
-                    collector.push(state, kin);
-                },
-            )
-        },
-    )?;
-    collector.finish()
+/// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid, block by block:
+/// the series `spec` selects, and the summary over every sample.
+pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<KinematicsSeries, EngineError> {
+    let mut reducer = KinematicsReducer::new(input, spec);
+    for samples in blocks(input.time.count) {
+        let mut collector = KinematicsCollector::for_block(input, samples.clone());
+        with_widest_lanes(
+            #[inline(always)]
+            || {
+                for_each_batch(
+                    input,
+                    samples.clone(),
+                    #[inline(always)]
+                    |_, state, kin| {
+                        collector.push(state, kin);
+                    },
+                )
+            },
+        )?;
+        reducer.add(collector.finish());
+    }
+    reducer.finish()
 }
 
 /// [`BATCH`] samples of the grid computed in lockstep (one lane each).
 ///
-/// Lane `j` walks the `j`-th of [`BATCH`] contiguous runs of the grid, so each lane's samples
-/// are one step apart (the cond(J_x) warm start stays warm). Past the end of the grid a lane
+/// Lane `j` walks the `j`-th of [`BATCH`] contiguous runs of the block, so each lane's samples
+/// are one step apart (the cond(J_x) warm start stays warm). Past the end of the block a lane
 /// repeats the last sample and is inactive: its results are not recorded.
 #[derive(Debug, Clone, Copy)]
 pub struct Batch {
@@ -270,11 +418,15 @@ pub struct Batch {
 }
 
 impl Batch {
-    /// Step `step` of a grid of `count` samples walked in runs of `run` samples.
+    /// Step `step` of a block of `count` samples from grid sample `start`, walked in runs of
+    /// `run` samples; the indices are the grid's.
     #[inline(always)]
-    fn at(step: usize, run: usize, count: usize) -> Self {
+    fn at(start: usize, step: usize, run: usize, count: usize) -> Self {
         let own = |j: usize| j * run + step;
-        Self { index: std::array::from_fn(|j| own(j).min(count - 1)), active: std::array::from_fn(|j| own(j) < count) }
+        Self {
+            index: std::array::from_fn(|j| start + own(j).min(count - 1)),
+            active: std::array::from_fn(|j| own(j) < count),
+        }
     }
 
     /// `(lane, sample index)` of the active lanes.
@@ -284,19 +436,21 @@ impl Batch {
     }
 }
 
-/// Visit every sample of the request's grid once, [`BATCH`] at a time in lockstep, as
-/// `(batch, pose states, kinematics)`, with one kinematics workspace reused throughout; every
-/// sample goes through [`super::progress::samples`] (accounting and cooperative cancellation).
+/// Visit every sample of `samples` (a block of the request's grid) once, [`BATCH`] at a time in
+/// lockstep, as `(batch, pose states, kinematics)`, with one kinematics workspace reused
+/// throughout; every sample goes through [`super::progress::samples`] (accounting and
+/// cooperative cancellation).
 #[inline(always)]
 pub(super) fn for_each_batch(
     input: &CycleInput,
+    samples: Range<usize>,
     mut visit: impl FnMut(&Batch, &PoseState<F64x4>, &Kinematics<F64x4>),
 ) -> Result<(), EngineError> {
-    let count = input.time.count;
+    let count = samples.len();
     let run = count.div_ceil(BATCH);
     let mut kin = Kinematics::<F64x4>::default();
     for step in 0..run {
-        let batch = Batch::at(step, run, count);
+        let batch = Batch::at(samples.start, step, run, count);
         let t = batch.index.map(|k| input.time.time(k));
         super::progress::samples(batch.samples().count() as u64, t[0])?;
         let state = input.trajectory.state_batch(F64x4(t));

@@ -3,6 +3,7 @@
 //! Synchronous and pure; the HTTP layer calls it on a blocking thread and the CLI calls it
 //! directly, so both give the same numbers. One file per analysis.
 
+mod blocks;
 pub mod calibration;
 mod columns;
 mod cycle;
@@ -11,8 +12,9 @@ mod kinematics;
 pub mod progress;
 mod warning;
 
+pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
-pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsCollector, DynamicsSeries, DynamicsSummary};
+pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
 pub use warning::{Warning, WarningCode};
 

@@ -39,37 +39,60 @@ pub struct NoLoadEnergy {
 /// the trapezoid rule on every interval whose two end samples carry forces. A leg column
 /// shorter than `t` counts as zero power past its end.
 pub fn no_load_energy(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], eta: f64) -> NoLoadEnergy {
-    let n = t.len().min(valid.len());
-    // Integrands at sample k: [Σ P_i, Σ max(P_i, 0), Σ max(−P_i, 0), 1].
-    let integrands = |k: usize| {
-        let mut y = [0.0, 0.0, 0.0, 1.0];
-        for p in leg_power.iter().map(|p| p.get(k).copied().unwrap_or(0.0)) {
-            y[0] += p;
-            y[1] += p.max(0.0);
-            y[2] += (-p).max(0.0);
-        }
-        y
-    };
-    let mut integrals = [0.0; 4];
-    let mut previous = if n > 0 { integrands(0) } else { [0.0; 4] };
-    for k in 1..n {
-        let current = integrands(k);
-        if valid[k - 1] && valid[k] {
-            let half_step = 0.5 * (t[k] - t[k - 1]);
-            for (integral, (a, b)) in integrals.iter_mut().zip(previous.iter().zip(&current)) {
-                *integral += half_step * (a + b);
+    let mut integrator = EnergyIntegrator::default();
+    integrator.add(t, valid, leg_power);
+    integrator.finish(eta)
+}
+
+/// The trapezoid integrals of [`no_load_energy`] fed in consecutive pieces of the grid (the
+/// interval between two pieces included): the same sums, in the same order, as one pass.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EnergyIntegrator {
+    /// ∫ [Σ P_i, Σ max(P_i, 0), Σ max(−P_i, 0), 1] dt so far.
+    integrals: [f64; 4],
+    /// The last sample fed: its time, whether it carries forces, and its integrands.
+    previous: Option<(f64, bool, [f64; 4])>,
+}
+
+impl EnergyIntegrator {
+    /// Continue with the next samples of the grid (times `t`, in order, after those fed before).
+    pub fn add(&mut self, t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT]) {
+        let n = t.len().min(valid.len());
+        // Integrands at sample k: [Σ P_i, Σ max(P_i, 0), Σ max(−P_i, 0), 1].
+        let integrands = |k: usize| {
+            let mut y = [0.0, 0.0, 0.0, 1.0];
+            for p in leg_power.iter().map(|p| p.get(k).copied().unwrap_or(0.0)) {
+                y[0] += p;
+                y[1] += p.max(0.0);
+                y[2] += (-p).max(0.0);
             }
+            y
+        };
+        for k in 0..n {
+            let current = integrands(k);
+            if let Some((t_previous, valid_previous, previous)) = self.previous {
+                if valid_previous && valid[k] {
+                    let half_step = 0.5 * (t[k] - t_previous);
+                    for (integral, (a, b)) in self.integrals.iter_mut().zip(previous.iter().zip(&current)) {
+                        *integral += half_step * (a + b);
+                    }
+                }
+            }
+            self.previous = Some((t[k], valid[k], current));
         }
-        previous = current;
     }
-    let [net, motoring, braking, integrated_time] = integrals;
-    NoLoadEnergy {
-        net,
-        motoring,
-        braking,
-        no_load: motoring - eta * braking,
-        regeneration_efficiency: eta,
-        integrated_time,
+
+    /// The energies with regeneration efficiency η.
+    pub fn finish(&self, eta: f64) -> NoLoadEnergy {
+        let [net, motoring, braking, integrated_time] = self.integrals;
+        NoLoadEnergy {
+            net,
+            motoring,
+            braking,
+            no_load: motoring - eta * braking,
+            regeneration_efficiency: eta,
+            integrated_time,
+        }
     }
 }
 
@@ -111,6 +134,28 @@ mod tests {
         assert_relative_eq!(e.motoring, 1.0 / std::f64::consts::PI, epsilon = QUADRATURE_TOL);
         assert_relative_eq!(e.net, e.motoring - e.braking, epsilon = 1e-12);
         assert_relative_eq!(e.no_load, e.motoring - 0.25 * e.braking, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn energy_fed_in_pieces_equals_one_pass_bit_for_bit() {
+        let n = 1001;
+        let t: Vec<f64> = (0..n).map(|k| 0.3 + k as f64 * 1.7e-3).collect();
+        let mut p: [Vec<f64>; LEG_COUNT] = Default::default();
+        for (i, p) in p.iter_mut().enumerate() {
+            *p = t.iter().map(|x| (x * (i + 2) as f64).sin() * 1e3).collect();
+        }
+        let valid: Vec<bool> = (0..n).map(|k| k % 97 != 13).collect();
+        let whole = no_load_energy(&t, &valid, &p, 0.4);
+        for cuts in [vec![1], vec![500], vec![13, 14, 700], vec![999, 1000]] {
+            let mut integrator = EnergyIntegrator::default();
+            let mut from = 0;
+            for to in cuts.into_iter().chain([n]) {
+                let piece: [Vec<f64>; LEG_COUNT] = std::array::from_fn(|i| p[i][from..to].to_vec());
+                integrator.add(&t[from..to], &valid[from..to], &piece);
+                from = to;
+            }
+            assert_eq!(integrator.finish(0.4), whole);
+        }
     }
 
     #[test]

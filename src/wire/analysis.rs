@@ -1,6 +1,7 @@
 //! Request → engine → response, synchronously. The HTTP handlers run these on a blocking
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
+use super::output::{Shape, CYCLE_FIELDS, DYNAMICS_FIELDS, KINEMATICS_FIELDS};
 use super::problem::RequestError;
 use super::{
     chamber_zones, ChamberReportDto, CycleRequest, CycleResponse, DynamicsResponse, FitRequest, FitResponse,
@@ -9,7 +10,7 @@ use super::{
 };
 use crate::config::Limits;
 use crate::engine::{
-    check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError,
+    check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError, SeriesSpec,
 };
 use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::Capacity;
@@ -25,9 +26,10 @@ pub fn kinematics(
     limits: &Limits,
 ) -> Result<KinematicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let mut response = KinematicsResponse::from(run_kinematics(&input)?);
-    response.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
-    Ok(response)
+    let shape = Shape::new(request.output.as_ref(), KINEMATICS_FIELDS)?;
+    let mut series = run_kinematics(&input, &shape.series())?;
+    series.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
+    Ok(KinematicsResponse::new(series, &shape))
 }
 
 /// `POST /v1/workspace`: leg ranges against the stroke and the worst cond(J_x), from the
@@ -38,7 +40,7 @@ pub fn workspace(
     limits: &Limits,
 ) -> Result<WorkspaceResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let series = run_kinematics(&input)?;
+    let series = run_kinematics(&input, &SeriesSpec::NONE)?;
     let mut response = WorkspaceResponse::new(&series, &input.design, input.max_condition);
     response.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(response)
@@ -165,9 +167,10 @@ pub fn dynamics(
     limits: &Limits,
 ) -> Result<DynamicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let mut response = DynamicsResponse::from(run_dynamics(&input, None)?);
-    response.summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
-    Ok(response)
+    let shape = Shape::new(request.output.as_ref(), DYNAMICS_FIELDS)?;
+    let mut series = run_dynamics(&input, None, &shape.series())?;
+    series.kinematics.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
+    Ok(DynamicsResponse::new(series, &shape))
 }
 
 /// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle. With a `crushing`
@@ -181,11 +184,13 @@ pub fn cycle(
     limits: &Limits,
 ) -> Result<CycleResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
+    let shape = Shape::new(request.output.as_ref(), CYCLE_FIELDS)?;
+    let spec = shape.series();
     let period = crate::engine::period(&input);
     let Some(crushing) = &request.crushing else {
-        let mut response = CycleResponse::new(DynamicsResponse::from(run_dynamics(&input, None)?), None, period);
-        response.summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
-        return Ok(response);
+        let mut series = run_dynamics(&input, None, &spec)?;
+        series.kinematics.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
+        return Ok(CycleResponse::new(series, None, period, &shape));
     };
     let Some(period) = period else {
         return Err(ValidationError::new(
@@ -215,8 +220,7 @@ pub fn cycle(
         (Some(zones), None) => {
             let sr = size_reduction(&crushing.size_reduction_request(zones.clone()), Some(frequency))
                 .map_err(|e| prefix(e, "crushing"))?;
-            let mut response =
-                CycleResponse::new(DynamicsResponse::from(run_dynamics(&input, None)?), None, period.into());
+            let mut response = CycleResponse::new(run_dynamics(&input, None, &spec)?, None, period.into(), &shape);
             response.set_crushing_energy(sr.energy.crushing_per_cycle, crushing.throughput);
             response.size_reduction = Some(sr);
             response
@@ -242,12 +246,14 @@ pub fn cycle(
                 LoadError::Chamber(v) => v.at("crushing.chamber"),
                 LoadError::Grid(v) => v.at("time"),
             })?;
-            let (loaded, no_load) = run_loaded_dynamics(&input, &wrenches(&load))?;
+            let (loaded, no_load) = run_loaded_dynamics(&input, &wrenches(&load), &spec)?;
             let capacity = Capacity::new(&chamber, &chamber_period.cycle, period, dto.bulk_density, load.energy)
                 .map_err(at_chamber)?;
-            let mut response = CycleResponse::new(DynamicsResponse::from(loaded), Some(no_load), period.into());
+            let mut response = CycleResponse::new(loaded, Some(no_load), period.into(), &shape);
             response.set_crushing_energy(load.energy, crushing.throughput);
-            response.set_wrench(&load);
+            if shape.wants("crushing_wrench") {
+                response.set_wrench(&load, shape.every());
+            }
             response.chamber =
                 Some(ChamberReportDto::new(&chamber, &chamber_period, &load, &capacity, dto.bulk_density));
             response.size_reduction = Some(sr);
@@ -256,7 +262,15 @@ pub fn cycle(
     };
     check_finite("crushing results", &response.added_numbers(), &[])?;
     let mut response = response;
-    response.summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
+    if let Some(summary) = response.summary.as_mut() {
+        summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
+    }
+    if !shape.wants("size_reduction") {
+        response.size_reduction = None;
+    }
+    if !shape.wants("chamber") {
+        response.chamber = None;
+    }
     Ok(response)
 }
 

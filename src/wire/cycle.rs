@@ -5,12 +5,13 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::dynamics::{DynamicsResponse, DynamicsSummaryDto, NoLoadEnergyDto};
+use super::dynamics::{DynamicsSummaryDto, NoLoadEnergyDto};
 use super::kinematics::{LegKinematicsDto, PoseSeriesDto};
+use super::output::Shape;
 use super::size_reduction::{
     BreakageDto, FeedDto, PressureDto, SelectionDto, SizeReductionRequest, SizeReductionResponse, ZoneDto,
 };
-use crate::engine::{ChamberPeriod, DynamicsSeries};
+use crate::engine::{ChamberPeriod, DynamicsSeries, KinematicsSeries};
 use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::gap::{DEFAULT_BANDS_PER_ZONE, DEFAULT_PROFILE_LEVELS, DEFAULT_SECTORS};
 use crate::model::chamber::{
@@ -159,26 +160,41 @@ pub struct WrenchSeriesDto {
     pub nz: Vec<f64>,
 }
 
-/// The time series of a cycle; every array has one value per sample of `t`.
+/// The time series of a cycle; every array has one value per returned sample of `t`. A field is
+/// absent when `output.fields` leaves it out.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 #[schema(as = CycleSeries)]
 pub struct CycleSeriesDto {
     /// Sample times (s).
-    pub t: Vec<f64>,
-    pub pose: PoseSeriesDto,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub t: Option<Vec<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub pose: Option<PoseSeriesDto>,
     /// Six legs, leg 1 first.
-    pub legs: Vec<CycleLegDto>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub legs: Option<Vec<CycleLegDto>>,
     /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
-    pub jacobian_condition: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub jacobian_condition: Option<Vec<f64>>,
     /// True where forces were computed; false where cond(J_x) exceeds `max_jacobian_condition`.
-    pub force_valid: Vec<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub force_valid: Option<Vec<bool>>,
     /// Total actuator power P = Σ P_i (W); loaded when crushing is given.
-    pub power: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub power: Option<Vec<f64>>,
     /// Total actuator power without the crushing load (W); present with a `crushing` section.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub power_no_load: Option<Vec<f64>>,
     /// Crushing wrench per sample; present with a `crushing.chamber`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub crushing_wrench: Option<WrenchSeriesDto>,
 }
 
@@ -430,47 +446,57 @@ impl ChamberReportDto {
 
 /// Everything about one cycle (the dashboard endpoint): what `/v1/dynamics` returns, with the
 /// forces loaded by the crushing section when one is given, plus the size reduction, the
-/// chamber and the energy per cycle.
+/// chamber and the energy per cycle. A field is absent when `output.fields` leaves it out.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct CycleResponse {
     #[serde(flatten)]
     pub series: CycleSeriesDto,
-    pub energy: CycleEnergyDto,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub energy: Option<CycleEnergyDto>,
     /// Extremes and warnings of the (loaded, with a crushing section) forces.
-    pub summary: DynamicsSummaryDto,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub summary: Option<DynamicsSummaryDto>,
     /// The size reduction of the `crushing` section (zones by hand or from the chamber).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub size_reduction: Option<SizeReductionResponse>,
     /// The chamber report of `crushing.chamber`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub chamber: Option<ChamberReportDto>,
 }
 
 impl CycleResponse {
-    /// From the dynamics response of the forces reported as `force` (loaded when `no_load` is
-    /// given) and, with a crushing section, the no-load run. `period` is T (s) when periodic.
-    pub fn new(main: DynamicsResponse, no_load: Option<DynamicsSeries>, period: Option<f64>) -> Self {
-        let s = main.series;
-        let (mut legs_no_load, mut power_no_load, mut loaded_energy, mut energy) = (None, None, None, main.energy);
+    /// From the dynamics of the forces reported as `force` (loaded when `no_load` is given) and,
+    /// with a crushing section, the no-load run; `period` is T (s) when periodic. `shape` says
+    /// what is returned (the engine kept only the series it returns).
+    pub fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>, shape: &Shape) -> Self {
+        let DynamicsSeries { kinematics, force, leg_power, power, force_valid, energy, summary } = main;
+        let KinematicsSeries { t, pose, legs, jacobian_condition, summary: kinematics_summary } = kinematics;
+        let (mut legs_no_load, mut power_no_load, mut loaded_energy, mut energy) = (None, None, None, energy);
         if let Some(n) = no_load {
-            legs_no_load = Some(n.force.into_iter().zip(n.leg_power).collect::<Vec<_>>());
+            legs_no_load = Some(n.force.into_iter().zip(n.leg_power));
             power_no_load = Some(n.power);
             // The no-load fields report the no-load run; the loaded ones the main run.
             loaded_energy = Some(energy);
-            energy = NoLoadEnergyDto::from(n.energy);
+            energy = n.energy;
         }
-        let mut extra = legs_no_load.map(|v| v.into_iter());
-        let legs = s
-            .legs
-            .into_iter()
-            .map(|l| {
-                let (force_no_load, power_no_load) = match extra.as_mut().and_then(|it| it.next()) {
-                    Some((f, p)) => (Some(f), Some(p)),
-                    None => (None, None),
-                };
-                CycleLegDto { kinematics: l.kinematics, force: l.force, power: l.power, force_no_load, power_no_load }
-            })
-            .collect();
+        let legs = shape.keep("legs", || {
+            let mut extra = legs_no_load;
+            legs.into_iter()
+                .zip(force.into_iter().zip(leg_power))
+                .map(|(l, (force, power))| {
+                    let (force_no_load, power_no_load) = match extra.as_mut().and_then(|it| it.next()) {
+                        Some((f, p)) => (Some(f), Some(p)),
+                        None => (None, None),
+                    };
+                    CycleLegDto { kinematics: l.into(), force, power, force_no_load, power_no_load }
+                })
+                .collect()
+        });
+        let energy = NoLoadEnergyDto::from(energy);
         let no_load_per_cycle =
             period.filter(|_| energy.integrated_time > 0.0).map(|t| energy.no_load * t / energy.integrated_time);
         let loaded_per_cycle = period
@@ -479,16 +505,16 @@ impl CycleResponse {
             .map(|(t, e)| e.no_load * t / e.integrated_time);
         Self {
             series: CycleSeriesDto {
-                t: s.t,
-                pose: s.pose,
+                t: shape.keep("t", || t),
+                pose: shape.keep("pose", || pose.into()),
                 legs,
-                jacobian_condition: s.jacobian_condition,
-                force_valid: s.force_valid,
-                power: s.power,
-                power_no_load,
+                jacobian_condition: shape.keep("jacobian_condition", || jacobian_condition),
+                force_valid: shape.keep("force_valid", || force_valid),
+                power: shape.keep("power", || power),
+                power_no_load: power_no_load.filter(|_| shape.wants("power_no_load")),
                 crushing_wrench: None,
             },
-            energy: CycleEnergyDto {
+            energy: shape.keep("energy", || CycleEnergyDto {
                 period,
                 no_load_per_cycle,
                 crushing: None,
@@ -499,13 +525,13 @@ impl CycleResponse {
                 crushing_power: None,
                 total_power: None,
                 specific_energy: None,
-                loaded_net: loaded_energy.as_ref().map(|e| e.no_load_net),
-                loaded_motoring: loaded_energy.as_ref().map(|e| e.no_load_motoring),
-                loaded_braking: loaded_energy.as_ref().map(|e| e.no_load_braking),
+                loaded_net: loaded_energy.as_ref().map(|e| e.net),
+                loaded_motoring: loaded_energy.as_ref().map(|e| e.motoring),
+                loaded_braking: loaded_energy.as_ref().map(|e| e.braking),
                 loaded: loaded_energy.as_ref().map(|e| e.no_load),
                 no_load: energy,
-            },
-            summary: main.summary,
+            }),
+            summary: shape.keep("summary", || DynamicsSummaryDto::new(kinematics_summary.into(), summary)),
             size_reduction: None,
             chamber: None,
         }
@@ -514,7 +540,7 @@ impl CycleResponse {
     /// Add the crushing energy E1 per cycle (J) and what follows from it: total, powers and,
     /// with a throughput (kg/s), the specific energy.
     pub fn set_crushing_energy(&mut self, e1: f64, throughput: Option<f64>) {
-        let e = &mut self.energy;
+        let Some(e) = self.energy.as_mut() else { return };
         e.crushing = Some(e1);
         e.crushing_plus_no_load = e.no_load_per_cycle.map(|e0| e1 + e0);
         // MODEL.md §5: the total is what the actuators draw under load, where there are loaded forces.
@@ -530,9 +556,9 @@ impl CycleResponse {
         }
     }
 
-    /// The crushing wrench series.
-    pub fn set_wrench(&mut self, load: &CrushingLoad) {
-        let c = |f: &dyn Fn(usize) -> f64| (0..load.force.len()).map(f).collect::<Vec<f64>>();
+    /// The crushing wrench series, every `every`-th sample.
+    pub fn set_wrench(&mut self, load: &CrushingLoad, every: usize) {
+        let c = |f: &dyn Fn(usize) -> f64| (0..load.force.len()).step_by(every.max(1)).map(f).collect::<Vec<f64>>();
         self.series.crushing_wrench = Some(WrenchSeriesDto {
             fx: c(&|k| load.force[k].x),
             fy: c(&|k| load.force[k].y),
@@ -545,25 +571,28 @@ impl CycleResponse {
 
     /// Every number this module adds (energy, wrench, chamber), for the finiteness check.
     pub fn added_numbers(&self) -> Vec<f64> {
-        let e = &self.energy;
-        let mut out: Vec<f64> = [
-            e.period,
-            e.no_load_per_cycle,
-            e.crushing,
-            e.total,
-            e.crushing_plus_no_load,
-            e.loaded_per_cycle,
-            e.crushing_power,
-            e.total_power,
-            e.specific_energy,
-            e.loaded_net,
-            e.loaded_motoring,
-            e.loaded_braking,
-            e.loaded,
-        ]
-        .into_iter()
-        .flatten()
-        .collect();
+        let mut out: Vec<f64> = Vec::new();
+        if let Some(e) = &self.energy {
+            out.extend(
+                [
+                    e.period,
+                    e.no_load_per_cycle,
+                    e.crushing,
+                    e.total,
+                    e.crushing_plus_no_load,
+                    e.loaded_per_cycle,
+                    e.crushing_power,
+                    e.total_power,
+                    e.specific_energy,
+                    e.loaded_net,
+                    e.loaded_motoring,
+                    e.loaded_braking,
+                    e.loaded,
+                ]
+                .into_iter()
+                .flatten(),
+            );
+        }
         if let Some(w) = &self.series.crushing_wrench {
             for c in [&w.fx, &w.fy, &w.fz, &w.nx, &w.ny, &w.nz] {
                 out.extend_from_slice(c);

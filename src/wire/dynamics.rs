@@ -5,8 +5,9 @@
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use super::kinematics::{KinematicsResponse, KinematicsSummaryDto, LegKinematicsDto, PoseSeriesDto};
-use crate::engine::{DynamicsSeries, DynamicsSummary};
+use super::kinematics::{KinematicsSummaryDto, LegKinematicsDto, PoseSeriesDto};
+use super::output::Shape;
+use crate::engine::{DynamicsSeries, DynamicsSummary, KinematicsSeries};
 use crate::model::energy::NoLoadEnergy;
 
 /// One leg's columns: the kinematics plus the actuator force and power.
@@ -21,22 +22,35 @@ pub struct LegDynamicsDto {
     pub power: Vec<f64>,
 }
 
-/// The time series of a dynamics analysis; every array has one value per sample of `t`.
+/// The time series of a dynamics analysis; every array has one value per returned sample of
+/// `t`. A field is absent when `output.fields` leaves it out.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 #[schema(as = DynamicsSeries)]
 pub struct DynamicsSeriesDto {
     /// Sample times (s).
-    pub t: Vec<f64>,
-    pub pose: PoseSeriesDto,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub t: Option<Vec<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub pose: Option<PoseSeriesDto>,
     /// Six legs, leg 1 first.
-    pub legs: Vec<LegDynamicsDto>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub legs: Option<Vec<LegDynamicsDto>>,
     /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
-    pub jacobian_condition: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub jacobian_condition: Option<Vec<f64>>,
     /// True where forces were computed; false where cond(J_x) exceeds `max_jacobian_condition`
     /// (force and power are 0 there and the energy integrals skip those intervals).
-    pub force_valid: Vec<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub force_valid: Option<Vec<bool>>,
     /// Total actuator power P = Σ P_i (W).
-    pub power: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub power: Option<Vec<f64>>,
 }
 
 /// No-load energy of the actuators over the analysed interval (MODEL.md §5), trapezoid rule on
@@ -85,12 +99,17 @@ pub struct DynamicsSummaryDto {
 }
 
 /// Driving forces of a cycle: everything `/v1/kinematics` returns plus forces, power and energy.
+/// A field is absent when `output.fields` leaves it out.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct DynamicsResponse {
     #[serde(flatten)]
     pub series: DynamicsSeriesDto,
-    pub energy: NoLoadEnergyDto,
-    pub summary: DynamicsSummaryDto,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub energy: Option<NoLoadEnergyDto>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub summary: Option<DynamicsSummaryDto>,
 }
 
 impl From<NoLoadEnergy> for NoLoadEnergyDto {
@@ -107,7 +126,7 @@ impl From<NoLoadEnergy> for NoLoadEnergyDto {
 }
 
 impl DynamicsSummaryDto {
-    fn new(kinematics: KinematicsSummaryDto, s: DynamicsSummary) -> Self {
+    pub(super) fn new(kinematics: KinematicsSummaryDto, s: DynamicsSummary) -> Self {
         Self {
             kinematics,
             force_min: s.force_min,
@@ -123,27 +142,30 @@ impl DynamicsSummaryDto {
     }
 }
 
-impl From<DynamicsSeries> for DynamicsResponse {
-    fn from(d: DynamicsSeries) -> Self {
-        let k = KinematicsResponse::from(d.kinematics);
-        let legs = k
-            .legs
-            .into_iter()
-            .zip(d.force)
-            .zip(d.leg_power)
-            .map(|((kinematics, force), power)| LegDynamicsDto { kinematics, force, power })
-            .collect();
+impl DynamicsResponse {
+    /// The response `shape` asks for (the engine kept only the series it returns).
+    pub fn new(d: DynamicsSeries, shape: &Shape) -> Self {
+        let DynamicsSeries { kinematics, force, leg_power, power, force_valid, energy, summary } = d;
+        let KinematicsSeries { t, pose, legs, jacobian_condition, summary: kinematics_summary } = kinematics;
         Self {
             series: DynamicsSeriesDto {
-                t: k.t,
-                pose: k.pose,
-                legs,
-                jacobian_condition: k.jacobian_condition,
-                force_valid: d.force_valid,
-                power: d.power,
+                t: shape.keep("t", || t),
+                pose: shape.keep("pose", || pose.into()),
+                legs: shape.keep("legs", || {
+                    let legs = legs.into_iter().zip(force).zip(leg_power);
+                    legs.map(|((kinematics, force), power)| LegDynamicsDto {
+                        kinematics: kinematics.into(),
+                        force,
+                        power,
+                    })
+                    .collect()
+                }),
+                jacobian_condition: shape.keep("jacobian_condition", || jacobian_condition),
+                force_valid: shape.keep("force_valid", || force_valid),
+                power: shape.keep("power", || power),
             },
-            energy: d.energy.into(),
-            summary: DynamicsSummaryDto::new(k.summary, d.summary),
+            energy: shape.keep("energy", || energy.into()),
+            summary: shape.keep("summary", || DynamicsSummaryDto::new(kinematics_summary.into(), summary)),
         }
     }
 }

@@ -3,6 +3,7 @@
 use serde::Serialize;
 use utoipa::ToSchema;
 
+use super::output::Shape;
 use crate::engine::{KinematicsSeries, KinematicsSummary, LegSeries, Warning};
 
 /// Pose columns, one value per sample.
@@ -61,17 +62,28 @@ pub struct KinematicsSummaryDto {
     pub warnings: Vec<Warning>,
 }
 
-/// Kinematics of a cycle, columnar: every array has one value per sample of `t`.
+/// Kinematics of a cycle, columnar: every array has one value per returned sample of `t`. A
+/// field is absent when `output.fields` leaves it out (all are present by default).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct KinematicsResponse {
     /// Sample times (s).
-    pub t: Vec<f64>,
-    pub pose: PoseSeriesDto,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub t: Option<Vec<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub pose: Option<PoseSeriesDto>,
     /// Six legs, leg 1 first.
-    pub legs: Vec<LegKinematicsDto>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub legs: Option<Vec<LegKinematicsDto>>,
     /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
-    pub jacobian_condition: Vec<f64>,
-    pub summary: KinematicsSummaryDto,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub jacobian_condition: Option<Vec<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub summary: Option<KinematicsSummaryDto>,
 }
 
 impl From<KinematicsSummary> for KinematicsSummaryDto {
@@ -97,15 +109,22 @@ impl From<LegSeries> for LegKinematicsDto {
     }
 }
 
-impl From<KinematicsSeries> for KinematicsResponse {
-    fn from(k: KinematicsSeries) -> Self {
-        let [x, y, z, alpha, beta, gamma] = k.pose;
+impl From<[Vec<f64>; 6]> for PoseSeriesDto {
+    fn from([x, y, z, alpha, beta, gamma]: [Vec<f64>; 6]) -> Self {
+        PoseSeriesDto { x, y, z, alpha, beta, gamma }
+    }
+}
+
+impl KinematicsResponse {
+    /// The response `shape` asks for (the engine kept only the series it returns).
+    pub fn new(k: KinematicsSeries, shape: &Shape) -> Self {
+        let KinematicsSeries { t, pose, legs, jacobian_condition, summary } = k;
         Self {
-            t: k.t,
-            pose: PoseSeriesDto { x, y, z, alpha, beta, gamma },
-            legs: k.legs.into_iter().map(LegKinematicsDto::from).collect(),
-            jacobian_condition: k.jacobian_condition,
-            summary: k.summary.into(),
+            t: shape.keep("t", || t),
+            pose: shape.keep("pose", || pose.into()),
+            legs: shape.keep("legs", || legs.into_iter().map(LegKinematicsDto::from).collect()),
+            jacobian_condition: shape.keep("jacobian_condition", || jacobian_condition),
+            summary: shape.keep("summary", || summary.into()),
         }
     }
 }

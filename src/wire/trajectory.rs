@@ -498,7 +498,6 @@ impl WorkspaceResponse {
     pub fn new(series: &KinematicsSeries, design: &Design, max_condition: f64) -> Self {
         let s = &series.summary;
         let a = &design.actuator;
-        let worst = series.t.iter().position(|&t| t == s.jacobian_condition_max_time).unwrap_or(0);
         let legs = (0..6)
             .map(|i| WorkspaceLegDto {
                 leg: i + 1,
@@ -517,9 +516,9 @@ impl WorkspaceResponse {
             legs,
             jacobian_condition_max: s.jacobian_condition_max,
             jacobian_condition_max_time: s.jacobian_condition_max_time,
-            jacobian_condition_max_pose: std::array::from_fn(|j| series.pose[j].get(worst).copied().unwrap_or(0.0)),
+            jacobian_condition_max_pose: s.jacobian_condition_max_pose,
             max_jacobian_condition: max_condition,
-            samples: series.t.len(),
+            samples: s.samples,
             warnings: s.warnings.clone(),
         }
     }
