@@ -355,18 +355,27 @@ async fn example_request_is_consistent() {
 #[test]
 fn the_example_is_a_valid_request_and_the_cycle_frequency_overrides() {
     let request: SizeReductionRequest = serde_json::from_str(EXAMPLE).unwrap();
-    let alone = analysis::size_reduction(&request, None).unwrap();
+    let alone = analysis::size_reduction(&request).unwrap();
     let f = 1.483 / std::f64::consts::TAU;
     assert!((alone.cycle_frequency.unwrap() - f).abs() < ARITHMETIC);
-    let in_cycle = analysis::size_reduction(&request, Some(2.0 * f)).unwrap();
+    // In a cycle the engine is given the trajectory's frequency, which takes precedence.
+    let in_cycle = crusher_cycle::engine::size_reduction(
+        request.to_model().unwrap(),
+        request.request_frequency().unwrap(),
+        Some(2.0 * f),
+        request.breakage.is_none(),
+        request.throughput,
+    )
+    .unwrap();
     assert!((in_cycle.power.unwrap() - 2.0 * alone.power.unwrap()).abs() < ARITHMETIC * in_cycle.power.unwrap());
     assert!(in_cycle.warnings.iter().any(|w| w.code.as_str() == "cycle_frequency_overridden"));
     // Without any frequency: energy, no power.
     let mut no_freq = request.clone();
     no_freq.omega = None;
-    let r = analysis::size_reduction(&no_freq, None).unwrap();
+    let r = analysis::size_reduction(&no_freq).unwrap();
     assert!(r.power.is_none() && r.specific_energy.is_none());
     assert_eq!(r.energy.crushing_per_cycle, alone.energy.crushing_per_cycle);
+    assert_eq!(in_cycle.result.energy_per_cycle, alone.energy.crushing_per_cycle);
 }
 
 /// The example states MODEL.md's default parameters explicitly; leaving them out must not

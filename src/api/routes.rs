@@ -154,7 +154,7 @@ pub async fn size_reduction(
     body: ApiJson<SizeReductionRequest>,
 ) -> Result<Json<SizeReductionResponse>, ApiError> {
     run_blocking(&state, move || {
-        let mut response = analysis::size_reduction(&body.value, None)?;
+        let mut response = analysis::size_reduction(&body.value)?;
         response.warnings.extend(Warning::unknown_fields(&body.ignored_fields));
         Ok(response)
     })

@@ -6,6 +6,7 @@
 mod blocks;
 pub mod calibration;
 mod columns;
+mod crushing;
 mod cycle;
 mod dynamics;
 mod kinematics;
@@ -13,6 +14,10 @@ pub mod progress;
 mod warning;
 
 pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
+pub use crushing::{
+    run_cycle, size_reduction, ChamberInput, ChamberOutcome, CrushingInput, CrushingReport, CrushingZones, CycleReport,
+    SizeReductionReport,
+};
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
 pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};

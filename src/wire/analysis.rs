@@ -4,16 +4,13 @@
 use super::output::{Shape, CYCLE_FIELDS, DYNAMICS_FIELDS, KINEMATICS_FIELDS};
 use super::problem::RequestError;
 use super::{
-    chamber_zones, ChamberReportDto, CycleRequest, CycleResponse, DynamicsResponse, FitRequest, FitResponse,
-    ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse, LegLengthsDto, PoseSeriesDto,
-    SizeReductionRequest, SizeReductionResponse, WorkspaceResponse,
+    CycleRequest, CycleResponse, DynamicsResponse, FitRequest, FitResponse, ForwardKinematicsRequest,
+    ForwardKinematicsResponse, KinematicsResponse, LegLengthsDto, PoseSeriesDto, SizeReductionRequest,
+    SizeReductionResponse, WorkspaceResponse,
 };
 use crate::config::Limits;
-use crate::engine::{
-    check_finite, run_dynamics, run_kinematics, run_loaded_dynamics, wrenches, ChamberPeriod, LoadError, SeriesSpec,
-};
+use crate::engine::{check_finite, run_cycle, run_dynamics, run_kinematics, SeriesSpec};
 use crate::engine::{Warning, WarningCode};
-use crate::model::chamber::Capacity;
 use crate::model::forward_kinematics::forward_kinematics_series;
 use crate::model::math::Vec3;
 use crate::model::trajectory::{fit_harmonic, OmegaChoice};
@@ -173,11 +170,10 @@ pub fn dynamics(
     Ok(DynamicsResponse::new(series, &shape))
 }
 
-/// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle. With a `crushing`
-/// section: the size reduction, and with `crushing.chamber` the zones from the geometry, the
-/// crushing wrench (engine/cycle.rs) and the loaded and no-load forces
-/// (`engine::run_loaded_dynamics`); errors inside the section name
-/// `crushing.<field>`.
+/// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle
+/// (`engine::run_cycle`). With a `crushing` section: the size reduction, and with
+/// `crushing.chamber` the zones from the geometry, the crushing wrench and the loaded and no-load
+/// forces; errors inside the section name `crushing.<field>`.
 pub fn cycle(
     request: &CycleRequest,
     ignored_fields: &[String],
@@ -185,101 +181,12 @@ pub fn cycle(
 ) -> Result<CycleResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let shape = Shape::new(request.output.as_ref(), CYCLE_FIELDS)?;
-    let spec = shape.series();
-    let period = crate::engine::period(&input);
-    let Some(crushing) = &request.crushing else {
-        let mut series = run_dynamics(&input, None, &spec)?;
-        series.kinematics.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
-        return Ok(CycleResponse::new(series, None, period, &shape));
-    };
-    let Some(period) = period else {
-        return Err(ValidationError::new(
-            "crushing",
-            "crushing energy is per cycle: the trajectory must be periodic (harmonic with ω > 0, gyration with ω ≠ 0, \
-             or a periodic sample table)",
-        )
-        .into());
-    };
-    let frequency = 1.0 / period;
-    let mut remarks = Vec::new();
-    let response = match (&crushing.zones, &crushing.chamber) {
-        (Some(_), Some(_)) => {
-            return Err(ValidationError::new(
-                "crushing",
-                "give the zones by hand (`zones`) or a crushing chamber (`chamber`), not both",
-            )
-            .into())
-        }
-        (None, None) => {
-            return Err(ValidationError::new(
-                "crushing.zones",
-                "give the zones (`zones`) or a crushing chamber (`chamber`)",
-            )
-            .into())
-        }
-        (Some(zones), None) => {
-            let sr = size_reduction(&crushing.size_reduction_request(zones.clone()), Some(frequency))
-                .map_err(|e| prefix(e, "crushing"))?;
-            let mut response = CycleResponse::new(run_dynamics(&input, None, &spec)?, None, period.into(), &shape);
-            response.set_crushing_energy(sr.energy.crushing_per_cycle, crushing.throughput);
-            response.size_reduction = Some(sr);
-            response
-        }
-        (None, Some(dto)) => {
-            let at_chamber = |e: ValidationError| e.at("crushing.chamber");
-            let chamber = dto.to_model().map_err(at_chamber)?;
-            let law = crushing.pressure.to_model().map_err(|e| e.at("crushing.pressure"))?;
-            let chamber_period = ChamberPeriod::new(&input, &chamber, period, dto.gravity, dto.profile_levels, &law)
-                .map_err(at_chamber)?;
-            let zones = chamber_zones(&chamber_period, &mut remarks);
-            let mut sr =
-                size_reduction(&crushing.size_reduction_request(zones), Some(frequency)).map_err(|e| match e {
-                    // Errors of a geometry-derived zone name the chamber (there is no `zones` field).
-                    RequestError::Invalid(v) if v.field.starts_with("zones") => RequestError::Invalid(
-                        ValidationError::new("crushing.chamber", format!("geometry-derived {}: {}", v.field, v.reason)),
-                    ),
-                    other => prefix(other, "crushing"),
-                })?;
-            sr.warnings.append(&mut remarks);
-            let spreads: Vec<f64> = sr.zones.iter().map(|z| z.feed_sigma).collect();
-            let load = chamber_period.load(&input, &chamber, &law, &spreads).map_err(|e| match e {
-                LoadError::Chamber(v) => v.at("crushing.chamber"),
-                LoadError::Grid(v) => v.at("time"),
-            })?;
-            let (loaded, no_load) = run_loaded_dynamics(&input, &wrenches(&load), &spec)?;
-            let capacity = Capacity::new(&chamber, &chamber_period.cycle, period, dto.bulk_density, load.energy)
-                .map_err(at_chamber)?;
-            let mut response = CycleResponse::new(loaded, Some(no_load), period.into(), &shape);
-            response.set_crushing_energy(load.energy, crushing.throughput);
-            if shape.wants("crushing_wrench") {
-                response.set_wrench(&load, shape.every());
-            }
-            response.chamber =
-                Some(ChamberReportDto::new(&chamber, &chamber_period, &load, &capacity, dto.bulk_density));
-            response.size_reduction = Some(sr);
-            response
-        }
-    };
+    let crushing = request.crushing.as_ref().map(|c| c.to_model().map_err(|e| e.at("crushing"))).transpose()?;
+    let mut report = run_cycle(&input, crushing.as_ref(), &shape.series())?;
+    report.forces.kinematics.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
+    let response = CycleResponse::from_report(report, &shape)?;
     check_finite("crushing results", &response.added_numbers(), &[])?;
-    let mut response = response;
-    if let Some(summary) = response.summary.as_mut() {
-        summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
-    }
-    if !shape.wants("size_reduction") {
-        response.size_reduction = None;
-    }
-    if !shape.wants("chamber") {
-        response.chamber = None;
-    }
     Ok(response)
-}
-
-/// Prefix the field of a validation error (other errors unchanged).
-fn prefix(e: RequestError, parent: &str) -> RequestError {
-    match e {
-        RequestError::Invalid(v) => RequestError::Invalid(v.at(parent)),
-        other => other,
-    }
 }
 
 /// `POST /v1/calibrate` (and `crusher-cycle calibrate`): fit the crushing parameters to the
@@ -293,105 +200,21 @@ pub fn calibrate(
     Ok(report)
 }
 
-/// `POST /v1/size-reduction`, and the `crushing` section of a cycle: the feed through the zones
-/// (MODEL.md §6–7). `cycle_frequency_hz` (Hz), when given (the cycle passes its trajectory's
-/// ω/2π), takes precedence over the request's `cycle_frequency`/`omega` and gives the power.
-/// Validation errors name fields relative to the `SizeReductionRequest`.
-pub fn size_reduction(
-    request: &SizeReductionRequest,
-    cycle_frequency_hz: Option<f64>,
-) -> Result<SizeReductionResponse, RequestError> {
-    use super::{quantile_size, CrushingEnergyDto, SizeDistributionDto, SpreadDto, ZoneOutcomeDto};
-    let model = request.to_model()?;
-    let result = model.run()?;
-    let classes = &model.classes;
-    let finest = classes.finest();
-    let mut warnings = Vec::new();
-    let requested = request.request_frequency()?;
-    let frequency = match cycle_frequency_hz {
-        Some(f) if f.is_finite() && f > 0.0 => {
-            if requested.is_some_and(|r| r != f) {
-                warnings.push(Warning::remark(
-                    WarningCode::CycleFrequencyOverridden,
-                    format!("the cycle frequency {f} Hz of the trajectory replaces the request's"),
-                ));
-            }
-            Some(f)
-        }
-        _ => requested,
-    };
-    let mut zones = Vec::with_capacity(result.zones.len());
-    for (k, z) in result.zones.iter().enumerate() {
-        let dist = SizeDistributionDto::from(&z.product);
-        let p80 =
-            quantile_size(z.product.quantile(classes, 0.8), &format!("zone {} P80", k + 1), finest, &mut Vec::new());
-        zones.push(ZoneOutcomeDto {
-            retained: dist.retained,
-            passing: dist.passing,
-            energy: z.energy,
-            feed_sigma: z.feed_spread,
-            p80,
-        });
-    }
-    // MODEL.md §6: the default breakage law holds for ε ≈ 0.1–0.3; say where it extrapolates.
-    // Parameters given in the request carry no range (the request states none).
-    if request.breakage.is_none() {
-        let (lo, hi) = crate::model::comminution::breakage::DEFAULT_EPSILON_RANGE;
-        let outside: Vec<String> = (model.zones.iter().enumerate())
-            .filter(|(_, z)| z.compression_ratio > 0.0 && !(lo..=hi).contains(&z.compression_ratio))
-            .map(|(k, _)| (k + 1).to_string())
-            .collect();
-        if !outside.is_empty() {
-            warnings.push(
-                Warning::remark(
-                    WarningCode::OutsideCalibratedRange,
-                    format!(
-                        "the default breakage parameters hold for ε in [{lo}, {hi}]; {} zone(s) (numbers in `items`) \
-                         run outside it, so their breakage is an extrapolation: calibrate `breakage` for this chamber",
-                        outside.len()
-                    ),
-                )
-                .about(outside),
-            );
-        }
-    }
-    let f80 = quantile_size(model.feed.quantile(classes, 0.8), "F80", finest, &mut warnings);
-    let f50 = quantile_size(model.feed.quantile(classes, 0.5), "F50", finest, &mut warnings);
-    let p80 = quantile_size(result.product.quantile(classes, 0.8), "P80", finest, &mut warnings);
-    let p50 = quantile_size(result.product.quantile(classes, 0.5), "P50", finest, &mut warnings);
-    let energy = result.energy_per_cycle;
-    // MODEL.md §7: power = E1 · f (W); specific energy (J/kg) / 3600 = kWh/t.
-    let power = frequency.map(|f| energy * f);
-    let specific_energy = power.zip(request.throughput).map(|(p, t)| p / t / 3600.0);
-    let response = SizeReductionResponse {
-        sieves: classes.sieves().to_vec(),
-        top_size: classes.top(),
-        class_sizes: classes.representative_sizes().iter().copied().collect(),
-        feed: SizeDistributionDto::from(&model.feed),
-        product: SizeDistributionDto::from(&result.product),
-        zones,
-        f80,
-        f50,
-        p80,
-        p50,
-        reduction_ratio: f80 / p80,
-        sigma: SpreadDto { feed: model.feed.spread(classes), product: result.product.spread(classes) },
-        mass_balance_error: result.mass_balance_error,
-        energy: CrushingEnergyDto {
-            crushing_per_cycle: energy,
-            per_zone: result.zones.iter().map(|z| z.energy).collect(),
-        },
-        cycle_frequency: frequency,
-        power,
-        specific_energy,
-        warnings,
-    };
-    check_size_reduction_finite(&response)?;
-    Ok(response)
+/// `POST /v1/size-reduction`: the feed through the zones (MODEL.md §6–7,
+/// `engine::size_reduction`). Validation errors name fields relative to the request.
+pub fn size_reduction(request: &SizeReductionRequest) -> Result<SizeReductionResponse, RequestError> {
+    let report = crate::engine::size_reduction(
+        request.to_model()?,
+        request.request_frequency()?,
+        None,
+        request.breakage.is_none(),
+        request.throughput,
+    )?;
+    SizeReductionResponse::checked(&report)
 }
 
 /// Every number of the response finite (JSON never carries null), via `engine::check_finite`.
-fn check_size_reduction_finite(r: &SizeReductionResponse) -> Result<(), RequestError> {
+pub(super) fn check_size_reduction_finite(r: &SizeReductionResponse) -> Result<(), RequestError> {
     let scalars = [
         r.f80,
         r.f50,

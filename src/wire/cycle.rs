@@ -8,16 +8,18 @@ use utoipa::ToSchema;
 use super::dynamics::{DynamicsSummaryDto, NoLoadEnergyDto};
 use super::kinematics::{LegKinematicsDto, PoseSeriesDto};
 use super::output::Shape;
-use super::size_reduction::{
-    BreakageDto, FeedDto, PressureDto, SelectionDto, SizeReductionRequest, SizeReductionResponse, ZoneDto,
+use super::problem::RequestError;
+use super::size_reduction::{laws_to_model, zones_to_model};
+use super::size_reduction::{BreakageDto, FeedDto, PressureDto, SelectionDto, SizeReductionResponse, ZoneDto};
+use crate::engine::{
+    ChamberInput, ChamberPeriod, CrushingInput, CrushingZones, CycleReport, DynamicsSeries, KinematicsSeries,
 };
-use crate::engine::{ChamberPeriod, DynamicsSeries, KinematicsSeries};
 use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::gap::{DEFAULT_BANDS_PER_ZONE, DEFAULT_PROFILE_LEVELS, DEFAULT_SECTORS};
 use crate::model::chamber::{
     Capacity, Chamber, ChamberWarning, CrushingLoad, LinerProfile, DEFAULT_BULK_DENSITY, STANDARD_GRAVITY,
 };
-use crate::model::validation::ValidationError;
+use crate::model::validation::{positive, ValidationError};
 
 // ---------------------------------------------------------------- request
 
@@ -103,19 +105,42 @@ impl ChamberDto {
 }
 
 impl CrushingDto {
-    /// The size-reduction request of this section with the given zones; its cycle frequency
-    /// comes from the trajectory, so `cycle_frequency` and `omega` stay unset.
-    pub fn size_reduction_request(&self, zones: Vec<ZoneDto>) -> SizeReductionRequest {
-        SizeReductionRequest {
-            feed: self.feed.clone(),
-            zones,
-            selection: self.selection.clone(),
-            breakage: self.breakage.clone(),
-            pressure: self.pressure.clone(),
-            throughput: self.throughput,
-            cycle_frequency: None,
-            omega: None,
+    /// Validate and convert to the engine's crushing input; field paths relative to this
+    /// section (the cycle prefixes them with `crushing`).
+    pub fn to_model(&self) -> Result<CrushingInput, ValidationError> {
+        let zones = match (&self.zones, &self.chamber) {
+            (Some(_), Some(_)) => {
+                return Err(ValidationError::new(
+                    "",
+                    "give the zones by hand (`zones`) or a crushing chamber (`chamber`), not both",
+                ))
+            }
+            (None, None) => {
+                return Err(ValidationError::new("zones", "give the zones (`zones`) or a crushing chamber (`chamber`)"))
+            }
+            (Some(zones), None) => CrushingZones::ByHand(zones_to_model(zones)?),
+            (None, Some(chamber)) => CrushingZones::Chamber(ChamberInput {
+                chamber: chamber.to_model().map_err(|e| e.at("chamber"))?,
+                gravity: chamber.gravity,
+                profile_levels: chamber.profile_levels,
+                bulk_density: chamber.bulk_density,
+            }),
+        };
+        let (classes, feed) = self.feed.to_model().map_err(|e| e.at("feed"))?;
+        let (selection, breakage, pressure) = laws_to_model(&self.selection, self.breakage.as_ref(), &self.pressure)?;
+        if let Some(t) = self.throughput {
+            positive("throughput", t)?;
         }
+        Ok(CrushingInput {
+            classes,
+            feed,
+            zones,
+            selection,
+            breakage,
+            default_breakage: self.breakage.is_none(),
+            pressure,
+            throughput: self.throughput,
+        })
     }
 }
 
@@ -537,6 +562,25 @@ impl CycleResponse {
         }
     }
 
+    /// The answer of `engine::run_cycle` in the shape asked for.
+    pub fn from_report(report: CycleReport, shape: &Shape) -> Result<Self, RequestError> {
+        let CycleReport { period, forces, no_load, crushing } = report;
+        let mut response = Self::new(forces, no_load, period, shape);
+        let Some(crushing) = crushing else { return Ok(response) };
+        response.set_crushing_energy(crushing.crushing_energy, crushing.throughput);
+        if let Some(c) = &crushing.chamber {
+            if shape.wants("crushing_wrench") {
+                response.set_wrench(&c.load, shape.every());
+            }
+            response.chamber = shape.keep("chamber", || {
+                ChamberReportDto::new(&c.input.chamber, &c.period, &c.load, &c.capacity, c.input.bulk_density)
+            });
+        }
+        let size_reduction = SizeReductionResponse::checked(&crushing.size_reduction)?;
+        response.size_reduction = shape.keep("size_reduction", || size_reduction);
+        Ok(response)
+    }
+
     /// Add the crushing energy E1 per cycle (J) and what follows from it: total, powers and,
     /// with a throughput (kg/s), the specific energy.
     pub fn set_crushing_energy(&mut self, e1: f64, throughput: Option<f64>) {
@@ -603,40 +647,4 @@ impl CycleResponse {
         }
         out
     }
-}
-
-/// The zones of a chamber as size-reduction zones (MODEL.md §7 → §6): ε_k, the normal closed gap
-/// at the compression height (the selection scale), b_k = open volume per area, A_k, the strokes
-/// per period and the share of the stream. A closed gap above b_k (a nearly still gap) is
-/// limited to b_k, with a warning.
-pub fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<Warning>) -> Vec<ZoneDto> {
-    period
-        .cycle
-        .zones
-        .iter()
-        .enumerate()
-        .map(|(k, z)| {
-            let b = z.open_volume_per_area();
-            if z.closed_gap > b {
-                warnings.push(Warning::remark(
-                    WarningCode::ClosedGapLimited,
-                    format!(
-                        "zone {}: the closed gap {:.4e} m exceeds the open bed volume per area {:.4e} m; the selection uses the latter",
-                        k + 1,
-                        z.closed_gap,
-                        b
-                    ),
-                ).about([(k + 1).to_string()]));
-            }
-            ZoneDto {
-                compression_ratio: z.epsilon,
-                closed_gap: z.closed_gap.min(b),
-                bed_height: b,
-                area: z.area,
-                // A zone that never closes has no strokes; it breaks nothing and takes no energy.
-                strokes: Some(if z.strokes > 0.0 { z.strokes } else { 1.0 }),
-                share: Some(z.share),
-            }
-        })
-        .collect()
 }

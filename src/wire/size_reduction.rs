@@ -5,11 +5,11 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::engine::{Warning, WarningCode};
+use super::problem::RequestError;
+use crate::engine::{SizeReductionReport, Warning};
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::{
-    sqrt2_series, Breakage, Distribution, FractionUnit, Quantile, Selection, SizeClasses, SizeLaw, SizeReduction, Zone,
-    MAX_ZONES,
+    sqrt2_series, Breakage, Distribution, FractionUnit, Selection, SizeClasses, SizeLaw, SizeReduction, Zone, MAX_ZONES,
 };
 use crate::model::validation::{positive, ValidationError};
 
@@ -246,31 +246,11 @@ impl FeedDto {
 }
 
 impl SizeReductionRequest {
-    /// Validate and convert to the model; field paths relative to this request (the cycle
-    /// endpoint prefixes them with `crushing`).
+    /// Validate and convert to the model; field paths relative to this request.
     pub fn to_model(&self) -> Result<SizeReduction, ValidationError> {
         let (classes, feed) = self.feed.to_model().map_err(|e| e.at("feed"))?;
-        if self.zones.is_empty() || self.zones.len() > MAX_ZONES {
-            return Err(ValidationError::new(
-                "zones",
-                format!("give between 1 and {MAX_ZONES} zones, got {}", self.zones.len()),
-            ));
-        }
-        let zones = self
-            .zones
-            .iter()
-            .enumerate()
-            .map(|(k, z)| {
-                Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area)
-                    .and_then(|zone| zone.with_strokes_and_share(z.strokes.unwrap_or(1.0), z.share.unwrap_or(1.0)))
-                    .map_err(|e| e.at(&format!("zones[{k}]")))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let s = &self.selection;
-        let selection = Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?;
-        let b = self.breakage.clone().unwrap_or_default();
-        let breakage = Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?;
-        let pressure = self.pressure.to_model().map_err(|e| e.at("pressure"))?;
+        let zones = zones_to_model(&self.zones)?;
+        let (selection, breakage, pressure) = laws_to_model(&self.selection, self.breakage.as_ref(), &self.pressure)?;
         if let Some(t) = self.throughput {
             positive("throughput", t)?;
         }
@@ -289,6 +269,36 @@ impl SizeReductionRequest {
             (None, None) => Ok(None),
         }
     }
+}
+
+/// Zones by hand (1 to [`MAX_ZONES`]), field paths `zones[k].…`.
+pub(super) fn zones_to_model(zones: &[ZoneDto]) -> Result<Vec<Zone>, ValidationError> {
+    if zones.is_empty() || zones.len() > MAX_ZONES {
+        return Err(ValidationError::new(
+            "zones",
+            format!("give between 1 and {MAX_ZONES} zones, got {}", zones.len()),
+        ));
+    }
+    (zones.iter().enumerate())
+        .map(|(k, z)| {
+            Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area)
+                .and_then(|zone| zone.with_strokes_and_share(z.strokes.unwrap_or(1.0), z.share.unwrap_or(1.0)))
+                .map_err(|e| e.at(&format!("zones[{k}]")))
+        })
+        .collect()
+}
+
+/// The selection, breakage (the defaults when absent) and pressure laws.
+pub(super) fn laws_to_model(
+    s: &SelectionDto,
+    breakage: Option<&BreakageDto>,
+    pressure: &PressureDto,
+) -> Result<(Selection, Breakage, PressureLaw), ValidationError> {
+    let selection = Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?;
+    let b = breakage.cloned().unwrap_or_default();
+    let breakage = Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?;
+    let pressure = pressure.to_model().map_err(|e| e.at("pressure"))?;
+    Ok((selection, breakage, pressure))
 }
 
 /// A size distribution over the sieve series of the response.
@@ -383,16 +393,46 @@ pub struct SizeReductionResponse {
     pub warnings: Vec<Warning>,
 }
 
-/// `Quantile` → size, recording a warning when it lies below the finest sieve.
-pub(crate) fn quantile_size(q: Quantile, name: &str, finest: f64, warnings: &mut Vec<Warning>) -> f64 {
-    if q.in_pan {
-        warnings.push(Warning::remark(
-            WarningCode::QuantileBelowFinestSieve,
-            format!(
-                "{name} = {:.4e} m is below the finest sieve {finest} m: interpolated towards x_min = x_N/2 (zero passing); add finer sieves",
-                q.size
-            ),
-        ).about([name.to_string()]));
+impl SizeReductionResponse {
+    /// The answer for an `engine::size_reduction` report, every number checked finite.
+    pub fn checked(r: &SizeReductionReport) -> Result<Self, RequestError> {
+        let (model, result, classes) = (&r.model, &r.result, &r.model.classes);
+        let zones = (result.zones.iter().zip(&r.zone_p80))
+            .map(|(z, &p80)| {
+                let dist = SizeDistributionDto::from(&z.product);
+                ZoneOutcomeDto {
+                    retained: dist.retained,
+                    passing: dist.passing,
+                    energy: z.energy,
+                    feed_sigma: z.feed_spread,
+                    p80,
+                }
+            })
+            .collect();
+        let response = SizeReductionResponse {
+            sieves: classes.sieves().to_vec(),
+            top_size: classes.top(),
+            class_sizes: classes.representative_sizes().iter().copied().collect(),
+            feed: SizeDistributionDto::from(&model.feed),
+            product: SizeDistributionDto::from(&result.product),
+            zones,
+            f80: r.f80,
+            f50: r.f50,
+            p80: r.p80,
+            p50: r.p50,
+            reduction_ratio: r.f80 / r.p80,
+            sigma: SpreadDto { feed: model.feed.spread(classes), product: result.product.spread(classes) },
+            mass_balance_error: result.mass_balance_error,
+            energy: CrushingEnergyDto {
+                crushing_per_cycle: result.energy_per_cycle,
+                per_zone: result.zones.iter().map(|z| z.energy).collect(),
+            },
+            cycle_frequency: r.cycle_frequency,
+            power: r.power,
+            specific_energy: r.specific_energy,
+            warnings: r.warnings.clone(),
+        };
+        super::analysis::check_size_reduction_finite(&response)?;
+        Ok(response)
     }
-    q.size
 }

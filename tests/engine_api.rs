@@ -1,0 +1,133 @@
+//! Issue 13: the whole loaded cycle through the engine API alone — model types in, the
+//! engine's typed report out, no `api::` or `wire::` on the way. The inputs are built from
+//! `data/loaded_example.json` with the model's own constructors.
+
+use crusher_cycle::engine::{
+    run_cycle, ChamberInput, CrushingInput, CrushingZones, CycleInput, SeriesSpec, DEFAULT_MAX_CONDITION,
+};
+use crusher_cycle::model::chamber::gap::DEFAULT_PROFILE_LEVELS;
+use crusher_cycle::model::chamber::{Chamber, LinerProfile, PressureLaw, STANDARD_GRAVITY};
+use crusher_cycle::model::comminution::{sqrt2_series, Breakage, Selection, SizeClasses, SizeLaw};
+use crusher_cycle::model::design::{Actuator, Design, Mantle};
+use crusher_cycle::model::dynamics::LegModel;
+use crusher_cycle::model::math::{Mat3, Vec3};
+use crusher_cycle::model::trajectory::{Gyration, TimeGrid, Trajectory};
+use serde_json::Value;
+
+const EXAMPLE: &str = include_str!("../data/loaded_example.json");
+
+fn num(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+fn vec3(v: &Value) -> Vec3 {
+    Vec3::new(num(&v[0]), num(&v[1]), num(&v[2]))
+}
+fn points(v: &Value) -> Vec<(f64, f64)> {
+    v.as_array().unwrap().iter().map(|p| (num(&p[0]), num(&p[1]))).collect()
+}
+
+/// The loaded example as engine inputs.
+fn loaded_example() -> (CycleInput, CrushingInput) {
+    let r: Value = serde_json::from_str(EXAMPLE).expect("example parses");
+    let d = &r["design"];
+    let joints = |key: &str| std::array::from_fn(|i| vec3(&d[key][i]));
+    let m = &d["mantle"];
+    let inertia = Mat3::from_fn(|i, j| num(&m["inertia"][i][j]));
+    let mantle = Mantle::new(num(&m["mass"]), inertia, vec3(&m["com"])).unwrap();
+    let a = &d["actuator"];
+    let actuator = Actuator::new(
+        num(&a["cylinder_mass"]),
+        num(&a["cylinder_com"]),
+        num(&a["cylinder_inertia"]),
+        num(&a["piston_mass"]),
+        num(&a["piston_com"]),
+        num(&a["piston_inertia"]),
+        [num(&a["stroke"][0]), num(&a["stroke"][1])],
+        None,
+    )
+    .unwrap();
+    let design =
+        Design::new(joints("base_joints"), joints("platform_joints"), vec3(&d["home"]), mantle, actuator).unwrap();
+    let g = &r["trajectory"]["gyration"];
+    let gyration =
+        Gyration::new(num(&g["omega"]), num(&g["eccentric_angle"]), vec3(&g["pivot"]), design.home, 0.0, 0.0).unwrap();
+    let t = &r["time"];
+    let time = TimeGrid::new(num(&t["start"]), num(&t["end"]), num(&t["step"]), 1_000_000).unwrap();
+    let input = CycleInput {
+        design,
+        trajectory: Trajectory::Gyration(gyration),
+        time,
+        gravity: vec3(&r["gravity"]),
+        max_condition: DEFAULT_MAX_CONDITION,
+        leg_model: LegModel::Full,
+        regeneration_efficiency: 0.0,
+    };
+    let c = &r["crushing"];
+    let series = &c["feed"]["series"];
+    let classes =
+        SizeClasses::new(&sqrt2_series(num(&series["largest"]), num(&series["smallest"])).unwrap(), None).unwrap();
+    let rr = &c["feed"]["rosin_rammler"];
+    let feed = SizeLaw::rosin_rammler(num(&rr["d63"]), num(&rr["exponent"])).unwrap().sample(&classes).unwrap();
+    let ch = &c["chamber"];
+    let chamber = Chamber::new(
+        LinerProfile::new(&points(&ch["concave"])).unwrap(),
+        LinerProfile::new(&points(&ch["mantle"])).unwrap(),
+        num(&ch["feed_level"]),
+        ch["sectors"].as_u64().unwrap() as usize,
+        ch["bands_per_zone"].as_u64().unwrap() as usize,
+    )
+    .unwrap();
+    let p = &c["pressure"];
+    let crushing = CrushingInput {
+        classes,
+        feed,
+        zones: CrushingZones::Chamber(ChamberInput {
+            chamber,
+            gravity: STANDARD_GRAVITY,
+            profile_levels: DEFAULT_PROFILE_LEVELS,
+            bulk_density: num(&ch["bulk_density"]),
+        }),
+        selection: Selection::default(),
+        breakage: Breakage::default(),
+        default_breakage: true,
+        pressure: PressureLaw::new(num(&p["k1"]), num(&p["k2"]), num(&p["k_sigma"])).unwrap(),
+        throughput: Some(num(&c["throughput"])),
+    };
+    (input, crushing)
+}
+
+/// Trapezoid work ∫ Σ P_i dt of per-leg power columns over the sample times.
+fn work(t: &[f64], legs: &[Vec<f64>; 6]) -> f64 {
+    (1..t.len()).map(|k| 0.5 * (t[k] - t[k - 1]) * legs.iter().map(|p| p[k] + p[k - 1]).sum::<f64>()).sum()
+}
+
+#[test]
+fn the_loaded_cycle_runs_through_the_engine_alone() {
+    let (input, crushing) = loaded_example();
+    let report = run_cycle(&input, Some(&crushing), &SeriesSpec::ALL).expect("analysable");
+    let crushing_report = report.crushing.as_ref().expect("a crushing report");
+    let chamber = crushing_report.chamber.as_ref().expect("zones from the chamber");
+    let no_load = report.no_load.as_ref().expect("no-load forces beside the loaded ones");
+    let e1 = crushing_report.crushing_energy;
+    // E1 is the chamber's pressure integral, and its zones' energies add up to it.
+    assert_eq!(e1, chamber.load.energy);
+    let zone_sum: f64 = crushing_report.size_reduction.result.zones.iter().map(|z| z.energy).sum();
+    assert!((zone_sum - e1).abs() <= 1e-9 * e1, "zones {zone_sum} J vs E1 {e1} J");
+    // Loaded minus no-load actuator work over the period is E1 (issue 14: within 2 %).
+    let t = &report.forces.kinematics.t;
+    let extra = work(t, &report.forces.leg_power) - work(t, &no_load.leg_power);
+    assert!((extra - e1).abs() < 0.02 * e1, "ΔW {extra} J vs E1 {e1} J");
+    // Mass is conserved through the zones, and the product is finer than the feed.
+    let sr = &crushing_report.size_reduction;
+    assert!(sr.result.mass_balance_error.abs() < 1e-12);
+    assert!(sr.p80 < sr.f80);
+    // The default breakage law runs outside its range here and says so.
+    assert!(sr.warnings.iter().any(|w| w.code.as_str() == "outside_calibrated_range"));
+    // A summary-only run gives the same summary and energies, bit for bit.
+    let summary_only = run_cycle(&input, Some(&crushing), &SeriesSpec::NONE).expect("analysable");
+    assert!(summary_only.forces.kinematics.t.is_empty() && summary_only.forces.power.is_empty());
+    assert_eq!(summary_only.forces.summary, report.forces.summary);
+    assert_eq!(summary_only.forces.kinematics.summary, report.forces.kinematics.summary);
+    assert_eq!(summary_only.forces.energy, report.forces.energy);
+    assert_eq!(summary_only.crushing.unwrap().crushing_energy, e1);
+}
