@@ -50,6 +50,8 @@ pub trait Lane:
 
     fn sqrt(self) -> Self;
     fn abs(self) -> Self;
+    /// Lane-wise `f64::signum` (±1 by the sign bit, so `-0.0` gives −1; NaN stays NaN).
+    fn signum(self) -> Self;
     /// Lane-wise maximum (as `f64::max`).
     fn max(self, other: Self) -> Self;
     /// `(sin, cos)` of every lane by [`crate::model::sincos::sin_cos`] (the same routine for every `Lane`).
@@ -113,6 +115,10 @@ impl Lane for f64 {
     #[inline(always)]
     fn abs(self) -> Self {
         f64::abs(self)
+    }
+    #[inline(always)]
+    fn signum(self) -> Self {
+        f64::signum(self)
     }
     #[inline(always)]
     fn max(self, other: Self) -> Self {
@@ -310,6 +316,10 @@ impl Lane for F64x4 {
         self.map(f64::abs)
     }
     #[inline(always)]
+    fn signum(self) -> Self {
+        self.map(f64::signum)
+    }
+    #[inline(always)]
     fn max(self, other: Self) -> Self {
         self.zip(other, f64::max)
     }
@@ -459,6 +469,7 @@ mod tests {
             let (x, y) = (a.0[j], b.0[j]);
             assert_eq!((a + b).0[j].to_bits(), (x + y).to_bits());
             assert_eq!((a / b).0[j].to_bits(), (x / y).to_bits());
+            assert_eq!(Lane::signum(a).0[j].to_bits(), x.signum().to_bits());
             assert_eq!(F64x4::mask_lane(a.gt(b), j), x > y);
             assert_eq!(F64x4::mask_lane(Lane::is_finite(a), j), x.is_finite());
             assert_eq!(F64x4::select(a.lt(b), a, b).0[j], if x < y { x } else { y });

@@ -22,6 +22,7 @@ use crate::model::trajectory::TimeGrid;
 use crate::model::validation::{finite, finite_slice, positive, ValidationError};
 
 use super::liner::{LinearPiece, LinerProfile};
+use super::rays::Frames;
 use super::strokes::{opening_times, strokes};
 
 /// Most azimuth sectors: 0.5° resolution, far finer than a crusher's gap varies.
@@ -37,7 +38,7 @@ pub const MAX_CYCLE_SAMPLES: usize = 200_000;
 /// Root-search iteration cap; Illinois needs 5–10 here, so 200 never binds on valid geometry.
 const MAX_ROOT_ITERATIONS: usize = 200;
 /// Heights within this distance (m) of a profile end count as on the profile (root round-off).
-const PROFILE_TOLERANCE: f64 = 1e-9;
+pub(crate) const PROFILE_TOLERANCE: f64 = 1e-9;
 /// `n̂·e_r` below this: the mantle surface is horizontal there and `ρ_m(z, θ)` is not a graph.
 pub(crate) const MIN_RADIAL_NORMAL: f64 = 1e-6;
 
@@ -539,12 +540,11 @@ impl HeightGaps {
             open_index: vec![0; n],
         };
         let mut g = vec![0.0; samples];
+        let frames = Frames::new(&motion.samples[..samples]);
         for s in 0..n {
             let theta = chamber.sector_angle(s);
             let cs = (theta.cos(), theta.sin());
-            for (i, gi) in g.iter_mut().enumerate() {
-                *gi = chamber.normal_gap(&motion.samples[i], z, cs).map_err(|e| e.at(motion.time(i), z, theta))?;
-            }
+            chamber.normal_gaps(&frames, z, cs, &mut g).map_err(|(i, e)| e.at(motion.time(i), z, theta))?;
             out.open_index[s] = (0..samples).fold(0, |best, i| if g[i] > g[best] { i } else { best });
             out.open[s] = g[out.open_index[s]];
             out.closed[s] = g.iter().copied().fold(f64::INFINITY, f64::min);

@@ -1,6 +1,7 @@
 //! Axisymmetric liner profiles (MODEL.md §7): the concave in the base frame, the mantle in the
 //! mantle frame, each a polyline of `(z, r)` points with z strictly increasing.
 
+use crate::model::lane::{F64x4, Lane, BATCH};
 use crate::model::validation::{finite, positive, ValidationError};
 
 /// Most points a liner profile may carry: bounds the per-evaluation work (binary search) and the
@@ -157,12 +158,53 @@ impl LinerProfile {
             i += 1;
             best = best.min(segment_distance(i));
         }
-        let inside = zeta >= self.z_min() && zeta <= self.z_max() && rho < self.radius_clamped(zeta).0;
+        // On the profile, the piece holding `zeta` is segment `start` (as in `radius_clamped`).
+        let inside = zeta >= self.z_min() && zeta <= self.z_max() && rho < self.radius_on(start, zeta);
         if inside {
             -best
         } else {
             best
         }
+    }
+
+    /// `r(zeta)` on segment `i`, the operations of [`Self::radius_clamped`] there.
+    #[inline(always)]
+    fn radius_on(&self, i: usize, zeta: f64) -> f64 {
+        let slope = (self.r[i + 1] - self.r[i]) / (self.z[i + 1] - self.z[i]);
+        self.r[i] + slope * (zeta - self.z[i])
+    }
+
+    /// [`Self::signed_distance`] of four points in lockstep, the same numbers bit for bit: the
+    /// distance to the piece holding each `zeta` in lanes; a lane where a neighbouring piece
+    /// could be nearer takes the scalar search.
+    #[inline(always)]
+    pub(crate) fn signed_distance_batch(&self, rho: F64x4, zeta: F64x4) -> F64x4 {
+        type S = F64x4;
+        let n = self.z.len();
+        let start: [usize; BATCH] = std::array::from_fn(|j| self.segment(zeta.lane(j)));
+        let (z0, r0) = (S::from_lanes(|j| self.z[start[j]]), S::from_lanes(|j| self.r[start[j]]));
+        let (z1, r1) = (S::from_lanes(|j| self.z[start[j] + 1]), S::from_lanes(|j| self.r[start[j] + 1]));
+        let (dz, dr) = (z1 - z0, r1 - r0);
+        let u = ((zeta - z0) * dz + (rho - r0) * dr) / (dz * dz + dr * dr);
+        // f64::clamp(0, 1): below 0 → 0, then above 1 → 1, NaN kept.
+        let u = S::select(u.lt(S::splat(0.0)), S::splat(0.0), u);
+        let u = S::select(u.gt(S::splat(1.0)), S::splat(1.0), u);
+        let (ez, er) = (zeta - z0 - u * dz, rho - r0 - u * dr);
+        let best = (ez * ez + er * er).sqrt();
+        S::from_lanes(|j| {
+            let (i, zeta, rho, best) = (start[j], zeta.lane(j), rho.lane(j), best.lane(j));
+            let below = i > 0 && zeta - self.z[i] < best;
+            let above = i + 2 < n && self.z[i + 1] - zeta < best;
+            if below || above {
+                return self.signed_distance(rho, zeta);
+            }
+            let inside = zeta >= self.z_min() && zeta <= self.z_max() && rho < self.radius_on(i, zeta);
+            if inside {
+                -best
+            } else {
+                best
+            }
+        })
     }
 
     /// Lateral area of the surface between heights `a < b` (m²), `2π ∫ r √(1 + r'²) dz` on the

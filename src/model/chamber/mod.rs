@@ -22,6 +22,7 @@ pub mod gap;
 pub mod liner;
 pub mod load;
 pub mod pressure;
+mod rays;
 pub mod strokes;
 pub mod zones;
 

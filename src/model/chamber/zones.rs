@@ -30,6 +30,7 @@ use super::gap::{
     piece_root, Chamber, ChamberRange, CycleMotion, GapProfile, HeightGaps, MantleSample, MIN_RADIAL_NORMAL,
 };
 use super::pressure::PressureLaw;
+use super::rays::Frames;
 use super::strokes::strokes;
 
 /// Most zones a chamber may stack; reaching it means the fall per opening is tiny compared
@@ -178,9 +179,9 @@ pub(crate) struct CellState {
 
 /// The heights (m) and concave radii (m) of a zone's quadrature bands (midpoint rule in z).
 pub(crate) struct Bands {
-    nodes: Vec<(f64, f64)>,
+    pub(crate) nodes: Vec<(f64, f64)>,
     /// Sector width × band height (rad·m).
-    weight: f64,
+    pub(crate) weight: f64,
 }
 
 impl Bands {
@@ -380,17 +381,17 @@ impl ChamberCycle {
         let mut unit_wrench = Vec::with_capacity(edges.len());
         let mut states = Vec::with_capacity(n);
         let mut volumes = vec![0.0; n];
+        let frames = Frames::new(&motion.samples()[..n]);
         for ZoneEdge { bottom, top, fall_time, share, bottom_gaps: gaps } in &edges {
             let bands = Bands::new(chamber, *bottom, *top);
             let mut cells = Vec::with_capacity(chamber.sectors);
             let mut wrench = vec![(Vec3::zeros(), Vec3::zeros()); n];
             for s in 0..chamber.sectors {
-                states.clear();
-                for (i, m) in motion.samples()[..n].iter().enumerate() {
-                    let st =
-                        chamber.cell_state_on(m, &bands, s).map_err(|f| f.failure.at(motion.time(i), f.z, f.theta))?;
-                    volumes[i] = st.volume;
-                    states.push(st);
+                chamber
+                    .cell_states_on(&frames, &bands, s, &mut states)
+                    .map_err(|(i, f)| f.failure.at(motion.time(i), f.z, f.theta))?;
+                for (v, st) in volumes.iter_mut().zip(&states) {
+                    *v = st.volume;
                 }
                 let cell_strokes: Vec<CellStroke> = strokes(&volumes)
                     .into_iter()
