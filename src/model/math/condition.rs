@@ -60,7 +60,7 @@ const RQI_MAX_STEPS: usize = 3;
 /// Eigenvectors kept per extreme and lane: the prediction is the quadratic through the last three.
 const HISTORY: usize = 3;
 
-/// Exact `cond = σ_max/σ_min` along a sequence of nearby matrices (a sampled trajectory),
+/// Certified `cond = σ_max/σ_min` (to the bound below) along a sequence of nearby matrices (a sampled trajectory),
 /// warm-started from the previous samples.
 ///
 /// `σ²` are the eigenvalues of `A = JᵀJ`; only the extreme two matter. Their eigenvectors are
@@ -75,6 +75,22 @@ const HISTORY: usize = 3;
 /// sample, a jump, a crossing of eigenvalues) a full symmetric eigendecomposition decides and
 /// re-seeds the vectors; beyond [`TRACKER_CONDITION_LIMIT`] the SVD. Same clamping at
 /// [`CONDITION_CAP`] as [`condition_number`]; never `NaN` or `inf`.
+///
+/// **What "certified" guarantees in floating point** (n = 6, u = 2⁻⁵³, κ = the true
+/// `σ_max/σ_min` of `J`, first order in u). The certificate is exact for the matrices the code
+/// holds, not for `JᵀJ` itself: scaling `J` (≤ 2u per entry), forming `JᵀJ` (Weyl: ≤ n γ_n σ_max²),
+/// rounding the Rayleigh quotients (≤ 2 n^{3/2} u σ_max²) and the backward error of the sign
+/// tests' `LDLᵀ` (Higham, *Accuracy and Stability*, Thm 10.3: ≤ n γ_{n+2} σ_max², plus 2u σ_max²
+/// for the shifts) each move an eigenvalue by at most a multiple of `u σ_max²`, about
+/// 127 u σ_max² in all. So a certified answer κ̂ satisfies
+/// `|κ̂ − κ| / κ ≤ δ/2 + 64 u (1 + κ²)`, δ = [`TRACKER_BRACKET`]: ≈ 5e-13 + 7e-15 κ²
+/// (1.2e-12 at the paper's κ ≈ 10, 7e-9 at [`TRACKER_CONDITION_LIMIT`]). The κ² comes from
+/// working on `JᵀJ`; it is a worst case (tests/model math: `exactness_tolerance`, against the
+/// SVD). The warm start guarantees nothing about the value: it only proposes the vectors, and
+/// every answer is certified on its own sample's matrix; a poor prediction costs speed (the
+/// cold path), never accuracy. The cold path (nalgebra's symmetric eigensolver on `JᵀJ`) has the
+/// same κ² form with the solver's unstated backward-error constant; the SVD beyond the limit is
+/// O(u κ) with nalgebra's constant.
 #[derive(Debug, Clone)]
 pub struct ConditionTracker<S: Lane = f64> {
     /// Unit eigenvectors of `JᵀJ` for λ_max and λ_min at the previous samples, newest first,
