@@ -94,14 +94,14 @@ fn whole_cycle(c: &mut Criterion) {
     group.sample_size(30);
     group.bench_function("paper_example_2001_samples_with_json", |b| {
         b.iter(|| {
-            let response = analysis::cycle(black_box(&request), &[], &limits).expect("analysable");
+            let response = analysis::cycle(black_box(&request), &Default::default(), &limits).expect("analysable");
             serde_json::to_vec(&response).expect("serialises")
         })
     });
     group.bench_function("paper_example_2001_samples_engine_only", |b| {
-        b.iter(|| analysis::cycle(black_box(&request), &[], &limits).expect("analysable"))
+        b.iter(|| analysis::cycle(black_box(&request), &Default::default(), &limits).expect("analysable"))
     });
-    let response = analysis::cycle(&request, &[], &limits).expect("analysable");
+    let response = analysis::cycle(&request, &Default::default(), &limits).expect("analysable");
     let size = serde_json::to_vec(&response).expect("serialises").len();
     group.bench_function("paper_example_json_only_to_vec", |b| b.iter(|| serde_json::to_vec(black_box(&response))));
     group.bench_function("paper_example_json_only_presized", |b| {
@@ -116,14 +116,15 @@ fn whole_cycle(c: &mut Criterion) {
     summary_request.output = Some(serde_json::from_str(r#"{"fields": ["summary", "energy"]}"#).expect("parses"));
     group.bench_function("paper_example_summary_only_with_engine", |b| {
         b.iter(|| {
-            let response = analysis::cycle(black_box(&summary_request), &[], &limits).expect("analysable");
+            let response =
+                analysis::cycle(black_box(&summary_request), &Default::default(), &limits).expect("analysable");
             to_json(&response, false).expect("serialises")
         })
     });
     // A loaded cycle (chamber, crushing wrench, loaded and no-load forces): `/v1/examples/loaded`.
     let loaded: CycleRequest = serde_json::from_str(LOADED_EXAMPLE).expect("example parses");
     group.bench_function("loaded_example_engine_only", |b| {
-        b.iter(|| analysis::cycle(black_box(&loaded), &[], &limits).expect("analysable"))
+        b.iter(|| analysis::cycle(black_box(&loaded), &Default::default(), &limits).expect("analysable"))
     });
     group.finish();
 }

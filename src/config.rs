@@ -8,6 +8,8 @@ use std::time::Duration;
 use axum::http::HeaderValue;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+use crate::model::progress::CancelFlag;
+
 /// crusher-cycle: cycle analysis of a 6-DOF robotic crusher (kinematics, dynamics, size
 /// reduction, energy) as an HTTP service or a command-line tool.
 #[derive(Debug, Parser)]
@@ -53,12 +55,88 @@ pub struct ServeArgs {
     pub cors_origins: Vec<CorsOrigin>,
     #[command(flatten)]
     pub limits: Limits,
+    #[command(flatten)]
+    pub connections: ConnectionLimits,
+    #[command(flatten)]
+    pub auth: AuthArgs,
+}
+
+/// API keys (docs/OPERATIONS.md, "API keys").
+#[derive(Debug, Clone, Args)]
+pub struct AuthArgs {
+    /// File of accepted API keys, one a line (blank lines and `#` comments ignored). When set,
+    /// every analysis route (`POST /v1/*`, and the examples) requires `Authorization: Bearer <key>`;
+    /// probes and the docs stay open. Reloaded on SIGHUP and every `--api-keys-reload-s`.
+    #[arg(long, env = "CRUSHER_API_KEYS_FILE")]
+    pub api_keys_file: Option<PathBuf>,
+    /// Seconds between re-reads of the API keys file (0: only on SIGHUP).
+    #[arg(long, env = "CRUSHER_API_KEYS_RELOAD_S", default_value_t = DEFAULT_API_KEYS_RELOAD_S)]
+    pub api_keys_reload_s: u64,
+    /// With API keys: `/metrics` requires a key too (default: open, for the cluster's scraper).
+    #[arg(long, env = "CRUSHER_METRICS_REQUIRE_KEY")]
+    pub metrics_require_key: bool,
+}
+
+/// Re-read the keys file twice a minute: a rotated Secret reaches the pod within ~1 min anyway.
+pub const DEFAULT_API_KEYS_RELOAD_S: u64 = 30;
+
+/// Bounds on the connections of the server (`src/server.rs`).
+#[derive(Debug, Clone, Args)]
+pub struct ConnectionLimits {
+    /// Longest wait for a complete request head (ms), counted from when the connection is ready
+    /// for a request: a client stalled in its headers is disconnected.
+    #[arg(long, env = "CRUSHER_HEADER_READ_TIMEOUT_MS", default_value_t = DEFAULT_HEADER_READ_TIMEOUT_MS)]
+    pub header_read_timeout_ms: u64,
+    /// A connection with no request in flight and no byte moved for this long (ms) is closed.
+    #[arg(long, env = "CRUSHER_IDLE_TIMEOUT_MS", default_value_t = DEFAULT_IDLE_TIMEOUT_MS)]
+    pub idle_timeout_ms: u64,
+    /// Most connections open at once; further clients wait in the kernel's accept queue.
+    /// Keep it well below the process's file limit (`ulimit -n`).
+    #[arg(long, env = "CRUSHER_MAX_CONNECTIONS", default_value_t = DEFAULT_MAX_CONNECTIONS)]
+    pub max_connections: usize,
+}
+
+/// 10 s for a request head (a few hundred bytes): only a stalled or hostile client needs more.
+pub const DEFAULT_HEADER_READ_TIMEOUT_MS: u64 = 10_000;
+/// 5 s: a dashboard polling faster keeps its connection; an idle one gives its socket back.
+pub const DEFAULT_IDLE_TIMEOUT_MS: u64 = 5_000;
+/// 512 sockets: far above what 8 analyses at once need, far below the usual 1024 file limit.
+pub const DEFAULT_MAX_CONNECTIONS: usize = 512;
+
+impl ConnectionLimits {
+    pub fn header_read_timeout(&self) -> Duration {
+        Duration::from_millis(self.header_read_timeout_ms.max(1))
+    }
+
+    pub fn idle_timeout(&self) -> Duration {
+        Duration::from_millis(self.idle_timeout_ms.max(1))
+    }
+}
+
+impl Default for ConnectionLimits {
+    fn default() -> Self {
+        Self {
+            header_read_timeout_ms: DEFAULT_HEADER_READ_TIMEOUT_MS,
+            idle_timeout_ms: DEFAULT_IDLE_TIMEOUT_MS,
+            max_connections: DEFAULT_MAX_CONNECTIONS,
+        }
+    }
 }
 
 impl ServeArgs {
-    /// The configuration of the router built from these options.
-    pub fn app_config(&self) -> AppConfig {
-        AppConfig { limits: self.limits.clone(), cors: Cors::from_origins(&self.cors_origins) }
+    /// The configuration of the router built from these options; reads the API keys file.
+    pub fn app_config(&self) -> std::io::Result<AppConfig> {
+        let api_keys = match &self.auth.api_keys_file {
+            Some(path) => Some(std::sync::Arc::new(crate::api::auth::ApiKeys::load(path)?)),
+            None => None,
+        };
+        Ok(AppConfig {
+            limits: self.limits.clone(),
+            cors: Cors::from_origins(&self.cors_origins),
+            shutdown: CancelFlag::new(),
+            api_keys,
+            metrics_require_key: self.auth.metrics_require_key,
+        })
     }
 
     pub fn drain_timeout(&self) -> Duration {
@@ -141,6 +219,12 @@ impl Cors {
 pub struct AppConfig {
     pub limits: Limits,
     pub cors: Cors,
+    /// Raised by the server when the drain ends: cancels every analysis still running.
+    pub shutdown: CancelFlag,
+    /// Accepted API keys; `None`: no authentication.
+    pub api_keys: Option<std::sync::Arc<crate::api::auth::ApiKeys>>,
+    /// With keys: `/metrics` needs one too.
+    pub metrics_require_key: bool,
 }
 
 impl From<Limits> for AppConfig {
@@ -180,6 +264,22 @@ pub struct Limits {
     /// `Retry-After` (no queue). 0 refuses every analysis (maintenance).
     #[arg(long, env = "CRUSHER_MAX_CONCURRENT", default_value_t = DEFAULT_MAX_CONCURRENT)]
     pub max_concurrent: usize,
+    /// Server: largest response an analysis may produce (bytes, estimated before computing from
+    /// the samples and the series asked for); a larger one is refused with 422 naming this limit.
+    #[arg(long, env = "CRUSHER_MAX_RESPONSE_BYTES", default_value_t = DEFAULT_MAX_RESPONSE_BYTES)]
+    pub max_response_bytes: usize,
+    /// Server: request bodies being read at once may hold at most this many bytes in total;
+    /// beyond it a request is refused with 503 and `Retry-After`.
+    #[arg(long, env = "CRUSHER_MAX_INFLIGHT_BODY_BYTES", default_value_t = DEFAULT_MAX_INFLIGHT_BODY_BYTES)]
+    pub max_inflight_body_bytes: usize,
+    /// Server: a request body may take this long (ms) plus its size at `--body-min-rate`; a
+    /// slower upload is answered 408 and its connection closed.
+    #[arg(long, env = "CRUSHER_BODY_READ_TIMEOUT_MS", default_value_t = DEFAULT_BODY_READ_TIMEOUT_MS)]
+    pub body_read_timeout_ms: u64,
+    /// Server: the minimum sustained upload rate of a request body (bytes/s), see
+    /// `--body-read-timeout-ms`.
+    #[arg(long, env = "CRUSHER_BODY_MIN_RATE", default_value_t = DEFAULT_BODY_MIN_RATE)]
+    pub body_min_rate: u64,
 }
 
 /// 16 MiB: room for a sampled trajectory of ~100 000 poses.
@@ -193,6 +293,14 @@ pub const DEFAULT_TIMEOUT_MS: u64 = 30_000;
 pub const DEFAULT_MAX_CONCURRENT: usize = 8;
 /// Seconds a refused (503) client is told to wait (`Retry-After`).
 pub const RETRY_AFTER_S: u64 = 1;
+/// 256 MiB: a full 100 000-sample cycle is ~60 MB of JSON; a million-sample one is refused.
+pub const DEFAULT_MAX_RESPONSE_BYTES: usize = 256 * 1024 * 1024;
+/// 64 MiB: four maximal bodies at once; the fifth waits for its client to retry.
+pub const DEFAULT_MAX_INFLIGHT_BODY_BYTES: usize = 64 * 1024 * 1024;
+/// 10 s of grace for any body.
+pub const DEFAULT_BODY_READ_TIMEOUT_MS: u64 = 10_000;
+/// 64 kB/s: a 16 MiB body may take 10 s + 256 s; a trickle of a few bytes a second may not.
+pub const DEFAULT_BODY_MIN_RATE: u64 = 64 * 1024;
 /// Below Kubernetes' default 30 s grace period, leaving time for the preStop pause.
 pub const DEFAULT_DRAIN_TIMEOUT_S: u64 = 20;
 
@@ -209,6 +317,10 @@ impl Default for Limits {
             max_samples: DEFAULT_MAX_SAMPLES,
             timeout_ms: DEFAULT_TIMEOUT_MS,
             max_concurrent: DEFAULT_MAX_CONCURRENT,
+            max_response_bytes: DEFAULT_MAX_RESPONSE_BYTES,
+            max_inflight_body_bytes: DEFAULT_MAX_INFLIGHT_BODY_BYTES,
+            body_read_timeout_ms: DEFAULT_BODY_READ_TIMEOUT_MS,
+            body_min_rate: DEFAULT_BODY_MIN_RATE,
         }
     }
 }

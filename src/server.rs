@@ -1,14 +1,36 @@
 //! Start the HTTP server: telemetry, bind, serve until SIGTERM or SIGINT, then drain.
+//!
+//! Our own accept loop over hyper's HTTP/1.1 connection (axum's `serve` has no connection
+//! limits): at most `--max-connections` sockets (further clients wait in the kernel's backlog);
+//! the request head must arrive within `--header-read-timeout-ms` (hyper's timer, which also runs
+//! while a keep-alive connection waits for its next request); a connection with no request in
+//! flight and no byte moved for `--idle-timeout-ms` is closed. The body's minimum rate is enforced
+//! where bodies are read (`api::extract`). At the end of the drain every analysis still running is
+//! cancelled (`AppConfig::shutdown`) and the remaining connections are dropped.
 
 use std::future::Future;
-use std::time::Duration;
+use std::io;
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::task::{Context, Poll};
+use std::time::{Duration, Instant};
 
 use axum::Router;
-use tokio::net::TcpListener;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::{watch, Semaphore};
+use tokio::task::JoinSet;
 
 use crate::api::app;
-use crate::config::ServeArgs;
+use crate::config::{ConnectionLimits, ServeArgs};
+use crate::model::progress::CancelFlag;
 use crate::telemetry;
+
+/// Longest the runtime waits for blocking work after `serve` returned: the drain has already
+/// raised every cancel flag, so the analyses stop within milliseconds (model/progress.rs).
+const RUNTIME_SHUTDOWN: Duration = Duration::from_millis(300);
 
 /// Blocking entry point of `serve`: builds the runtime and runs until a shutdown signal.
 pub fn main(args: ServeArgs) {
@@ -20,50 +42,314 @@ pub fn main(args: ServeArgs) {
             std::process::exit(1);
         }
     };
-    if let Err(e) = runtime.block_on(serve(args)) {
+    let result = runtime.block_on(serve(args));
+    // Dropping the runtime would wait for every blocking thread; bound it instead.
+    runtime.shutdown_timeout(RUNTIME_SHUTDOWN);
+    if let Err(e) = result {
         tracing::error!(error = %e, "server failed");
         std::process::exit(1);
     }
 }
 
 /// Bind `args.addr` and serve the app until SIGTERM or SIGINT.
-pub async fn serve(args: ServeArgs) -> std::io::Result<()> {
+pub async fn serve(args: ServeArgs) -> io::Result<()> {
     let listener = TcpListener::bind(args.addr).await?;
-    tracing::info!(addr = %listener.local_addr()?, limits = ?args.limits, cors = ?args.app_config().cors, "crusher-cycle listening");
-    serve_with(listener, app(args.app_config()), shutdown_signal(), args.drain_timeout()).await
+    let config = args.app_config()?;
+    tokio::spawn(return_memory());
+    if let Some(keys) = &config.api_keys {
+        tracing::info!(keys = keys.len(), "API keys loaded");
+        tokio::spawn(reload_keys(keys.clone(), Duration::from_secs(args.auth.api_keys_reload_s)));
+    }
+    tracing::info!(
+        addr = %listener.local_addr()?, limits = ?args.limits, connections = ?args.connections, cors = ?config.cors,
+        api_keys = config.api_keys.is_some(), "crusher-cycle listening"
+    );
+    let options = ServeOptions {
+        drain_timeout: args.drain_timeout(),
+        connections: args.connections,
+        cancel: config.shutdown.clone(),
+    };
+    serve_with_options(listener, app(config), shutdown_signal(), options).await
+}
+
+/// How [`serve_with_options`] serves.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// After the shutdown trigger, how long in-flight requests may take.
+    pub drain_timeout: Duration,
+    pub connections: ConnectionLimits,
+    /// Raised when the drain ends (give the router's `AppConfig::shutdown`).
+    pub cancel: CancelFlag,
 }
 
 /// Serve `router` on `listener` until `shutdown` resolves; then stop accepting, let in-flight
 /// requests finish, and return — after at most `drain_timeout` even if some are still running.
-/// Tests use it with a listener on port 0 and their own trigger.
+/// Default connection limits. Tests use it with a listener on port 0 and their own trigger.
 pub async fn serve_with(
     listener: TcpListener,
     router: Router,
     shutdown: impl Future<Output = ()> + Send + 'static,
     drain_timeout: Duration,
-) -> std::io::Result<()> {
-    let (started_tx, started_rx) = tokio::sync::oneshot::channel::<()>();
-    let signal = async move {
-        shutdown.await;
-        tracing::info!(drain_timeout_s = drain_timeout.as_secs_f64(), "shutting down: draining in-flight requests");
-        let _ = started_tx.send(());
-    };
-    let server = std::future::IntoFuture::into_future(axum::serve(listener, router).with_graceful_shutdown(signal));
-    let deadline = async move {
-        if started_rx.await.is_ok() {
-            tokio::time::sleep(drain_timeout).await;
-        } else {
-            std::future::pending::<()>().await;
+) -> io::Result<()> {
+    let options = ServeOptions { drain_timeout, connections: ConnectionLimits::default(), cancel: CancelFlag::new() };
+    serve_with_options(listener, router, shutdown, options).await
+}
+
+/// [`serve_with`] with every option.
+pub async fn serve_with_options(
+    listener: TcpListener,
+    router: Router,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    options: ServeOptions,
+) -> io::Result<()> {
+    let limits = options.connections.clone();
+    let slots = Arc::new(Semaphore::new(limits.max_connections.clamp(1, Semaphore::MAX_PERMITS)));
+    let (close_tx, close_rx) = watch::channel(false);
+    let mut connections = JoinSet::new();
+    tokio::pin!(shutdown);
+    loop {
+        // Reap finished connection tasks so the set stays as small as the open connections.
+        while connections.try_join_next().is_some() {}
+        let permit = tokio::select! {
+            () = &mut shutdown => break,
+            permit = slots.clone().acquire_owned() => permit.expect("the semaphore is never closed"),
+        };
+        let stream = tokio::select! {
+            () = &mut shutdown => break,
+            accepted = listener.accept() => match accepted {
+                Ok((stream, _peer)) => stream,
+                Err(e) => {
+                    // EMFILE and friends: back off instead of spinning; the connection stays queued.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+        };
+        let _ = stream.set_nodelay(true);
+        connections.spawn(serve_connection(stream, router.clone(), limits.clone(), close_rx.clone(), permit));
+    }
+    drop(listener);
+    tracing::info!(
+        drain_timeout_s = options.drain_timeout.as_secs_f64(),
+        connections = connections.len(),
+        "shutting down: draining in-flight requests"
+    );
+    let _ = close_tx.send(true);
+    let drained =
+        tokio::time::timeout(options.drain_timeout, async { while connections.join_next().await.is_some() {} }).await;
+    match drained {
+        Ok(()) => tracing::info!("all requests finished, bye"),
+        Err(_) => {
+            tracing::warn!("drain timeout reached with requests still in flight: cancelling them and exiting");
+            options.cancel.cancel();
+            connections.abort_all();
         }
-    };
-    tokio::select! {
-        result = server => {
-            tracing::info!("all requests finished, bye");
-            result
+    }
+    Ok(())
+}
+
+/// One connection: HTTP/1.1 with the header timeout, closed when idle or when the server drains.
+async fn serve_connection(
+    stream: TcpStream,
+    router: Router,
+    limits: ConnectionLimits,
+    mut close: watch::Receiver<bool>,
+    _slot: tokio::sync::OwnedSemaphorePermit,
+) {
+    let activity = Arc::new(Activity::new());
+    let io = TokioIo::new(Tracked { inner: stream, activity: activity.clone() });
+    let in_flight = activity.clone();
+    let service = hyper::service::service_fn(move |request: hyper::Request<hyper::body::Incoming>| {
+        let guard = InFlight::enter(in_flight.clone());
+        let call = tower::ServiceExt::oneshot(router.clone(), request);
+        async move {
+            let response = call.await;
+            drop(guard);
+            response
         }
-        () = deadline => {
-            tracing::warn!("drain timeout reached with requests still in flight; exiting anyway");
-            Ok(())
+    });
+    let mut builder = hyper::server::conn::http1::Builder::new();
+    builder.timer(TokioTimer::new()).keep_alive(true).header_read_timeout(limits.header_read_timeout());
+    let connection = builder.serve_connection(io, service);
+    tokio::pin!(connection);
+    let idle = limits.idle_timeout();
+    let mut closing = *close.borrow();
+    if closing {
+        connection.as_mut().graceful_shutdown();
+    }
+    loop {
+        let wait = idle.saturating_sub(activity.idle_for()).max(Duration::from_millis(10));
+        tokio::select! {
+            result = connection.as_mut() => {
+                if let Err(e) = result {
+                    tracing::debug!(error = %e, "connection closed with an error");
+                }
+                return;
+            }
+            changed = close.changed(), if !closing => {
+                if changed.is_err() || *close.borrow() {
+                    connection.as_mut().graceful_shutdown();
+                    closing = true;
+                }
+            }
+            () = tokio::time::sleep(wait), if !closing => {
+                if activity.requests() == 0 && activity.idle_for() >= idle {
+                    tracing::debug!(idle_ms = idle.as_millis() as u64, "closing an idle connection");
+                    connection.as_mut().graceful_shutdown();
+                    closing = true;
+                }
+            }
+        }
+    }
+}
+
+/// When a connection last moved a byte, and how many of its requests are being answered.
+struct Activity {
+    start: Instant,
+    last_ms: AtomicU64,
+    requests: AtomicUsize,
+}
+
+impl Activity {
+    fn new() -> Self {
+        Self { start: Instant::now(), last_ms: AtomicU64::new(0), requests: AtomicUsize::new(0) }
+    }
+
+    fn touch(&self) {
+        self.last_ms.store(self.start.elapsed().as_millis() as u64, Ordering::Relaxed);
+    }
+
+    fn idle_for(&self) -> Duration {
+        let now = self.start.elapsed().as_millis() as u64;
+        Duration::from_millis(now.saturating_sub(self.last_ms.load(Ordering::Relaxed)))
+    }
+
+    fn requests(&self) -> usize {
+        self.requests.load(Ordering::Relaxed)
+    }
+}
+
+/// Counts a request as in flight until its response is ready.
+struct InFlight(Arc<Activity>);
+
+impl InFlight {
+    fn enter(activity: Arc<Activity>) -> Self {
+        activity.requests.fetch_add(1, Ordering::Relaxed);
+        Self(activity)
+    }
+}
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.touch();
+        self.0.requests.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+/// A socket that records when it last read or wrote a byte.
+struct Tracked {
+    inner: TcpStream,
+    activity: Arc<Activity>,
+}
+
+impl AsyncRead for Tracked {
+    fn poll_read(mut self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &mut ReadBuf<'_>) -> Poll<io::Result<()>> {
+        let before = buf.filled().len();
+        let result = Pin::new(&mut self.inner).poll_read(cx, buf);
+        if buf.filled().len() > before {
+            self.activity.touch();
+        }
+        result
+    }
+}
+
+impl AsyncWrite for Tracked {
+    fn poll_write(mut self: Pin<&mut Self>, cx: &mut Context<'_>, data: &[u8]) -> Poll<io::Result<usize>> {
+        let result = Pin::new(&mut self.inner).poll_write(cx, data);
+        if matches!(result, Poll::Ready(Ok(n)) if n > 0) {
+            self.activity.touch();
+        }
+        result
+    }
+
+    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.inner).poll_flush(cx)
+    }
+
+    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
+
+    fn poll_write_vectored(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        bufs: &[io::IoSlice<'_>],
+    ) -> Poll<io::Result<usize>> {
+        let result = Pin::new(&mut self.inner).poll_write_vectored(cx, bufs);
+        if matches!(result, Poll::Ready(Ok(n)) if n > 0) {
+            self.activity.touch();
+        }
+        result
+    }
+
+    fn is_write_vectored(&self) -> bool {
+        self.inner.is_write_vectored()
+    }
+}
+
+/// How often freed heap memory is handed back to the system (`return_memory`).
+const TRIM_INTERVAL: Duration = Duration::from_secs(5);
+
+/// glibc keeps the pages of freed large requests in its arenas (a 1 M-key body left ~1.9 GB
+/// resident); `malloc_trim` returns them. Elsewhere (musl, macOS) this does nothing.
+async fn return_memory() {
+    loop {
+        tokio::time::sleep(TRIM_INTERVAL).await;
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        {
+            extern "C" {
+                fn malloc_trim(pad: usize) -> std::os::raw::c_int;
+            }
+            // SAFETY: malloc_trim only releases free pages; it takes the allocator's own locks.
+            let _ = tokio::task::spawn_blocking(|| unsafe { malloc_trim(0) }).await;
+        }
+    }
+}
+
+/// Re-read the API keys on SIGHUP and every `interval` (0: SIGHUP only); a failed read keeps
+/// the keys in force. Logs the number of keys, never a key.
+async fn reload_keys(keys: Arc<crate::api::auth::ApiKeys>, interval: Duration) {
+    #[cfg(unix)]
+    let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()).ok();
+    loop {
+        let tick = async {
+            if interval.is_zero() {
+                std::future::pending::<()>().await
+            } else {
+                tokio::time::sleep(interval).await
+            }
+        };
+        #[cfg(unix)]
+        let hup = async {
+            match hangup.as_mut() {
+                Some(s) => {
+                    s.recv().await;
+                }
+                None => std::future::pending::<()>().await,
+            }
+        };
+        #[cfg(not(unix))]
+        let hup = std::future::pending::<()>();
+        let by_signal = tokio::select! {
+            () = tick => false,
+            () = hup => true,
+        };
+        let before = keys.len();
+        match keys.reload() {
+            Ok(count) if by_signal || count != before => tracing::info!(keys = count, "API keys reloaded"),
+            Ok(_) => {}
+            Err(e) => tracing::warn!(error = %e, "cannot re-read the API keys file; keeping the previous keys"),
         }
     }
 }

@@ -413,9 +413,13 @@ fn a_cancelled_calibration_stops() {
     let flag = CancelFlag::new();
     flag.cancel();
     let p = problem(surveys(&t, false, &mut || 0.0), &BREAKAGE);
-    let (result, samples) = progress::track(flag, || calibrate(&p));
+    let (result, counts) = progress::track(flag, || calibrate(&p));
     assert!(matches!(result, Err(EngineError::Cancelled { .. })), "{result:?}");
-    assert!(samples <= 2 * progress::CHECK_EVERY, "{samples} samples before stopping");
+    // Stopped at the first check of either counter (one interval plus one survey's zones).
+    assert!(
+        counts.samples <= 2 * progress::CHECK_EVERY && counts.work <= 2 * progress::WORK_CHECK_EVERY,
+        "{counts:?} before stopping"
+    );
 }
 
 #[test]

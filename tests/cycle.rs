@@ -20,7 +20,8 @@ fn loaded_example() -> Value {
 /// `/v1/cycle` through the same function the handler runs (no HTTP overhead), as JSON.
 fn cycle(request: &Value) -> Value {
     let request: CycleRequest = serde_json::from_value(request.clone()).expect("request parses");
-    let response = analysis::cycle(&request, &[], &Limits::default()).unwrap_or_else(|e| panic!("cycle failed: {e:?}"));
+    let response = analysis::cycle(&request, &Default::default(), &Limits::default())
+        .unwrap_or_else(|e| panic!("cycle failed: {e:?}"));
     serde_json::to_value(response).expect("serialises")
 }
 

@@ -134,7 +134,7 @@ fn answer(request: &Value, output: Option<(usize, Option<&[&str]>)>) -> Value {
         request["output"] = json!({"every": every, "fields": fields});
     }
     let request: CycleRequest = serde_json::from_value(request).expect("request parses");
-    let response = analysis::cycle(&request, &[], &Limits::default()).expect("analysable");
+    let response = analysis::cycle(&request, &Default::default(), &Limits::default()).expect("analysable");
     serde_json::from_slice(&to_json(&response, false).expect("serialises")).expect("JSON")
 }
 
@@ -173,7 +173,7 @@ fn unknown_output_field_is_a_422_naming_it() {
     let mut request: Value = serde_json::from_str(PAPER_EXAMPLE).expect("example parses");
     request["output"] = json!({"fields": ["summary", "forces"]});
     let request: CycleRequest = serde_json::from_value(request).expect("request parses");
-    let error = analysis::cycle(&request, &[], &Limits::default()).expect_err("unknown field");
+    let error = analysis::cycle(&request, &Default::default(), &Limits::default()).expect_err("unknown field");
     let problem = error.problem();
     assert_eq!(problem.field.as_deref(), Some("output.fields[1]"), "{problem:?}");
 }

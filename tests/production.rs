@@ -92,7 +92,8 @@ async fn too_many_samples_is_422_naming_the_time_grid() {
 async fn compute_timeout_is_504_and_cancels_the_computation() {
     const SAMPLES: usize = 500_000;
     // 1 ms cannot compute half a million inverse kinematics.
-    let router = app(Limits { timeout_ms: 1, ..Limits::default() });
+    // No response bound: the point is the timeout, not the size of the answer.
+    let router = app(Limits { timeout_ms: 1, max_response_bytes: usize::MAX, ..Limits::default() });
     let reply = send_to(router.clone(), post_request("/v1/kinematics", &example_with_samples(SAMPLES))).await;
     assert_problem(&reply, 504, None);
     assert_eq!(reply.body["type"], "urn:crusher-cycle:problem:timeout");
@@ -117,7 +118,8 @@ async fn concurrency_zero_refuses_every_analysis_with_503_and_retry_after() {
 
 #[tokio::test]
 async fn concurrency_cap_refuses_the_excess_and_frees_the_permit_when_the_holder_goes() {
-    let router = app(Limits { max_concurrent: 1, ..Limits::default() });
+    // No response bound: the holder must compute, not be refused for the size of its answer.
+    let router = app(Limits { max_concurrent: 1, max_response_bytes: usize::MAX, ..Limits::default() });
     // The holder: a long computation whose client we later abandon.
     let holder = tokio::spawn({
         let router = router.clone();
@@ -166,7 +168,7 @@ fn limits_and_options_are_flags_and_env_vars() {
     );
     assert_eq!(s.drain_timeout_s, 7);
     assert_eq!(
-        s.app_config().cors,
+        s.app_config().unwrap().cors,
         Cors::List(vec!["https://a.example".parse().unwrap(), "http://b.example:8080".parse().unwrap()])
     );
     // Environment variables (unique to this test; clap reads them when the flag is absent).
@@ -175,7 +177,7 @@ fn limits_and_options_are_flags_and_env_vars() {
     std::env::set_var("CRUSHER_CORS_ORIGINS", "*");
     let s = Cli::try_parse_from(["crusher-cycle"]).unwrap().serve;
     assert_eq!((s.limits.timeout_ms, s.limits.max_concurrent), (250, 2));
-    assert_eq!(s.app_config().cors, Cors::Any);
+    assert_eq!(s.app_config().unwrap().cors, Cors::Any);
     for var in ["CRUSHER_TIMEOUT_MS", "CRUSHER_MAX_CONCURRENT", "CRUSHER_CORS_ORIGINS"] {
         std::env::remove_var(var);
     }

@@ -43,6 +43,18 @@ pub enum ApiError {
     },
     /// A bug: logged, not detailed to the client.
     Internal(String),
+    /// No API key, or not one of the keys (`--api-keys-file`).
+    Unauthorized {
+        invalid_token: bool,
+    },
+    /// The request body arrived slower than `--body-min-rate`.
+    BodyTimeout {
+        limit_ms: u64,
+    },
+    /// Too many request bodies in flight (`--max-inflight-body-bytes`); retry after the given seconds.
+    BodyBudget {
+        retry_after_s: u64,
+    },
 }
 
 impl ApiError {
@@ -59,6 +71,9 @@ impl ApiError {
             ApiError::Overloaded { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Timeout { .. } => StatusCode::GATEWAY_TIMEOUT,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            ApiError::Unauthorized { .. } => StatusCode::UNAUTHORIZED,
+            ApiError::BodyTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
+            ApiError::BodyBudget { .. } => StatusCode::SERVICE_UNAVAILABLE,
         }
     }
 
@@ -86,6 +101,26 @@ impl ApiError {
                 ("not-found", "Not found", format!("no route for {path}; see /openapi.json or /docs/"))
             }
             ApiError::MethodNotAllowed(m) => ("method-not-allowed", "Method not allowed", m.clone()),
+            ApiError::Unauthorized { invalid_token: false } => (
+                "unauthorized",
+                "API key required",
+                "this route requires an API key: send `Authorization: Bearer <key>`".to_string(),
+            ),
+            ApiError::Unauthorized { invalid_token: true } => {
+                ("unauthorized", "API key required", "the API key is not valid".to_string())
+            }
+            ApiError::BodyTimeout { limit_ms } => (
+                "body-timeout",
+                "Request body too slow",
+                format!(
+                    "the request body did not arrive in time ({limit_ms} ms plus its size at the minimum upload rate)"
+                ),
+            ),
+            ApiError::BodyBudget { retry_after_s } => (
+                "overloaded",
+                "Service overloaded",
+                format!("too many request bodies are being received; retry after {retry_after_s} s"),
+            ),
             ApiError::Overloaded { retry_after_s } => (
                 "overloaded",
                 "Service overloaded",
@@ -117,8 +152,20 @@ impl From<RequestError> for ApiError {
 
 impl From<ValidationError> for ApiError {
     fn from(e: ValidationError) -> Self {
-        ApiError::Invalid(e)
+        EngineError::from(e).into()
     }
+}
+
+/// A problem+json answer for a bare `status` (an error answer that came without a body, such as
+/// the 404s of Swagger UI's routes under `/docs/`).
+pub fn status_problem(status: StatusCode) -> Response {
+    let title = status.canonical_reason().unwrap_or("Error");
+    let mut problem = Problem::new("http", title, status.as_u16(), format!("{} {title}", status.as_u16()), None, None);
+    problem.problem_type = "about:blank".to_string();
+    let body = serde_json::to_vec(&problem).unwrap_or_default();
+    let mut response = (status, body).into_response();
+    response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+    response
 }
 
 impl From<EngineError> for ApiError {
@@ -140,8 +187,22 @@ impl IntoResponse for ApiError {
         let mut response = (self.status(), body).into_response();
         let headers = response.headers_mut();
         headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
-        if let ApiError::Overloaded { retry_after_s } = self {
-            headers.insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
+        match self {
+            ApiError::Overloaded { retry_after_s } | ApiError::BodyBudget { retry_after_s } => {
+                headers.insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
+            }
+            ApiError::Unauthorized { invalid_token } => {
+                let challenge = if invalid_token {
+                    r#"Bearer realm="crusher-cycle", error="invalid_token""#
+                } else {
+                    r#"Bearer realm="crusher-cycle""#
+                };
+                headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static(challenge));
+            }
+            ApiError::BodyTimeout { .. } => {
+                headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+            }
+            _ => {}
         }
         response
     }

@@ -1,13 +1,24 @@
-//! The JSON body extractor: our problem+json for every bad body, the field path of shape
-//! errors (serde_path_to_error), and the list of ignored (unknown) fields as warnings.
+//! Request body extractors: our problem+json for every bad body, the field path of shape
+//! errors (serde_path_to_error), and the ignored (unknown) fields counted for one warning.
+//!
+//! Bodies are read here chunk by chunk, under three bounds (docs/OPERATIONS.md): the size
+//! (`--max-body-bytes`, 413), the upload time (`--body-read-timeout-ms` plus the size at
+//! `--body-min-rate`, 408) and the bytes all bodies being read may hold together
+//! (`--max-inflight-body-bytes`, 503 with `Retry-After`).
+
+use std::time::{Duration, Instant};
 
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
 use axum::http::header;
+use http_body_util::BodyExt;
 use serde::de::DeserializeOwned;
+use tokio::sync::OwnedSemaphorePermit;
 
 use super::error::ApiError;
 use super::state::AppState;
+use crate::config::RETRY_AFTER_S;
+use crate::wire::clip;
 
 /// A JSON request body of type `T`, with the paths of any fields that were not recognised.
 pub type ApiJson<T> = crate::wire::Parsed<T>;
@@ -24,12 +35,14 @@ where
             // Lenient on purpose: `curl -d` sends form-urlencoded by default; only media types
             // that are clearly something else are refused.
             if ct.starts_with("text/csv") || ct.starts_with("multipart/") || ct.starts_with("application/xml") {
-                return Err(ApiError::UnsupportedMediaType(format!("this endpoint takes application/json, got {ct}")));
+                return Err(ApiError::UnsupportedMediaType(format!(
+                    "this endpoint takes application/json, got {}",
+                    clip(&ct)
+                )));
             }
         }
-        let limit = state.limits.max_body_bytes;
-        let bytes = Bytes::from_request(req, state).await.map_err(|r| body_error(r, limit))?;
-        parse_json(&bytes)
+        let body = read_body(req, state).await?;
+        parse_json(&body.bytes)
     }
 }
 
@@ -55,22 +68,70 @@ where
         if !is_csv {
             return ApiJson::from_request(req, state).await.map(JsonOrCsv::Json);
         }
-        let limit = state.limits.max_body_bytes;
-        let bytes = Bytes::from_request(req, state).await.map_err(|r| body_error(r, limit))?;
-        String::from_utf8(bytes.to_vec()).map(JsonOrCsv::Csv).map_err(|e| ApiError::Shape {
+        let body = read_body(req, state).await?;
+        String::from_utf8(body.bytes.to_vec()).map(JsonOrCsv::Csv).map_err(|e| ApiError::Shape {
             field: String::new(),
             reason: format!("the text/csv body is not valid UTF-8 (byte {})", e.utf8_error().valid_up_to()),
         })
     }
 }
 
-/// Map a body-read failure: an exceeded body limit is 413, anything else 400.
-fn body_error(rejection: axum::extract::rejection::BytesRejection, limit: usize) -> ApiError {
-    if rejection.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
-        ApiError::PayloadTooLarge { limit }
-    } else {
-        ApiError::MalformedJson(rejection.body_text())
+/// A request body read whole, holding its share of the in-flight byte budget until dropped.
+pub struct Body {
+    pub bytes: Bytes,
+    _budget: Option<OwnedSemaphorePermit>,
+}
+
+/// Bytes reserved up front for a body that declares its length (the rest grows as it arrives):
+/// a client that declares 16 MiB and sends nothing costs no more than this.
+const PREALLOCATE_MAX: usize = 64 * 1024;
+
+/// Read the body of `req` under the size, time and in-flight byte bounds (module docs).
+pub async fn read_body(req: Request, state: &AppState) -> Result<Body, ApiError> {
+    let limits = &state.limits;
+    let limit = limits.max_body_bytes;
+    let declared =
+        req.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > limit as u64) {
+        return Err(ApiError::PayloadTooLarge { limit });
     }
+    let start = Instant::now();
+    let grace = Duration::from_millis(limits.body_read_timeout_ms);
+    let rate = limits.body_min_rate.max(1) as f64;
+    let mut body = req.into_body();
+    let mut data: Vec<u8> = Vec::with_capacity(declared.map_or(0, |n| (n as usize).min(PREALLOCATE_MAX)));
+    let mut budget: Option<OwnedSemaphorePermit> = None;
+    loop {
+        // The deadline moves with what has arrived: a grace period plus the bytes at the minimum rate.
+        let deadline = start + grace + Duration::from_secs_f64(data.len() as f64 / rate);
+        let frame = match tokio::time::timeout_at(deadline.into(), body.frame()).await {
+            Err(_) => return Err(ApiError::BodyTimeout { limit_ms: limits.body_read_timeout_ms }),
+            Ok(None) => break,
+            Ok(Some(Err(e))) => {
+                // axum's own body limit (DefaultBodyLimit) is an error of the stream.
+                if std::error::Error::source(&e).is_some_and(|s| s.is::<http_body_util::LengthLimitError>()) {
+                    return Err(ApiError::PayloadTooLarge { limit });
+                }
+                return Err(ApiError::MalformedJson(format!("the body could not be read: {}", clip(&e.to_string()))));
+            }
+            Ok(Some(Ok(frame))) => frame,
+        };
+        let Ok(chunk) = frame.into_data() else { continue };
+        if data.len() + chunk.len() > limit {
+            return Err(ApiError::PayloadTooLarge { limit });
+        }
+        let Ok(share) = state.body_bytes.clone().try_acquire_many_owned(chunk.len().min(u32::MAX as usize) as u32)
+        else {
+            state.metrics.heavy_rejected();
+            return Err(ApiError::BodyBudget { retry_after_s: RETRY_AFTER_S });
+        };
+        match budget.as_mut() {
+            Some(held) => held.merge(share),
+            None => budget = Some(share),
+        }
+        data.extend_from_slice(&chunk);
+    }
+    Ok(Body { bytes: Bytes::from(data), _budget: budget })
 }
 
 /// Parse JSON bytes into `T` ([`crate::wire::parse_json`]): syntax errors are 400, shape errors

@@ -1,14 +1,18 @@
 //! The operational layers around every route, outermost first:
-//! request id (accepted from `x-request-id` or generated, echoed on the response) → request
-//! span and access log → metrics → CORS → panic guard → gzip → handler.
+//! request id check (an id over 128 characters or not visible ASCII is dropped) → request id
+//! (accepted from `x-request-id` or generated, echoed on the response) → request span and access
+//! log → metrics → security headers → problem+json for bare error answers → CORS → panic guard →
+//! gzip → handler.
 
-use std::time::Duration;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use axum::http::{header, HeaderName, HeaderValue, Method, Request};
-use axum::middleware;
-use axum::response::IntoResponse;
+use axum::http::{header, HeaderName, HeaderValue, Method, Request, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
 use axum::Router;
 use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::classify::ServerErrorsFailureClass;
 use tower_http::compression::CompressionLayer;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
@@ -25,6 +29,19 @@ use crate::config::Cors;
 /// Header carrying the request id (accepted, generated when absent, echoed).
 pub const X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 
+/// Longest accepted request id (visible ASCII); a longer or odd one is replaced by a fresh id.
+pub const MAX_REQUEST_ID_LEN: usize = 128;
+
+/// The Content-Security-Policy of the HTML pages (Swagger UI at `/docs/`, the page at `/ui/`):
+/// everything from this origin only, no inline script or style, never framed. Swagger UI's
+/// stylesheet draws its icons as `data:` SVG images.
+pub const CONTENT_SECURITY_POLICY: &str =
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; \
+     connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
+
+/// At most one "overloaded" log line per this many seconds (a 503 storm would flood the logs).
+const OVERLOAD_LOG_INTERVAL_S: u64 = 10;
+
 /// How long a browser may cache a preflight answer.
 const PREFLIGHT_MAX_AGE: Duration = Duration::from_secs(600);
 
@@ -38,6 +55,8 @@ pub fn operational(router: Router<AppState>, state: &AppState, cors: &Cors) -> R
             ApiError::Internal("a handler panicked".to_string()).into_response()
         }))
         .layer(cors_layer(cors))
+        .layer(middleware::from_fn(problem_for_bare_errors))
+        .layer(middleware::from_fn(security_headers))
         .layer(middleware::from_fn_with_state(state.clone(), metrics::track))
         .layer(PropagateRequestIdLayer::new(X_REQUEST_ID))
         .layer(
@@ -47,9 +66,96 @@ pub fn operational(router: Router<AppState>, state: &AppState, cors: &Cors) -> R
                     tracing::info_span!("request", method = %request.method(), uri = %request.uri().path(), request_id)
                 })
                 .on_request(())
-                .on_response(DefaultOnResponse::new().level(Level::INFO).latency_unit(LatencyUnit::Micros)),
+                .on_response(DefaultOnResponse::new().level(Level::INFO).latency_unit(LatencyUnit::Micros))
+                .on_failure(log_failure),
         )
         .layer(SetRequestIdLayer::new(X_REQUEST_ID, MakeRequestUuid))
+        .layer(middleware::from_fn(drop_bad_request_id))
+}
+
+/// A request id the client sent that is too long or not visible ASCII is removed, so the next
+/// layer generates a fresh one (it is logged and echoed: it must stay small and printable).
+async fn drop_bad_request_id(mut request: Request<axum::body::Body>, next: Next) -> Response {
+    let ok = |v: &HeaderValue| {
+        let b = v.as_bytes();
+        !b.is_empty() && b.len() <= MAX_REQUEST_ID_LEN && b.iter().all(|c| (0x21..=0x7e).contains(c))
+    };
+    if request.headers().get_all(&X_REQUEST_ID).iter().count() > 1
+        || request.headers().get(&X_REQUEST_ID).is_some_and(|v| !ok(v))
+    {
+        request.headers_mut().remove(&X_REQUEST_ID);
+    }
+    next.run(request).await
+}
+
+/// `X-Content-Type-Options: nosniff` on every answer; the CSP on HTML pages and under `/docs/`
+/// and `/ui/` (whatever their media type, so a page's scripts inherit it).
+async fn security_headers(request: Request<axum::body::Body>, next: Next) -> Response {
+    let path = request.uri().path();
+    let page = ["/docs", "/ui"].iter().any(|p| path == *p || path.starts_with(&format!("{p}/")));
+    let mut response = next.run(request).await;
+    let headers = response.headers_mut();
+    headers.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    let html =
+        headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).is_some_and(|v| v.starts_with("text/html"));
+    if page || html {
+        // A page with its own policy (the cycle page, api/ui.rs) keeps it.
+        if !headers.contains_key(header::CONTENT_SECURITY_POLICY) {
+            headers.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CONTENT_SECURITY_POLICY));
+        }
+        headers.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    }
+    response
+}
+
+/// An error answer without a body type (Swagger UI's 404s, axum's own rejections that bypass
+/// our extractors) becomes problem+json with the same status.
+async fn problem_for_bare_errors(request: Request<axum::body::Body>, next: Next) -> Response {
+    let path = request.uri().path().to_string();
+    let response = next.run(request).await;
+    let status = response.status();
+    if !(status.is_client_error() || status.is_server_error()) || response.headers().contains_key(header::CONTENT_TYPE)
+    {
+        return response;
+    }
+    let mut problem = if status == StatusCode::NOT_FOUND {
+        ApiError::NotFound(crate::wire::clip(&path)).into_response()
+    } else {
+        super::error::status_problem(status)
+    };
+    // Keep what the inner answer said besides its (empty) body: Allow, Retry-After, …
+    for (name, value) in response.headers() {
+        if name != header::CONTENT_LENGTH && !problem.headers().contains_key(name) {
+            problem.headers_mut().insert(name.clone(), value.clone());
+        }
+    }
+    problem
+}
+
+/// 5xx answers in the log: 503 (overload, by design) at most once per
+/// [`OVERLOAD_LOG_INTERVAL_S`] at WARN with the count since the last line; 504 at WARN; the
+/// rest (bugs) at ERROR.
+fn log_failure(class: ServerErrorsFailureClass, latency: Duration, _span: &tracing::Span) {
+    static LAST: AtomicU64 = AtomicU64::new(0);
+    static SINCE: AtomicU64 = AtomicU64::new(0);
+    let latency_us = latency.as_micros() as u64;
+    match class {
+        ServerErrorsFailureClass::StatusCode(StatusCode::SERVICE_UNAVAILABLE) => {
+            let refused = SINCE.fetch_add(1, Ordering::Relaxed) + 1;
+            let now = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+            let last = LAST.load(Ordering::Relaxed);
+            if now >= last + OVERLOAD_LOG_INTERVAL_S
+                && LAST.compare_exchange(last, now, Ordering::Relaxed, Ordering::Relaxed).is_ok()
+            {
+                SINCE.store(0, Ordering::Relaxed);
+                tracing::warn!(refused, interval_s = OVERLOAD_LOG_INTERVAL_S, "overloaded: refusing requests with 503");
+            }
+        }
+        ServerErrorsFailureClass::StatusCode(StatusCode::GATEWAY_TIMEOUT) => {
+            tracing::warn!(latency_us, "analysis timed out (504)");
+        }
+        other => tracing::error!(classification = %other, latency_us, "response failed"),
+    }
 }
 
 /// CORS for browser dashboards: the configured origins (none by default, or `*`), the methods
@@ -63,7 +169,7 @@ pub fn cors_layer(cors: &Cors) -> CorsLayer {
     CorsLayer::new()
         .allow_origin(origins)
         .allow_methods([Method::GET, Method::POST])
-        .allow_headers([header::CONTENT_TYPE, header::ACCEPT, X_REQUEST_ID])
-        .expose_headers([X_REQUEST_ID, header::RETRY_AFTER])
+        .allow_headers([header::CONTENT_TYPE, header::ACCEPT, header::AUTHORIZATION, X_REQUEST_ID])
+        .expose_headers([X_REQUEST_ID, header::RETRY_AFTER, header::WWW_AUTHENTICATE])
         .max_age(PREFLIGHT_MAX_AGE)
 }

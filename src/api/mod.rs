@@ -1,6 +1,7 @@
 //! The HTTP layer: maps wire types to the physics core and errors to problem+json.
 //! [`app`] builds the whole router; `main`, the tests and the benches all use it.
 
+pub mod auth;
 pub mod error;
 pub mod extract;
 pub mod layers;
@@ -24,12 +25,11 @@ pub use state::AppState;
 /// Takes an [`AppConfig`] or just the [`crate::config::Limits`] (no CORS).
 pub fn app(config: impl Into<AppConfig>) -> Router {
     let config = config.into();
-    let state = AppState::new(config.limits);
+    let mut state = AppState::new(config.limits, config.shutdown);
+    state.api_keys = config.api_keys;
     let body_limit = state.limits.max_body_bytes;
-    let router = Router::new()
-        .route("/healthz", get(routes::healthz))
-        .route("/readyz", get(routes::readyz))
-        .route("/metrics", get(metrics::metrics))
+    // The keyed routes (auth::require_key lets everything through when no keys are configured).
+    let mut keyed = Router::new()
         .route("/v1/examples/paper", get(routes::paper_example))
         .route("/v1/examples/loaded", get(routes::loaded_example))
         .route("/v1/kinematics", post(routes::kinematics))
@@ -39,7 +39,16 @@ pub fn app(config: impl Into<AppConfig>) -> Router {
         .route("/v1/size-reduction", post(routes::size_reduction))
         .route("/v1/calibrate", post(routes::calibrate))
         .route("/v1/dynamics", post(routes::dynamics))
-        .route("/v1/cycle", post(routes::cycle))
+        .route("/v1/cycle", post(routes::cycle));
+    let mut open = Router::new().route("/healthz", get(routes::healthz)).route("/readyz", get(routes::readyz));
+    if config.metrics_require_key {
+        keyed = keyed.route("/metrics", get(metrics::metrics));
+    } else {
+        open = open.route("/metrics", get(metrics::metrics));
+    }
+    let keyed = keyed.route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_key));
+    let router = open
+        .merge(keyed)
         .merge(ui::routes())
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi::ApiDoc::openapi()))
         .fallback(routes::not_found)

@@ -4,6 +4,7 @@
 use utoipa::openapi::RefOr;
 use utoipa::{Modify, OpenApi};
 
+use super::auth::BearerScheme;
 use super::error::Problem;
 use super::routes;
 use crate::engine::Warning;
@@ -16,7 +17,7 @@ use crate::wire::*;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
-    modifiers(&PaperExample),
+    modifiers(&PaperExample, &BearerScheme),
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
         routes::calibrate,

@@ -14,7 +14,7 @@ use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
 use crate::engine::calibration::CalibrationReport;
 use crate::engine::progress::{self, CancelFlag};
-use crate::engine::{EngineError, Warning};
+use crate::engine::{EngineError, IgnoredFields, Warning};
 use crate::wire::analysis;
 use crate::wire::output::to_json;
 use crate::wire::RequestError;
@@ -77,7 +77,7 @@ pub async fn loaded_example() -> impl IntoResponse {
         AnalysisErrors,
     ))]
 pub async fn kinematics(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
-    shaped_analysis(state, body, analysis::kinematics).await
+    shaped_analysis(state, body, analysis::kinematics, KINEMATICS_BYTES_PER_SAMPLE).await
 }
 
 /// Workspace check of a cycle: every leg's length range against its stroke, the worst
@@ -119,7 +119,7 @@ pub async fn trajectory_fit(
         JsonOrCsv::Csv(csv) => {
             let Query(query) =
                 query.map_err(|e| ApiError::Shape { field: "query".to_string(), reason: e.body_text() })?;
-            (query.into_request(csv)?, Vec::new())
+            (query.into_request(csv)?, IgnoredFields::default())
         }
     };
     run_blocking(&state, move || Ok(analysis::trajectory_fit(&request, &ignored, &limits)?)).await.map(Json)
@@ -187,7 +187,7 @@ pub async fn calibrate(
         AnalysisErrors,
     ))]
 pub async fn dynamics(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
-    shaped_analysis(state, body, analysis::dynamics).await
+    shaped_analysis(state, body, analysis::dynamics, DYNAMICS_BYTES_PER_SAMPLE).await
 }
 
 /// Everything about one cycle, for dashboards: the kinematics, driving forces, power and
@@ -202,7 +202,7 @@ pub async fn dynamics(State(state): State<AppState>, body: ApiJson<CycleRequest>
         AnalysisErrors,
     ))]
 pub async fn cycle(State(state): State<AppState>, body: ApiJson<CycleRequest>) -> Result<Response, ApiError> {
-    shaped_analysis(state, body, analysis::cycle).await
+    shaped_analysis(state, body, analysis::cycle, CYCLE_BYTES_PER_SAMPLE).await
 }
 
 /// The error answers every analysis endpoint shares (each path adds its own 422 reasons).
@@ -213,13 +213,20 @@ pub enum AnalysisErrors {
     /// Body is not JSON
     #[response(status = 400, content_type = "application/problem+json")]
     MalformedJson(Problem),
+    /// An API key is required (the server was started with --api-keys-file) and none or a wrong one was sent
+    #[response(status = 401, content_type = "application/problem+json",
+        headers(("WWW-Authenticate" = String, description = "`Bearer realm=\"crusher-cycle\"`")))]
+    Unauthorized(Problem),
+    /// The body arrived slower than the minimum upload rate (--body-read-timeout-ms, --body-min-rate)
+    #[response(status = 408, content_type = "application/problem+json")]
+    BodyTimeout(Problem),
     /// Body over the size limit (--max-body-bytes)
     #[response(status = 413, content_type = "application/problem+json")]
     PayloadTooLarge(Problem),
     /// Not a JSON body (where CSV is not accepted either)
     #[response(status = 415, content_type = "application/problem+json")]
     UnsupportedMediaType(Problem),
-    /// Too many analyses in progress (--max-concurrent); retry after `Retry-After` seconds
+    /// Too many analyses in progress (--max-concurrent) or request bodies in flight (--max-inflight-body-bytes); retry after `Retry-After` seconds
     #[response(status = 503, content_type = "application/problem+json",
         headers(("Retry-After" = u64, description = "Seconds to wait before retrying")))]
     Overloaded(Problem),
@@ -233,15 +240,56 @@ pub enum AnalysisErrors {
 async fn shaped_analysis<T: serde::Serialize + 'static>(
     state: AppState,
     body: ApiJson<CycleRequest>,
-    analysis: fn(&CycleRequest, &[String], &crate::config::Limits) -> Result<T, RequestError>,
+    analysis: fn(&CycleRequest, &IgnoredFields, &crate::config::Limits) -> Result<T, RequestError>,
+    bytes_per_sample: usize,
 ) -> Result<Response, ApiError> {
     let limits = state.limits.clone();
+    check_response_size(&body.value, bytes_per_sample, &limits)?;
     run_blocking(&state, move || {
         let response = analysis(&body.value, &body.ignored_fields, &limits)?;
         Ok(to_json(&response, false)?)
     })
     .await
     .map(json_bytes)
+}
+
+/// Upper bounds of the JSON bytes per returned sample with every series (the golden answers of
+/// the examples: 505–529 B kinematics, 755–782 B dynamics, 759–1165 B cycle, plus a margin for
+/// longer numbers).
+const KINEMATICS_BYTES_PER_SAMPLE: usize = 650;
+const DYNAMICS_BYTES_PER_SAMPLE: usize = 950;
+const CYCLE_BYTES_PER_SAMPLE: usize = 1400;
+
+/// Refuse, before computing, a full-series answer estimated over `--max-response-bytes`
+/// (422 naming `time`). With `output.fields` the answer may be a summary: no estimate.
+fn check_response_size(
+    request: &CycleRequest,
+    bytes_per_sample: usize,
+    limits: &crate::config::Limits,
+) -> Result<(), ApiError> {
+    let limit = limits.max_response_bytes;
+    if request.output.as_ref().is_some_and(|o| o.fields.is_some()) {
+        return Ok(());
+    }
+    let every = request.output.as_ref().map_or(1, |o| o.every.max(1)) as f64;
+    let time = &request.time;
+    let samples = ((time.end - time.start) / time.step).floor() + 1.0;
+    if !(samples.is_finite() && samples >= 1.0 && samples <= limits.max_samples as f64) {
+        return Ok(()); // a bad or too long grid is reported by the validation, naming its field
+    }
+    let returned = (samples / every).ceil();
+    let estimate = returned * bytes_per_sample as f64;
+    if estimate > limit as f64 {
+        return Err(crate::model::validation::ValidationError::new(
+            "time",
+            format!(
+                "the answer would be about {estimate:.0} bytes ({returned} samples × ~{bytes_per_sample} bytes), over the \
+                 limit of {limit} bytes (--max-response-bytes): ask for fewer samples, `output.every` > 1 or `output.fields`"
+            ),
+        )
+        .into());
+    }
+    Ok(())
 }
 
 /// A JSON body already serialised (on the blocking thread, where the CPU work belongs).
@@ -273,19 +321,28 @@ where
             self.0.cancel();
         }
     }
-    let flag = CancelFlag::new();
+    // A child of the server's drain flag: the end of the drain cancels every analysis at once.
+    let flag: CancelFlag = state.shutdown.child();
     let _cancel_on_drop = CancelOnDrop(flag.clone());
     let span = tracing::Span::current();
     let metrics = state.metrics.clone();
+    let cancelled = flag.clone();
     let task = tokio::task::spawn_blocking(move || {
-        let (result, samples) = progress::track(flag, || span.in_scope(work));
-        metrics.add_samples(samples);
+        let (result, counts) = progress::track(flag, || span.in_scope(work));
+        metrics.add_samples(counts.samples);
+        // The slot is held until the work has really stopped (every long loop checks the flag
+        // at bounded intervals, model/progress.rs), so abandoned work never oversubscribes the CPU.
         drop(permit);
         result
     });
     let limit_ms = state.limits.timeout_ms;
     match tokio::time::timeout(state.limits.timeout(), task).await {
         Ok(Ok(Err(ApiError::Unanalysable(EngineError::Cancelled { .. })))) | Err(_) => {
+            state.metrics.heavy_timed_out();
+            Err(ApiError::Timeout { limit_ms })
+        }
+        // Whatever a loop made of its cancellation, a raised flag means the answer was cut short.
+        Ok(Ok(Err(_))) if cancelled.is_cancelled() => {
             state.metrics.heavy_timed_out();
             Err(ApiError::Timeout { limit_ms })
         }

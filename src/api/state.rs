@@ -4,8 +4,10 @@ use std::sync::Arc;
 
 use tokio::sync::Semaphore;
 
+use super::auth::ApiKeys;
 use super::metrics::Metrics;
 use crate::config::Limits;
+use crate::model::progress::CancelFlag;
 
 /// What handlers need besides the request.
 #[derive(Debug, Clone)]
@@ -14,12 +16,26 @@ pub struct AppState {
     /// One permit per analysis computed at once (`Limits::max_concurrent`); see `routes::run_blocking`.
     pub heavy: Arc<Semaphore>,
     pub metrics: Arc<Metrics>,
+    /// Raised when the drain ends: every analysis in flight is cancelled (`routes::run_blocking`).
+    pub shutdown: CancelFlag,
+    /// Accepted API keys (`--api-keys-file`); `None`: every route is open.
+    pub api_keys: Option<Arc<ApiKeys>>,
+    /// Request bytes being received now, against `Limits::max_inflight_body_bytes` (`api::extract`).
+    pub body_bytes: Arc<Semaphore>,
 }
 
 impl AppState {
-    pub fn new(limits: Limits) -> Self {
+    pub fn new(limits: Limits, shutdown: CancelFlag) -> Self {
         let permits = limits.max_concurrent.min(Semaphore::MAX_PERMITS);
-        Self { heavy: Arc::new(Semaphore::new(permits)), limits: Arc::new(limits), metrics: Arc::default() }
+        let body_bytes = Arc::new(Semaphore::new(limits.max_inflight_body_bytes.min(Semaphore::MAX_PERMITS)));
+        Self {
+            heavy: Arc::new(Semaphore::new(permits)),
+            limits: Arc::new(limits),
+            metrics: Arc::default(),
+            shutdown,
+            api_keys: None,
+            body_bytes,
+        }
     }
 
     /// Analyses computing now (permits taken).

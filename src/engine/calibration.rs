@@ -485,6 +485,7 @@ fn predict(
         progress::samples(s.zones.len() as u64, iteration as f64)?;
         match run_survey(s, &laws) {
             Ok(p) => out.push(p),
+            Err(e) if e.is_cancelled() => return Err(e.into()),
             Err(e) => return Ok(Err(e.at(&format!("surveys[{i}]")))),
         }
     }

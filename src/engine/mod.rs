@@ -10,7 +10,6 @@ mod crushing;
 mod cycle;
 mod dynamics;
 mod kinematics;
-pub mod progress;
 mod warning;
 
 pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
@@ -18,10 +17,12 @@ pub use crushing::{
     run_cycle, size_reduction, ChamberInput, ChamberOutcome, CrushingInput, CrushingReport, CrushingZones, CycleReport,
     SizeReductionReport,
 };
+
+pub use crate::model::progress;
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
 pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
-pub use warning::{Warning, WarningCode};
+pub use warning::{IgnoredFields, Warning, WarningCode, MAX_LISTED_FIELDS};
 
 use crate::model::design::Design;
 use crate::model::dynamics::LegModel;
@@ -54,7 +55,7 @@ pub struct CycleInput {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EngineError {
     #[error(transparent)]
-    Invalid(#[from] ValidationError),
+    Invalid(ValidationError),
     /// A leg has zero length at time `t`.
     #[error("leg {} has zero length at t = {t} s: top joint on base joint", leg + 1)]
     DegenerateLeg { t: f64, leg: usize },
@@ -64,9 +65,26 @@ pub enum EngineError {
     /// A computed quantity overflowed (inputs so extreme that the result is not a number).
     #[error("{quantity} is not a finite number{}: the inputs are outside the range the model can represent", at_time(*t))]
     NonFinite { quantity: String, t: Option<f64> },
-    /// The computation was cancelled at time `t` (request timed out or abandoned); see [`progress`].
-    #[error("the computation was cancelled at t = {t} s")]
-    Cancelled { t: f64 },
+    /// The computation was cancelled (request timed out or abandoned, drain over), at sample
+    /// time `t` when known; see [`progress`].
+    #[error("{}", progress::Cancelled { t: *t })]
+    Cancelled { t: Option<f64> },
+}
+
+impl From<ValidationError> for EngineError {
+    /// A validation error that is really a cancellation ([`ValidationError::cancelled`]) stays one.
+    fn from(e: ValidationError) -> Self {
+        if e.is_cancelled() {
+            return EngineError::Cancelled { t: None };
+        }
+        EngineError::Invalid(e)
+    }
+}
+
+impl From<progress::Cancelled> for EngineError {
+    fn from(e: progress::Cancelled) -> Self {
+        EngineError::Cancelled { t: e.t }
+    }
 }
 
 /// ` at t = … s` when the time is known.

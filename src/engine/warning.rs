@@ -42,7 +42,7 @@ warning_codes! {
     StrokeAboveMax => "stroke_above_max",
     /// cond(J_x) is above `max_jacobian_condition` over some samples.
     NearSingular => "near_singular",
-    /// A request field was not recognised and was ignored (likely a typo); `items` holds its path.
+    /// Request fields were not recognised and were ignored (likely typos); `count` says how many, `items` holds the first 20 paths.
     UnknownField => "unknown_field",
     /// An actuator force exceeds `design.actuator.max_force` over some samples.
     ForceAboveMax => "force_above_max",
@@ -102,7 +102,7 @@ pub struct Warning {
     /// Leg number 1–6 when the warning concerns one leg.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub leg: Option<usize>,
-    /// Number of samples concerned (0 for request-level warnings).
+    /// Number of samples concerned (0 for request-level warnings; for `unknown_field` the number of fields).
     pub count: usize,
     /// First time concerned (s).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -128,14 +128,41 @@ impl Warning {
         self
     }
 
-    /// One `unknown_field` warning per request field that was not recognised (likely a typo).
-    pub fn unknown_fields(paths: &[String]) -> impl Iterator<Item = Warning> + '_ {
-        paths.iter().map(|path| {
-            Warning::remark(
-                WarningCode::UnknownField,
-                format!("request field `{path}` is not recognised and was ignored"),
-            )
-            .about([path.clone()])
+    /// The one `unknown_field` warning of a request with fields that were not recognised (likely
+    /// typos): `count` is how many, `items` the first [`MAX_LISTED_FIELDS`] paths. Bounded
+    /// whatever the request: a million unknown keys give one short warning.
+    pub fn unknown_fields(fields: &IgnoredFields) -> Option<Warning> {
+        let message = match fields.paths.as_slice() {
+            [path] if fields.total == 1 => format!("request field `{path}` is not recognised and was ignored"),
+            paths => format!(
+                "{} request fields are not recognised and were ignored (the first {} are in `items`)",
+                fields.total,
+                paths.len()
+            ),
+        };
+        (fields.total > 0).then(|| Warning {
+            count: fields.total,
+            ..Warning::remark(WarningCode::UnknownField, message).about(fields.paths.iter().cloned())
         })
+    }
+}
+
+/// Most unrecognised field paths listed in the `unknown_field` warning; the rest are counted.
+pub const MAX_LISTED_FIELDS: usize = 20;
+
+/// The request fields that were not recognised: how many, and the first [`MAX_LISTED_FIELDS`] paths.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct IgnoredFields {
+    pub paths: Vec<String>,
+    pub total: usize,
+}
+
+impl IgnoredFields {
+    /// Count one more unrecognised field; its path is kept while fewer than [`MAX_LISTED_FIELDS`] are.
+    pub fn record(&mut self, path: impl FnOnce() -> String) {
+        if self.paths.len() < MAX_LISTED_FIELDS {
+            self.paths.push(path());
+        }
+        self.total += 1;
     }
 }

@@ -94,6 +94,15 @@ pub enum FkError {
     /// A top joint landed on its base joint.
     #[error("leg {} has zero length during the iteration", leg + 1)]
     DegenerateLeg { leg: usize },
+    /// The computation was cancelled ([`crate::model::progress`]).
+    #[error("the computation was cancelled")]
+    Cancelled,
+}
+
+impl From<crate::model::progress::Cancelled> for FkError {
+    fn from(_: crate::model::progress::Cancelled) -> Self {
+        FkError::Cancelled
+    }
 }
 
 /// Measured lengths: six finite values > 0 (m). Field paths `[i]`.
@@ -137,6 +146,7 @@ pub fn forward_kinematics(
     let mut q = UnitQuaternion::from_matrix(&start.1);
     let max_translation = 0.5 * lengths.iter().fold(0.0_f64, |m, l| m.max(*l));
     for iteration in 0..=options.max_iterations {
+        crate::model::progress::work(1)?; // a unit per Newton iteration (model/progress.rs)
         let r = *q.to_rotation_matrix().matrix();
         let (res, jac) = residuals(design, lengths, &p, &r)?;
         let residual = res.amax();

@@ -27,6 +27,7 @@ pub mod kinematics;
 pub mod lane;
 pub mod math;
 pub mod pose;
+pub mod progress;
 pub mod sincos;
 pub mod trajectory;
 pub mod validation;

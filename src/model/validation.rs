@@ -10,11 +10,23 @@
 pub struct ValidationError {
     pub field: String,
     pub reason: String,
+    /// Not a bad value: a loop that only returns validation errors was cancelled
+    /// ([`crate::model::progress`]); the engine and the API map it to `Cancelled`.
+    cancelled: bool,
 }
 
 impl ValidationError {
     pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self { field: field.into(), reason: reason.into() }
+        Self { field: field.into(), reason: reason.into(), cancelled: false }
+    }
+
+    /// The error of a cancelled computation (see [`crate::model::progress::Cancelled`]).
+    pub fn cancelled() -> Self {
+        Self { field: String::new(), reason: "the computation was cancelled".to_string(), cancelled: true }
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.cancelled
     }
 
     /// Prefix the field path with its parent: `mass` at `design.mantle` → `design.mantle.mass`.

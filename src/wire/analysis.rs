@@ -10,8 +10,8 @@ use super::{
 };
 use crate::config::Limits;
 use crate::engine::{check_finite, run_cycle, run_dynamics, run_kinematics, SeriesSpec};
-use crate::engine::{Warning, WarningCode};
-use crate::model::forward_kinematics::forward_kinematics_series;
+use crate::engine::{IgnoredFields, Warning, WarningCode};
+use crate::model::forward_kinematics::{forward_kinematics_series, FkError};
 use crate::model::math::Vec3;
 use crate::model::trajectory::{fit_harmonic, OmegaChoice};
 use crate::model::validation::{finite_slice, ValidationError};
@@ -19,7 +19,7 @@ use crate::model::validation::{finite_slice, ValidationError};
 /// `POST /v1/kinematics`.
 pub fn kinematics(
     request: &CycleRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<KinematicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
@@ -33,7 +33,7 @@ pub fn kinematics(
 /// kinematics summary of the cycle.
 pub fn workspace(
     request: &CycleRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<WorkspaceResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
@@ -46,7 +46,7 @@ pub fn workspace(
 /// `POST /v1/trajectory/fit`: harmonic least-squares fit of sampled poses (MODEL.md §2).
 pub fn trajectory_fit(
     request: &FitRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<FitResponse, RequestError> {
     let home = match &request.home {
@@ -85,11 +85,14 @@ pub fn trajectory_fit(
 /// `POST /v1/forward-kinematics`: poses from measured leg lengths, warm-started sample to sample.
 pub fn forward_kinematics(
     request: &ForwardKinematicsRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<ForwardKinematicsResponse, RequestError> {
     let (design, rows, start, options) = request.to_model(limits.max_samples)?;
     let solutions = forward_kinematics_series(&design, &rows, start, &options).map_err(|(k, e)| {
+        if e == FkError::Cancelled {
+            return RequestError::Unanalysable(crate::engine::EngineError::Cancelled { t: None });
+        }
         let field = match request.lengths {
             LegLengthsDto::One(_) => "lengths".to_string(),
             LegLengthsDto::Series(_) => format!("lengths[{k}]"),
@@ -160,7 +163,7 @@ fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> 
 /// `POST /v1/dynamics`: the kinematics plus driving forces, power and no-load energy.
 pub fn dynamics(
     request: &CycleRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<DynamicsResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
@@ -176,7 +179,7 @@ pub fn dynamics(
 /// forces; errors inside the section name `crushing.<field>`.
 pub fn cycle(
     request: &CycleRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
     limits: &Limits,
 ) -> Result<CycleResponse, RequestError> {
     let input = request.to_model(limits.max_samples)?;
@@ -193,7 +196,7 @@ pub fn cycle(
 /// surveys (engine::calibration); unrecognised request fields become `unknown_field` warnings.
 pub fn calibrate(
     request: &super::CalibrateRequest,
-    ignored_fields: &[String],
+    ignored_fields: &IgnoredFields,
 ) -> Result<crate::engine::calibration::CalibrationReport, RequestError> {
     let mut report = crate::engine::calibration::calibrate(&request.to_model()?)?;
     report.warnings.extend(Warning::unknown_fields(ignored_fields));

@@ -177,12 +177,11 @@ impl SurveyDto {
             frequency,
             self.weight.unwrap_or(1.0),
         )
-        .map_err(|e| {
+        .map_err(|mut e| {
             if e.field == "cycle_frequency" {
-                ValidationError { field: frequency_field.into(), ..e }
-            } else {
-                e
+                e.field = frequency_field.into();
             }
+            e
         })
     }
 }

@@ -23,7 +23,7 @@ pub use cycle::*;
 pub use dynamics::*;
 pub use kinematics::*;
 pub use parse::{parse_json, Parsed};
-pub use problem::{Problem, RequestError};
+pub use problem::{clip, clip_message, Problem, RequestError, MAX_MESSAGE_CHARS, MAX_QUOTE_CHARS};
 pub use request::*;
 pub use size_reduction::*;
 pub use trajectory::*;

@@ -42,11 +42,46 @@ impl Problem {
             problem_type: format!("urn:crusher-cycle:problem:{slug}"),
             title: title.to_string(),
             status,
-            detail,
-            field: field.filter(|f| !f.is_empty()),
-            reason,
+            detail: clip_message(&detail),
+            field: field.filter(|f| !f.is_empty()).map(|f| clip(&f)),
+            reason: reason.map(|r| clip_message(&r)),
         }
     }
+}
+
+/// Most characters of the request quoted back in an error (a field path, a `quoted` value).
+pub const MAX_QUOTE_CHARS: usize = 100;
+/// Most characters of a whole error message.
+pub const MAX_MESSAGE_CHARS: usize = 1000;
+
+/// `s` cut to [`MAX_QUOTE_CHARS`] characters (with `…` when cut).
+pub fn clip(s: &str) -> String {
+    clip_to(s, MAX_QUOTE_CHARS)
+}
+
+fn clip_to(s: &str, max: usize) -> String {
+    match s.char_indices().nth(max) {
+        Some((i, _)) => format!("{}…", &s[..i]),
+        None => s.to_string(),
+    }
+}
+
+/// An error message with every `quoted` part (serde and our own messages quote input between
+/// backticks) cut to [`MAX_QUOTE_CHARS`] and the whole to [`MAX_MESSAGE_CHARS`]: a 1 MB string in
+/// a request never comes back in its error.
+pub fn clip_message(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(MAX_MESSAGE_CHARS + 8));
+    for (k, part) in message.split('`').enumerate() {
+        if k > 0 {
+            out.push('`');
+        }
+        // Odd parts are between backticks.
+        out.push_str(&if k % 2 == 1 { clip(part) } else { clip_to(part, MAX_MESSAGE_CHARS) });
+        if out.len() > 4 * MAX_MESSAGE_CHARS {
+            break;
+        }
+    }
+    clip_to(&out, MAX_MESSAGE_CHARS)
 }
 
 /// A request that fails whatever carried it.
@@ -114,7 +149,7 @@ impl RequestError {
 
 impl From<ValidationError> for RequestError {
     fn from(e: ValidationError) -> Self {
-        RequestError::Invalid(e)
+        EngineError::from(e).into()
     }
 }
 

@@ -544,6 +544,7 @@ impl HeightGaps {
         for s in 0..n {
             let theta = chamber.sector_angle(s);
             let cs = (theta.cos(), theta.sin());
+            crate::model::progress::work(g.len() as u64)?; // one gap root per sample (model/progress.rs)
             chamber.normal_gaps(&frames, z, cs, &mut g).map_err(|(i, e)| e.at(motion.time(i), z, theta))?;
             out.open_index[s] = (0..samples).fold(0, |best, i| if g[i] > g[best] { i } else { best });
             out.open[s] = g[out.open_index[s]];

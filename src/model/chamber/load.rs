@@ -93,6 +93,7 @@ impl CrushingLoad {
         let mut force = Vec::with_capacity(motion.len());
         let mut moment = Vec::with_capacity(motion.len());
         for (i, m) in motion.samples().iter().enumerate() {
+            crate::model::progress::work(zones.iter().map(|z| z.cells.len() as u64).sum())?; // a unit per cell (model/progress.rs)
             let t = motion.time(i);
             let phase = (t - t0).rem_euclid(period);
             let j = cycle.grid.partition_point(|&g| g - t0 < phase - 1e-9 * period);

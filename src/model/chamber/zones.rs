@@ -387,6 +387,7 @@ impl ChamberCycle {
             let mut cells = Vec::with_capacity(chamber.sectors);
             let mut wrench = vec![(Vec3::zeros(), Vec3::zeros()); n];
             for s in 0..chamber.sectors {
+                crate::model::progress::work(n as u64)?; // one cell at one sample per unit (model/progress.rs)
                 chamber
                     .cell_states_on(&frames, &bands, s, &mut states)
                     .map_err(|(i, f)| f.failure.at(motion.time(i), f.z, f.theta))?;

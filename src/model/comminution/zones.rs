@@ -204,6 +204,7 @@ impl SizeReduction {
         let mut mass_balance_error: f64 = 0.0;
         let mut energy_per_cycle: f64 = 0.0;
         for (k, zone) in self.zones.iter().enumerate() {
+            crate::model::progress::work(1 + (current.len() * current.len()) as u64 / 1024)?; // A_k c: n² flops (model/progress.rs)
             let feed_spread = Distribution::from_vector(current.clone()).spread(&self.classes);
             let energy = zone.energy(&self.pressure, feed_spread);
             if !energy.is_finite() {

@@ -156,6 +156,7 @@ fn solve(t: &[f64], q: &[Vec6], omega: f64, order: usize) -> Result<Solution, Va
     let cols = p + 6;
     let mut tri = DMatrix::<f64>::zeros(0, cols);
     for (tb, qb) in t.chunks(BLOCK_ROWS).zip(q.chunks(BLOCK_ROWS)) {
+        crate::model::progress::work(tb.len() as u64)?; // a unit per least-squares row (model/progress.rs)
         let mut stacked = DMatrix::<f64>::zeros(tri.nrows() + tb.len(), cols);
         stacked.rows_mut(0, tri.nrows()).copy_from(&tri);
         for (i, (ti, qi)) in tb.iter().zip(qb).enumerate() {
@@ -243,8 +244,10 @@ fn estimate_omega(
     let grid = |c: usize| (lo + c as f64 * delta).min(hi);
     let scores: Vec<f64> = (0..count)
         .map(|c| {
+            // A unit per 64 sample·harmonic products (model/progress.rs).
+            crate::model::progress::work(1 + (n * order) as u64 / 64)?;
             let w = grid(c);
-            (1..=order)
+            Ok((1..=order)
                 .map(|h| {
                     let (mut re, mut im) = (Vec6::zeros(), Vec6::zeros());
                     for (ti, yi) in t.iter().zip(&centred) {
@@ -254,9 +257,9 @@ fn estimate_omega(
                     }
                     re.norm_squared() + im.norm_squared()
                 })
-                .sum()
+                .sum())
         })
-        .collect();
+        .collect::<Result<_, crate::model::progress::Cancelled>>()?;
     // `f64::max` skips NaN and the fold starts at 0, so the maximum is a number, never NaN.
     if scores.iter().copied().fold(0.0, f64::max) <= 0.0 {
         return Err(ValidationError::new(
@@ -272,7 +275,8 @@ fn estimate_omega(
     peaks.truncate(SEARCH_PEAKS);
 
     // Stage 2: golden section on the order-K residual around each peak.
-    let refined: Vec<(f64, f64)> = peaks.iter().map(|&c| golden_section(t, q, order, grid(c), delta, lo)).collect();
+    let refined: Vec<(f64, f64)> =
+        peaks.iter().map(|&c| golden_section(t, q, order, grid(c), delta, lo)).collect::<Result<_, _>>()?;
     let best_rss = refined.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
     // Ties (within what p extra parameters would explain, or rounding): the largest ω, i.e. the
     // shortest period that explains the samples, is the fundamental.
@@ -288,13 +292,24 @@ fn estimate_omega(
 }
 
 /// Golden-section minimisation of the residual sum of squares over `[centre − δ, centre + δ]`:
-/// returns `(ω, RSS)`.
-fn golden_section(t: &[f64], q: &[Vec6], order: usize, centre: f64, delta: f64, lo: f64) -> (f64, f64) {
-    let rss = |w: f64| solve(t, q, w, order).map(|s| s.rss).unwrap_or(f64::INFINITY);
+/// returns `(ω, RSS)`; an ω the samples do not determine scores ∞, a cancellation is an error.
+fn golden_section(
+    t: &[f64],
+    q: &[Vec6],
+    order: usize,
+    centre: f64,
+    delta: f64,
+    lo: f64,
+) -> Result<(f64, f64), ValidationError> {
+    let rss = |w: f64| match solve(t, q, w, order) {
+        Ok(s) => Ok(s.rss),
+        Err(e) if e.is_cancelled() => Err(e),
+        Err(_) => Ok(f64::INFINITY),
+    };
     let (mut a, mut b) = ((centre - delta).max(lo * 0.5), centre + delta);
     let g = (5.0_f64.sqrt() - 1.0) / 2.0;
     let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
-    let (mut f1, mut f2) = (rss(x1), rss(x2));
+    let (mut f1, mut f2) = (rss(x1)?, rss(x2)?);
     for _ in 0..MAX_GOLDEN_ITERATIONS {
         if b - a <= OMEGA_REL_TOL * b {
             break;
@@ -304,20 +319,16 @@ fn golden_section(t: &[f64], q: &[Vec6], order: usize, centre: f64, delta: f64, 
             x2 = x1;
             f2 = f1;
             x1 = b - g * (b - a);
-            f1 = rss(x1);
+            f1 = rss(x1)?;
         } else {
             a = x1;
             x1 = x2;
             f1 = f2;
             x2 = a + g * (b - a);
-            f2 = rss(x2);
+            f2 = rss(x2)?;
         }
     }
-    if f1 <= f2 {
-        (x1, f1)
-    } else {
-        (x2, f2)
-    }
+    Ok(if f1 <= f2 { (x1, f1) } else { (x2, f2) })
 }
 
 #[cfg(test)]
