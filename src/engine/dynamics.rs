@@ -66,6 +66,9 @@ struct ForceCollector<'d> {
     leg_power: [Steps<F64x4>; LEG_COUNT],
     power: Steps<F64x4>,
     valid: Steps<Mask4>,
+    /// Some pose within the condition bound got no finite forces: they overflowed (MODEL.md §4;
+    /// a regular `J_x` solves every finite right-hand side), which is not a singular pose.
+    overflowed: bool,
 }
 
 /// One block's force columns, in time order.
@@ -74,6 +77,7 @@ struct ForceBlock {
     leg_power: [Vec<f64>; LEG_COUNT],
     power: Vec<f64>,
     valid: Vec<bool>,
+    overflowed: bool,
 }
 
 impl<'d> ForceCollector<'d> {
@@ -89,6 +93,7 @@ impl<'d> ForceCollector<'d> {
             leg_power: std::array::from_fn(|_| column()),
             power: column(),
             valid: Steps::with_capacity(samples.div_ceil(BATCH)),
+            overflowed: false,
         }
     }
 
@@ -101,6 +106,7 @@ impl<'d> ForceCollector<'d> {
         // cond(J_x) is never NaN: within the bound ⇔ not above it.
         let within = F64x4::mask_not(condition.gt(F64x4::splat(self.max_condition)));
         let valid = F64x4::mask_and(within, forces.regular);
+        self.overflowed |= F64x4::any(F64x4::mask_and(within, F64x4::mask_not(forces.regular)));
         let zero = F64x4::splat(0.0);
         let mut power = zero;
         for i in 0..LEG_COUNT {
@@ -120,6 +126,7 @@ impl<'d> ForceCollector<'d> {
             leg_power: self.leg_power.map(|c| c.into_column(count)),
             power: self.power.into_column(count),
             valid: self.valid.into_column(count),
+            overflowed: self.overflowed,
         }
     }
 }
@@ -133,6 +140,8 @@ struct ForceReducer<'d> {
     /// Keep the total power column (`power` or `power_no_load` of the spec).
     keep_power: bool,
     any_valid: bool,
+    /// Some block's forces overflowed ([`ForceCollector::overflowed`]).
+    overflowed: bool,
     non_finite: Option<EngineError>,
     last_time: f64,
     energy: EnergyIntegrator,
@@ -161,6 +170,7 @@ impl<'d> ForceReducer<'d> {
             spec: *spec,
             keep_power,
             any_valid: false,
+            overflowed: false,
             non_finite: None,
             last_time: start,
             energy: EnergyIntegrator::default(),
@@ -180,8 +190,9 @@ impl<'d> ForceReducer<'d> {
 
     /// Reduce the next block; `kinematics` is the same block's kinematic columns.
     fn add(&mut self, block: ForceBlock, kinematics: &KinematicsBlock) {
-        let ForceBlock { force, leg_power, power, valid } = block;
+        let ForceBlock { force, leg_power, power, valid, overflowed } = block;
         let t = &kinematics.t;
+        self.overflowed |= overflowed;
         self.any_valid |= valid.iter().any(|v| *v);
         if self.non_finite.is_none() {
             let columns = (0..LEG_COUNT)
@@ -238,6 +249,9 @@ impl<'d> ForceReducer<'d> {
     /// The dynamics series over `kinematics` (the reduced kinematics of the same samples); the
     /// dynamics warnings are appended to its summary's.
     fn finish(self, mut kinematics: KinematicsSeries) -> Result<DynamicsSeries, EngineError> {
+        if self.overflowed {
+            return Err(EngineError::NonFinite { quantity: "legs.force".to_string(), t: None });
+        }
         if !self.any_valid {
             return Err(EngineError::Singular { max_condition: self.max_condition });
         }

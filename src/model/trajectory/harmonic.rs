@@ -22,11 +22,21 @@ pub struct Harmonic {
 }
 
 impl Harmonic {
-    /// Field paths in errors are relative to the `harmonic` object. `cos` and `sin` may differ in
-    /// length: the missing rows are zero.
+    /// Field paths in errors are relative to the `harmonic` object. `cos` and `sin` have one row
+    /// per harmonic each, so the same number of rows (MODEL.md §2).
     pub fn new(omega: f64, mean: Vec6, cos: Vec<Vec6>, sin: Vec<Vec6>) -> Result<Self, ValidationError> {
         non_negative("omega", omega)?;
         finite_slice("mean", mean.as_slice())?;
+        if cos.len() != sin.len() {
+            return Err(ValidationError::new(
+                "sin",
+                format!(
+                    "must have as many rows as `cos` (one per harmonic; write 0 for a missing term): {} rows of cos, {} of sin",
+                    cos.len(),
+                    sin.len()
+                ),
+            ));
+        }
         for (name, rows) in [("cos", &cos), ("sin", &sin)] {
             if rows.len() > MAX_HARMONICS {
                 return Err(ValidationError::new(
@@ -89,7 +99,7 @@ mod tests {
             1.7,
             Vec6::new(0.0, 0.1, 0.45, 0.0, 0.01, 0.0),
             vec![Vec6::new(0.01, 0.0, 0.002, 0.03, 0.0, 0.01), Vec6::repeat(0.001)],
-            vec![Vec6::new(0.0, -0.02, 0.0, 0.0, 0.04, -0.05)],
+            vec![Vec6::new(0.0, -0.02, 0.0, 0.0, 0.04, -0.05), Vec6::zeros()],
         )
         .unwrap();
         let (t, dt) = (0.83, 1e-5);
@@ -126,7 +136,14 @@ mod tests {
     #[test]
     fn names_the_bad_coefficient() {
         let e =
-            Harmonic::new(1.0, Vec6::zeros(), vec![Vec6::new(0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0)], vec![]).unwrap_err();
+            Harmonic::new(1.0, Vec6::zeros(), vec![Vec6::new(0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0)], vec![Vec6::zeros()])
+                .unwrap_err();
         assert_eq!(e.field, "cos[0][3]");
+    }
+
+    #[test]
+    fn cos_and_sin_have_as_many_rows() {
+        let e = Harmonic::new(1.0, Vec6::zeros(), vec![Vec6::zeros(); 2], vec![Vec6::zeros()]).unwrap_err();
+        assert_eq!(e.field, "sin");
     }
 }

@@ -1,0 +1,134 @@
+#!/usr/bin/env bash
+# Issue #19 bounds on the release binary (not a test: it measures; loopback only; bounded in time,
+# about 2 minutes):
+#   1. CPU after a 504: the loaded example at 21,000 samples with --timeout-ms 1000; CPU time the
+#      process uses after the 504 arrives (should be ≤ ~100 ms: the work stops at its next check).
+#   2. CPU after a disconnect: the same request, the client closes its socket after 1 s.
+#   3. SIGTERM with --drain-timeout-s 2 during a chamber request: time until the process exits.
+#   4. Peak resident memory of a request with 1,000,000 unknown keys, and resident memory 6 s later
+#      (freed heap is returned every 5 s).
+#   5. A bounded soak: 20 s of mixed heavy (504) and light requests, then 3 s of light ones: the
+#      503s after the heavy ones end, and resident memory against the baseline.
+#
+#   scripts/bounds.sh                     # BIN defaults to target/release/crusher-cycle (built when missing)
+# Needs python3 (standard library only) and curl. Figures go to docs/OPERATIONS.md by hand.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+. scripts/lib.sh
+
+BIN=${BIN:-target/release/crusher-cycle}
+[ -x "$BIN" ] || cargo build --release --locked --bin crusher-cycle
+work=$(mktemp -d)
+
+curl_example() { curl -fsS "$BASE_URL/v1/examples/loaded" -o "$work/loaded.json"; }
+
+run_python() {
+    SERVER_PID=$SERVER_PID BASE_URL=$BASE_URL WORK=$work python3 - "$@" <<'PY'
+import http.client, json, os, socket, sys, threading, time
+from urllib.parse import urlparse
+
+pid = int(os.environ["SERVER_PID"]); url = urlparse(os.environ["BASE_URL"]); work = os.environ["WORK"]
+TICK = os.sysconf("SC_CLK_TCK")
+
+def cpu_s():
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK  # utime + stime
+
+def status(key):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) / 1024  # MiB
+    return float("nan")
+
+def post(path, body, timeout=60):
+    c = http.client.HTTPConnection(url.hostname, url.port, timeout=timeout)
+    c.request("POST", path, body=body, headers={"Content-Type": "application/json"})
+    r = c.getresponse(); data = r.read(); c.close()
+    return r.status, data
+
+def heavy(samples=21000):
+    req = json.load(open(f"{work}/loaded.json"))
+    t0 = req["time"]["start"]; step = req["time"]["step"]
+    req["time"] = {"start": t0, "end": t0 + step * (samples - 1), "step": step}
+    return json.dumps(req).encode()
+
+def cpu_after(mark, window=2.0):
+    """CPU seconds used from `mark` until `window` s later (the process is otherwise idle)."""
+    c0 = cpu_s(); time.sleep(window); return cpu_s() - c0
+
+mode = sys.argv[1]
+if mode == "timeout":
+    body = heavy()
+    t = time.monotonic(); s, _ = post("/v1/cycle", body); dt = time.monotonic() - t
+    used = cpu_after(time.monotonic())
+    print(f"504 case: status {s} after {dt:.2f} s; CPU used in the 2 s after the answer: {used*1000:.0f} ms")
+elif mode == "disconnect":
+    body = heavy()
+    sock = socket.create_connection((url.hostname, url.port))
+    sock.sendall(b"POST /v1/cycle HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n" % len(body) + body)
+    time.sleep(1.0)
+    busy = cpu_s(); time.sleep(0.2); rate = (cpu_s() - busy) / 0.2
+    sock.close()
+    used = cpu_after(time.monotonic())
+    print(f"disconnect case: CPU rate while computing {rate:.2f} cores; CPU used in the 2 s after the close: {used*1000:.0f} ms")
+elif mode == "drain":
+    body = heavy(60000)
+    result = {}
+    def call():
+        try: result["status"] = post("/v1/cycle", body)[0]
+        except Exception as e: result["status"] = f"dropped ({type(e).__name__})"
+    th = threading.Thread(target=call, daemon=True); th.start()
+    time.sleep(1.0)
+    t = time.monotonic(); os.kill(pid, 15)
+    while os.path.exists(f"/proc/{pid}") and open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z":
+        if time.monotonic() - t > 20: break
+        time.sleep(0.01)
+    print(f"SIGTERM with --drain-timeout-s 2: process gone {time.monotonic() - t:.2f} s after the signal; client saw {result.get('status', 'nothing yet')}")
+elif mode == "keys":
+    base = status("VmRSS")
+    req = json.load(open(f"{work}/loaded.json"))
+    req["time"]["end"] = req["time"]["start"] + 100 * req["time"]["step"]
+    for k in range(1_000_000): req[f"x{k}"] = 0
+    body = json.dumps(req).encode(); del req
+    s, data = post("/v1/kinematics", body)
+    peak = status("VmHWM"); after = status("VmRSS"); time.sleep(6); later = status("VmRSS")
+    print(f"1,000,000 unknown keys: body {len(body)/1e6:.1f} MB, status {s}, answer {len(data)/1e3:.1f} kB; RSS before {base:.0f} MiB, "
+          f"peak {peak:.0f} MiB, right after {after:.0f} MiB, 6 s later {later:.0f} MiB")
+elif mode == "soak":
+    light = json.dumps(json.load(open(f"{work}/loaded.json"))).encode()  # the loaded example as it is
+    body = heavy(); base = status("VmRSS"); stop = time.monotonic() + 20; counts = {}
+    lock = threading.Lock()
+    def loop(b, tag):
+        while time.monotonic() < stop:
+            try: s, _ = post("/v1/cycle", b)
+            except Exception: s = "err"
+            with lock: counts[(tag, s)] = counts.get((tag, s), 0) + 1
+    threads = [threading.Thread(target=loop, args=(body, "heavy")) for _ in range(4)] + \
+              [threading.Thread(target=loop, args=(light, "light")) for _ in range(2)]
+    for th in threads: th.start()
+    for th in threads: th.join()
+    peak = status("VmRSS")
+    after = {}; end = time.monotonic() + 3
+    while time.monotonic() < end:
+        s, _ = post("/v1/cycle", light); after[s] = after.get(s, 0) + 1
+    time.sleep(6); later = status("VmRSS")
+    print(f"soak (20 s, 4 heavy + 2 light clients, max-concurrent 4): {dict(sorted((f'{k[0]} {k[1]}', v) for k, v in counts.items()))}")
+    print(f"  the 3 s after: {after}; RSS baseline {base:.0f} MiB, at the end {peak:.0f} MiB, 6 s later {later:.0f} MiB")
+PY
+}
+
+echo "== $(date -u +%FT%TZ) on $(nproc) cores, $BIN"
+start_server "$BIN" --timeout-ms 1000 --max-concurrent 4
+curl_example
+run_python timeout
+run_python disconnect
+run_python keys
+run_python soak
+stop_server
+
+start_server "$BIN" --drain-timeout-s 2 --timeout-ms 60000
+run_python drain
+SERVER_PID=""
+grep -o '"message":"[^"]*drain[^"]*"' "$SERVER_LOG" || true
