@@ -65,9 +65,12 @@ async fn a_long_string_is_not_echoed_whole_in_the_error() {
     assert!(reply.raw.len() < 4000, "a {} byte error", reply.raw.len());
 }
 
+/// A change to a request.
+type Mutation = fn(&mut Value);
+
 #[tokio::test]
 async fn too_many_items_name_the_field() {
-    let cases: [(&str, fn(&mut Value)); 3] = [
+    let cases: [(&str, Mutation); 3] = [
         ("design.actuator.stroke", |b| b["design"]["actuator"]["stroke"] = json!([0.5, 0.8, 0.9])),
         ("design.base_joints", |b| {
             let joints = b["design"]["base_joints"].as_array_mut().unwrap();
