@@ -56,7 +56,7 @@ fn chamber_zones_and_gaps_stop_once_cancelled() {
     let levels = dto["profile_levels"].as_u64().unwrap_or(5) as usize;
     let period = engine::period(&input).unwrap();
     let ((stopped, at), (done, whole)) =
-        cancelled_and_not(|| ChamberPeriod::new(&input, &chamber, period, gravity, levels));
+        cancelled_and_not(|| ChamberPeriod::new(&input, &chamber, period, gravity, levels, &PressureLaw::default()));
     assert!(stopped.unwrap_err().is_cancelled());
     assert!(done.is_ok());
     assert_stopped_early(at, whole, 1);
@@ -66,8 +66,8 @@ fn chamber_zones_and_gaps_stop_once_cancelled() {
 fn crushing_load_stops_once_cancelled() {
     let (input, chamber, _) = loaded();
     let period = engine::period(&input).unwrap();
-    let chamber_period = ChamberPeriod::new(&input, &chamber, period, 9.80665, 5).unwrap();
     let law = PressureLaw::default();
+    let chamber_period = ChamberPeriod::new(&input, &chamber, period, 9.80665, 5, &law).unwrap();
     let cells: u64 = chamber_period.cycle.zones.iter().map(|z| z.cells.len() as u64).sum();
     let ((stopped, at), (done, whole)) = cancelled_and_not(|| chamber_period.load(&input, &chamber, &law, &[]));
     assert!(matches!(stopped, Err(LoadError::Chamber(ref v)) if v.is_cancelled()), "{stopped:?}");
