@@ -33,10 +33,11 @@ pub const X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 pub const MAX_REQUEST_ID_LEN: usize = 128;
 
 /// The Content-Security-Policy of the HTML pages (Swagger UI at `/docs/`, the page at `/ui/`):
-/// everything from this origin only, no inline script or style, never framed. Swagger UI's
+/// everything from this origin only, no inline script, no inline style but the one Swagger UI
+/// applies (allowed by its hash, measured in headless Chromium), never framed. Swagger UI's
 /// stylesheet draws its icons as `data:` SVG images.
 pub const CONTENT_SECURITY_POLICY: &str =
-    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; \
+    "default-src 'self'; script-src 'self'; style-src 'self' 'sha256-RL3ie0nH+Lzz2YNqQN83mnU0J1ot4QL7b99vMdIX99w='; img-src 'self' data:; \
      connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 
 /// At most one "overloaded" log line per this many seconds (a 503 storm would flood the logs).
