@@ -58,8 +58,10 @@ fn chamber_zones_and_gaps_stop_once_cancelled() {
     let ((stopped, at), (done, whole)) =
         cancelled_and_not(|| ChamberPeriod::new(&input, &chamber, period, gravity, levels, &PressureLaw::default()));
     assert!(stopped.unwrap_err().is_cancelled());
-    assert!(done.is_ok());
-    assert_stopped_early(at, whole, 1);
+    // The gaps and cell states run four samples in lockstep over the period: a step is one
+    // sector (or gap height) over every sample of the period.
+    let step = done.expect("analysable").motion.period_len() as u64;
+    assert_stopped_early(at, whole, step);
 }
 
 #[test]
