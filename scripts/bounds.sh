@@ -49,9 +49,13 @@ def post(path, body, timeout=60):
     return r.status, data
 
 def heavy(samples=21000):
+    """The loaded example over `samples` samples, summary only (the answer size never binds). The
+    step is detuned from T/400 so no sample falls on the phase of a chamber-grid sample: the
+    crushing wrench is evaluated afresh at every one (seconds of work, not a reuse)."""
     req = json.load(open(f"{work}/loaded.json"))
-    t0 = req["time"]["start"]; step = req["time"]["step"]
+    t0 = req["time"]["start"]; step = req["time"]["step"] * 1.0001
     req["time"] = {"start": t0, "end": t0 + step * (samples - 1), "step": step}
+    req["output"] = {"fields": ["summary", "energy"]}
     return json.dumps(req).encode()
 
 def cpu_after(mark, window=2.0):
@@ -68,13 +72,14 @@ elif mode == "disconnect":
     body = heavy()
     sock = socket.create_connection((url.hostname, url.port))
     sock.sendall(b"POST /v1/cycle HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n" % len(body) + body)
-    time.sleep(1.0)
+    # Close before the 1 s timeout would cancel the work itself: the disconnect must stop it.
+    time.sleep(0.5)
     busy = cpu_s(); time.sleep(0.2); rate = (cpu_s() - busy) / 0.2
     sock.close()
     used = cpu_after(time.monotonic())
     print(f"disconnect case: CPU rate while computing {rate:.2f} cores; CPU used in the 2 s after the close: {used*1000:.0f} ms")
 elif mode == "drain":
-    body = heavy(60000)
+    body = heavy(21000)  # seconds of work; 60,000 samples exceed the chamber's work cap (a 422)
     result = {}
     def call():
         try: result["status"] = post("/v1/cycle", body)[0]
