@@ -328,30 +328,8 @@ pub fn run_dynamics(
     if let Some(w) = external {
         check_wrench_count(input, w)?;
     }
-    let mut kinematics = KinematicsReducer::new(input, spec);
-    let mut forces = ForceReducer::new(input, spec, spec.power);
-    for samples in blocks(input.time.count) {
-        let mut kin_block = KinematicsCollector::for_block(input, samples.clone());
-        let mut force_block = ForceCollector::new(input, samples.len());
-        with_widest_lanes(
-            #[inline(always)]
-            || {
-                for_each_batch(
-                    input,
-                    samples.clone(),
-                    #[inline(always)]
-                    |batch, state, kin| {
-                        let condition = kin_block.push(state, kin);
-                        force_block.push(state, kin, condition, &batch_wrench(batch, external));
-                    },
-                )
-            },
-        )?;
-        let kin_block = kin_block.finish();
-        forces.add(force_block.finish(), &kin_block);
-        kinematics.add(kin_block);
-    }
-    forces.finish(kinematics.finish()?)
+    let [forces] = run_force_passes(input, [external], [spec.power], spec)?;
+    Ok(forces)
 }
 
 /// Loaded and no-load dynamics of the cycle in one pass over the grid: the kinematics and
@@ -364,13 +342,24 @@ pub fn run_loaded_dynamics(
     spec: &SeriesSpec,
 ) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
     check_wrench_count(input, load)?;
+    let [loaded, no_load] = run_force_passes(input, [Some(load), None], [spec.power, spec.power_no_load], spec)?;
+    Ok((loaded, no_load))
+}
+
+/// The grid block by block: the kinematics and cond(J_x) once per sample, then `N` force runs,
+/// run `i` under the wrenches `external[i]` (one per sample; `None` = no load), keeping its total
+/// power where `keep_power[i]`. Every run carries the same kinematic columns.
+fn run_force_passes<const N: usize>(
+    input: &CycleInput,
+    external: [Option<&[Wrench]>; N],
+    keep_power: [bool; N],
+    spec: &SeriesSpec,
+) -> Result<[DynamicsSeries; N], EngineError> {
     let mut kinematics = KinematicsReducer::new(input, spec);
-    let mut loaded = ForceReducer::new(input, spec, spec.power);
-    let mut no_load = ForceReducer::new(input, spec, spec.power_no_load);
+    let mut forces = keep_power.map(|keep| ForceReducer::new(input, spec, keep));
     for samples in blocks(input.time.count) {
         let mut kin_block = KinematicsCollector::for_block(input, samples.clone());
-        let (mut loaded_block, mut no_load_block) =
-            (ForceCollector::new(input, samples.len()), ForceCollector::new(input, samples.len()));
+        let mut force_blocks: [ForceCollector; N] = std::array::from_fn(|_| ForceCollector::new(input, samples.len()));
         with_widest_lanes(
             #[inline(always)]
             || {
@@ -380,19 +369,31 @@ pub fn run_loaded_dynamics(
                     #[inline(always)]
                     |batch, state, kin| {
                         let condition = kin_block.push(state, kin);
-                        loaded_block.push(state, kin, condition, &batch_wrench(batch, Some(load)));
-                        no_load_block.push(state, kin, condition, &Wrench::default());
+                        for (block, external) in force_blocks.iter_mut().zip(external) {
+                            block.push(state, kin, condition, &batch_wrench(batch, external));
+                        }
                     },
                 )
             },
         )?;
         let kin_block = kin_block.finish();
-        loaded.add(loaded_block.finish(), &kin_block);
-        no_load.add(no_load_block.finish(), &kin_block);
+        for (reducer, block) in forces.iter_mut().zip(force_blocks) {
+            reducer.add(block.finish(), &kin_block);
+        }
         kinematics.add(kin_block);
     }
     let kinematics = kinematics.finish()?;
-    Ok((loaded.finish(kinematics.clone())?, no_load.finish(kinematics)?))
+    // Every run but the last gets a copy of the kinematic columns; the last takes them.
+    let mut series = Vec::with_capacity(N);
+    let mut reducers = forces.into_iter();
+    let last = reducers.next_back();
+    for reducer in reducers {
+        series.push(reducer.finish(kinematics.clone())?);
+    }
+    if let Some(reducer) = last {
+        series.push(reducer.finish(kinematics)?);
+    }
+    Ok(series.try_into().unwrap_or_else(|_| unreachable!("one series per force run")))
 }
 
 /// The batch's wrenches from one per sample (`None` = no load).
