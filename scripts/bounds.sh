@@ -11,12 +11,14 @@
 #      503s after the heavy ones end, and resident memory against the baseline.
 #
 #   scripts/bounds.sh                     # BIN defaults to target/release/crusher-cycle (built when missing)
+#   MODES="keys soak" scripts/bounds.sh   # only some checks (default: all of them)
 # Needs python3 (standard library only) and curl. Figures go to docs/OPERATIONS.md by hand.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/lib.sh
 
 BIN=${BIN:-target/release/crusher-cycle}
+MODES=${MODES:-timeout disconnect keys soak drain}
 [ -x "$BIN" ] || cargo build --release --locked --bin crusher-cycle
 work=$(mktemp -d)
 
@@ -41,6 +43,26 @@ def status(key):
             if line.startswith(key + ":"):
                 return int(line.split()[1]) / 1024  # MiB
     return float("nan")
+
+def status_raw(key):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith(key + ":"):
+                return line.split()[1]
+    return "?"
+
+def resident_by_mapping():
+    """Resident KiB per kind of mapping (heap, stack, anonymous, the binary, libraries)."""
+    sizes = {}; name = None
+    with open(f"/proc/{pid}/smaps") as f:
+        for line in f:
+            head = line.split()
+            if len(head) >= 5 and "-" in head[0] and ":" not in head[0]:
+                name = head[5] if len(head) > 5 else "[anon]"
+                name = os.path.basename(name) if name.startswith("/") else name
+            elif head and head[0] == "Rss:":
+                sizes[name] = sizes.get(name, 0) + int(head[1])
+    return sorted(sizes.items(), key=lambda kv: -kv[1])
 
 def post(path, body, timeout=60):
     c = http.client.HTTPConnection(url.hostname, url.port, timeout=timeout)
@@ -118,22 +140,27 @@ elif mode == "soak":
     after = {}; end = time.monotonic() + 3
     while time.monotonic() < end:
         s, _ = post("/v1/cycle", light); after[s] = after.get(s, 0) + 1
-    time.sleep(6); later = status("VmRSS")
+    time.sleep(6); later = status("VmRSS"); threads6 = status_raw("Threads")
+    time.sleep(10); latest = status("VmRSS"); threads16 = status_raw("Threads")
     print(f"soak (20 s, 4 heavy + 2 light clients, max-concurrent 4): {dict(sorted((f'{k[0]} {k[1]}', v) for k, v in counts.items()))}")
-    print(f"  the 3 s after: {after}; RSS baseline {base:.0f} MiB, at the end {peak:.0f} MiB, 6 s later {later:.0f} MiB")
+    print(f"  the 3 s after: {after}; RSS baseline {base:.0f} MiB, at the end {peak:.0f} MiB, 6 s later {later:.0f} MiB "
+          f"({threads6} threads), 16 s later {latest:.0f} MiB ({threads16} threads; idle blocking threads exit after 10 s)")
+    print("  resident by mapping 16 s later (largest first, MiB): " + ", ".join(f"{name} {kib/1024:.1f}" for name, kib in resident_by_mapping()[:6]))
 PY
 }
 
 echo "== $(date -u +%FT%TZ) on $(nproc) cores, $BIN"
+wants() { [[ " $MODES " == *" $1 "* ]]; }
 start_server "$BIN" --timeout-ms 1000 --max-concurrent 4
 curl_example
-run_python timeout
-run_python disconnect
-run_python keys
-run_python soak
+for mode in timeout disconnect keys soak; do
+    if wants $mode; then run_python $mode; fi
+done
 stop_server
 
-start_server "$BIN" --drain-timeout-s 2 --timeout-ms 60000
-run_python drain
-SERVER_PID=""
-grep -o '"message":"[^"]*drain[^"]*"' "$SERVER_LOG" || true
+if wants drain; then
+    start_server "$BIN" --drain-timeout-s 2 --timeout-ms 60000
+    run_python drain
+    SERVER_PID=""
+    grep -o '"message":"[^"]*drain[^"]*"' "$SERVER_LOG" || true
+fi
