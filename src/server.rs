@@ -35,6 +35,7 @@ const RUNTIME_SHUTDOWN: Duration = Duration::from_millis(300);
 /// Blocking entry point of `serve`: builds the runtime and runs until a shutdown signal.
 pub fn main(args: ServeArgs) {
     telemetry::init(args.log_format);
+    allocator::fix_thresholds();
     let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {
@@ -301,18 +302,51 @@ impl AsyncWrite for Tracked {
 /// How often freed heap memory is handed back to the system (`return_memory`).
 const TRIM_INTERVAL: Duration = Duration::from_secs(5);
 
-/// glibc keeps the pages of freed large requests in its arenas (a 1 M-key body left ~1.9 GB
-/// resident); `malloc_trim` returns them. Elsewhere (musl, macOS) this does nothing.
+/// Every `TRIM_INTERVAL`, free heap pages go back to the system (`allocator::trim`).
 async fn return_memory() {
     loop {
         tokio::time::sleep(TRIM_INTERVAL).await;
+        let _ = tokio::task::spawn_blocking(allocator::trim).await;
+    }
+}
+
+/// glibc's allocator, kept from holding freed memory (docs/OPERATIONS.md "Measured bounds").
+/// Elsewhere (musl, macOS) both functions do nothing.
+mod allocator {
+    /// Allocations from this size (bytes) are their own mappings, unmapped when freed.
+    const MMAP_THRESHOLD: i32 = 1 << 20;
+    /// Free memory above the top of an arena beyond this size (bytes) is returned at once.
+    const TRIM_THRESHOLD: i32 = 1 << 20;
+
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    extern "C" {
+        fn mallopt(param: std::os::raw::c_int, value: std::os::raw::c_int) -> std::os::raw::c_int;
+        fn malloc_trim(pad: usize) -> std::os::raw::c_int;
+    }
+
+    /// Fixed thresholds instead of glibc's dynamic ones: after one large request (a 14 MB body)
+    /// glibc raises both to that size, and the thread arenas then kept ~7 MiB each after a soak
+    /// (33 MiB over the baseline), which `malloc_trim` cannot return (it trims only the main
+    /// arena's top).
+    pub fn fix_thresholds() {
         #[cfg(all(target_os = "linux", target_env = "gnu"))]
         {
-            extern "C" {
-                fn malloc_trim(pad: usize) -> std::os::raw::c_int;
+            const M_TRIM_THRESHOLD: std::os::raw::c_int = -1;
+            const M_MMAP_THRESHOLD: std::os::raw::c_int = -3;
+            // SAFETY: mallopt only sets allocator parameters; called before any thread starts.
+            unsafe {
+                mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD);
+                mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD);
             }
-            // SAFETY: malloc_trim only releases free pages; it takes the allocator's own locks.
-            let _ = tokio::task::spawn_blocking(|| unsafe { malloc_trim(0) }).await;
+        }
+    }
+
+    /// Return the free pages inside every arena (a 1 M-key body left ~1.9 GB resident without it).
+    pub fn trim() {
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        // SAFETY: malloc_trim only releases free pages; it takes the allocator's own locks.
+        unsafe {
+            malloc_trim(0);
         }
     }
 }
