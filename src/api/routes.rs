@@ -327,8 +327,17 @@ where
     let span = tracing::Span::current();
     let metrics = state.metrics.clone();
     let cancelled = flag.clone();
+    // A long grid may take more threads, each from the same slots (engine/blocks.rs).
+    let slots = state.heavy.clone();
+    let budget: progress::ThreadBudget = std::sync::Arc::new(move |wanted: usize| {
+        let free = slots.available_permits().min(wanted);
+        match slots.clone().try_acquire_many_owned(free as u32) {
+            Ok(permits) if free > 0 => (free, Box::new(permits) as progress::ThreadGrant),
+            _ => (0, Box::new(())),
+        }
+    });
     let task = tokio::task::spawn_blocking(move || {
-        let (result, counts) = progress::track(flag, || span.in_scope(work));
+        let (result, counts) = progress::track_with_budget(flag, budget, || span.in_scope(work));
         metrics.add_samples(counts.samples);
         // The slot is held until the work has really stopped (every long loop checks the flag
         // at bounded intervals, model/progress.rs), so abandoned work never oversubscribes the CPU.

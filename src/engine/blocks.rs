@@ -5,15 +5,90 @@
 //! length (issue 13). Block boundaries depend on the sample count alone, never on load or cores.
 
 use std::ops::Range;
+use std::sync::mpsc;
+
+use super::progress;
+use super::EngineError;
 
 /// Samples per block. A grid of at most this many samples is one block; the lanes of a block
 /// walk four contiguous runs of it (kinematics.rs `Batch`).
-pub const BLOCK_SAMPLES: usize = 8192;
+pub const BLOCK_SAMPLES: usize = 4096;
 
 /// The blocks of a grid of `count` samples, in time order.
 pub(super) fn blocks(count: usize) -> impl Iterator<Item = Range<usize>> {
     (0..count.div_ceil(BLOCK_SAMPLES)).map(move |b| b * BLOCK_SAMPLES..((b + 1) * BLOCK_SAMPLES).min(count))
 }
+
+/// Compute every block of a grid of `count` samples and `reduce` the results in time order.
+///
+/// Blocks are independent (each starts its own cond(J_x) tracker), so with more than one block
+/// they are computed on up to [`MAX_THREADS`] threads, as many as [`progress::extra_threads`]
+/// grants (issue 18): worker `w` of `n` takes the blocks `b ≡ w (mod n)` and hands each one
+/// over when the reducer is ready for it, so at most one finished block per thread waits.
+/// The reduction runs on this thread in time order: the answer is the same bit for bit on any
+/// number of threads, and an error is the first block's in time order, as on one thread.
+pub(super) fn for_each_block<T: Send>(
+    count: usize,
+    compute: impl Fn(Range<usize>) -> Result<T, EngineError> + Sync,
+    mut reduce: impl FnMut(T),
+) -> Result<(), EngineError> {
+    let block_count = count.div_ceil(BLOCK_SAMPLES);
+    let (extra, _grant) = match block_count {
+        0 | 1 => (0, None),
+        n => {
+            let (extra, grant) = progress::extra_threads((n - 1).min(MAX_THREADS - 1));
+            (extra, Some(grant))
+        }
+    };
+    if extra == 0 {
+        for samples in blocks(count) {
+            reduce(compute(samples)?);
+        }
+        return Ok(());
+    }
+    let threads = extra + 1;
+    let block = |b: usize| b * BLOCK_SAMPLES..((b + 1) * BLOCK_SAMPLES).min(count);
+    let flag = progress::current_flag();
+    std::thread::scope(|scope| {
+        let workers: Vec<mpsc::Receiver<_>> = (1..threads)
+            .map(|w| {
+                // Rendezvous: a worker's finished block waits until the reducer takes it.
+                let (sender, receiver) = mpsc::sync_channel(0);
+                let (flag, compute) = (flag.clone(), &compute);
+                scope.spawn(move || {
+                    for b in (w..block_count).step_by(threads) {
+                        let (result, counts) = progress::track(flag.clone(), || compute(block(b)));
+                        let failed = result.is_err();
+                        // The reducer stopped (an earlier block failed): nothing more is wanted.
+                        if sender.send((result, counts)).is_err() || failed {
+                            return;
+                        }
+                    }
+                });
+                receiver
+            })
+            .collect();
+        for b in 0..block_count {
+            let result = match b % threads {
+                0 => compute(block(b)),
+                w => match workers[w - 1].recv() {
+                    Ok((result, counts)) => {
+                        progress::credit(counts);
+                        result
+                    }
+                    // A worker ends early only after sending a failure, so this is its panic,
+                    // which the scope passes on.
+                    Err(_) => panic!("a block worker thread panicked"),
+                },
+            };
+            reduce(result?);
+        }
+        Ok(())
+    })
+}
+
+/// Most threads one analysis uses: beyond 4 the blocks' reduction on one thread binds.
+pub const MAX_THREADS: usize = 4;
 
 /// What an analysis returns of its time series: every `every`-th sample (the first, then every
 /// k-th) of the columns selected. Summaries and energies always cover every sample.
@@ -88,6 +163,33 @@ impl SeriesSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// On four threads every block is computed once, reduced in time order, under the flag of
+    /// the computation (the workers see it raised) and with its work counted here.
+    #[test]
+    fn threaded_blocks_are_reduced_in_order_under_the_callers_flag() {
+        use crate::model::progress::{self, CancelFlag};
+        let count = 9 * BLOCK_SAMPLES + 5;
+        let flag = CancelFlag::new();
+        flag.cancel();
+        let budget: progress::ThreadBudget = std::sync::Arc::new(|wanted: usize| (wanted.min(3), Box::new(())));
+        let threads = std::sync::Mutex::new(std::collections::HashSet::new());
+        let (result, counts) = progress::track_with_budget(flag, budget, || {
+            let mut reduced = Vec::new();
+            let compute = |samples: Range<usize>| {
+                threads.lock().unwrap().insert(std::thread::current().id());
+                let _ = progress::work(1);
+                Ok((samples, progress::current_flag().is_cancelled()))
+            };
+            for_each_block(count, compute, |block| reduced.push(block))?;
+            Ok::<_, EngineError>(reduced)
+        });
+        let reduced = result.unwrap();
+        assert_eq!(reduced.iter().map(|(r, _)| r.clone()).collect::<Vec<_>>(), blocks(count).collect::<Vec<_>>());
+        assert!(reduced.iter().all(|(_, raised)| *raised), "a worker ran without the caller's flag");
+        assert_eq!(threads.lock().unwrap().len(), 4);
+        assert_eq!(counts.work, 10, "every block's work is credited to the caller");
+    }
 
     #[test]
     fn blocks_cover_the_grid_once_in_order() {

@@ -1,7 +1,9 @@
 //! Driving forces, power and no-load energy of a whole cycle (MODEL.md §4–5), built on the
 //! kinematics collector: the kinematic columns are collected once, by [`KinematicsCollector`].
 
-use super::blocks::{blocks, SeriesSpec};
+use std::ops::Range;
+
+use super::blocks::{for_each_block, SeriesSpec};
 use super::columns::{self, Steps};
 use super::kinematics::{for_each_batch, Batch, KinematicsBlock, KinematicsReducer, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
@@ -357,7 +359,7 @@ fn run_force_passes<const N: usize>(
 ) -> Result<[DynamicsSeries; N], EngineError> {
     let mut kinematics = KinematicsReducer::new(input, spec);
     let mut forces = keep_power.map(|keep| ForceReducer::new(input, spec, keep));
-    for samples in blocks(input.time.count) {
+    let compute = |samples: Range<usize>| {
         let mut kin_block = KinematicsCollector::for_block(input, samples.clone());
         let mut force_blocks: [ForceCollector; N] = std::array::from_fn(|_| ForceCollector::new(input, samples.len()));
         with_widest_lanes(
@@ -376,12 +378,14 @@ fn run_force_passes<const N: usize>(
                 )
             },
         )?;
-        let kin_block = kin_block.finish();
+        Ok((kin_block.finish(), force_blocks.map(ForceCollector::finish)))
+    };
+    for_each_block(input.time.count, compute, |(kin_block, force_blocks)| {
         for (reducer, block) in forces.iter_mut().zip(force_blocks) {
-            reducer.add(block.finish(), &kin_block);
+            reducer.add(block, &kin_block);
         }
         kinematics.add(kin_block);
-    }
+    })?;
     let kinematics = kinematics.finish()?;
     // Every run but the last gets a copy of the kinematic columns; the last takes them.
     let mut series = Vec::with_capacity(N);

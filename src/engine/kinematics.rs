@@ -2,7 +2,7 @@
 
 use std::ops::Range;
 
-use super::blocks::{blocks, SeriesSpec};
+use super::blocks::{for_each_block, SeriesSpec};
 use super::columns::{self, Steps};
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
@@ -384,7 +384,7 @@ impl<'d> KinematicsReducer<'d> {
 /// the series `spec` selects, and the summary over every sample.
 pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<KinematicsSeries, EngineError> {
     let mut reducer = KinematicsReducer::new(input, spec);
-    for samples in blocks(input.time.count) {
+    let compute = |samples: Range<usize>| {
         let mut collector = KinematicsCollector::for_block(input, samples.clone());
         with_widest_lanes(
             #[inline(always)]
@@ -399,8 +399,9 @@ pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<Kinematic
                 )
             },
         )?;
-        reducer.add(collector.finish());
-    }
+        Ok(collector.finish())
+    };
+    for_each_block(input.time.count, compute, |block| reducer.add(block))?;
     reducer.finish()
 }
 

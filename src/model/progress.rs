@@ -82,14 +82,68 @@ pub struct Counts {
     pub work: u64,
 }
 
+/// Extra threads granted to a tracked computation; they are given back when this is dropped.
+pub type ThreadGrant = Box<dyn Send>;
+
+/// Grants up to the asked number of extra threads (the count granted and its guard): the owner
+/// of a computation shares them with its own concurrency limit (the server's analysis slots).
+pub type ThreadBudget = Arc<dyn Fn(usize) -> (usize, ThreadGrant) + Send + Sync>;
+
 thread_local! {
     static SAMPLES: Cell<u64> = const { Cell::new(0) };
     static WORK: Cell<u64> = const { Cell::new(0) };
     static FLAG: RefCell<Option<CancelFlag>> = const { RefCell::new(None) };
+    static BUDGET: RefCell<Option<ThreadBudget>> = const { RefCell::new(None) };
 }
 
-/// Run `work` on this thread under `flag`; returns its result and what it counted.
+/// Run `work` as [`track`] does, its extra threads granted by `budget` ([`extra_threads`]).
+pub fn track_with_budget<R>(flag: CancelFlag, budget: ThreadBudget, work: impl FnOnce() -> R) -> (R, Counts) {
+    struct Restore(Option<ThreadBudget>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            BUDGET.with(|b| *b.borrow_mut() = self.0.take());
+        }
+    }
+    let _restore = Restore(BUDGET.with(|b| b.borrow_mut().replace(budget)));
+    track_here(flag, work)
+}
+
+/// Up to `wanted` extra threads for the current computation, and the guard that holds them.
+/// Under [`track_with_budget`] the budget decides, under [`track`] there are none (its owner
+/// grants none: a sweep's points already use every thread it has); outside both (the CLI,
+/// library use) the machine's other cores are free to take.
+pub fn extra_threads(wanted: usize) -> (usize, ThreadGrant) {
+    match BUDGET.with(|b| b.borrow().clone()) {
+        Some(budget) => {
+            let (granted, grant) = budget(wanted);
+            (granted.min(wanted), grant)
+        }
+        None => {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            (wanted.min(cores.saturating_sub(1)), Box::new(()))
+        }
+    }
+}
+
+/// The flag of the computation running on this thread (a never-raised one outside [`track`]),
+/// for the worker threads it starts: each runs its part under [`track`] with it.
+pub fn current_flag() -> CancelFlag {
+    FLAG.with(|f| f.borrow().clone()).unwrap_or_default()
+}
+
+/// Add what a worker thread counted (under its own [`track`]) to this thread's counts.
+pub fn credit(counts: Counts) {
+    SAMPLES.with(|s| s.set(s.get().wrapping_add(counts.samples)));
+    WORK.with(|s| s.set(s.get().wrapping_add(counts.work)));
+}
+
+/// Run `work` on this thread under `flag`, on this thread alone; returns its result and what
+/// it counted.
 pub fn track<R>(flag: CancelFlag, work: impl FnOnce() -> R) -> (R, Counts) {
+    track_with_budget(flag, Arc::new(|_| (0, Box::new(()))), work)
+}
+
+fn track_here<R>(flag: CancelFlag, work: impl FnOnce() -> R) -> (R, Counts) {
     /// Restores the thread's previous state even if `work` panics (blocking threads are reused).
     struct Restore(Option<CancelFlag>, Counts);
     impl Drop for Restore {
@@ -177,6 +231,20 @@ mod tests {
         assert_eq!(result, Err(Cancelled { t: None }));
         assert_eq!(counts.samples, 0);
         assert!(counts.work > 5000 && counts.work <= 5000 + WORK_CHECK_EVERY, "{counts:?}");
+    }
+
+    #[test]
+    fn extra_threads_come_from_the_budget_and_none_under_plain_track() {
+        let budget: ThreadBudget = Arc::new(|wanted: usize| (wanted.min(2), Box::new(())));
+        assert_eq!(track_with_budget(CancelFlag::new(), budget, || extra_threads(5).0).0, 2);
+        assert_eq!(track(CancelFlag::new(), || extra_threads(5).0).0, 0);
+        // Nested: the inner plain track grants none, and the outer budget is back afterwards.
+        let budget: ThreadBudget = Arc::new(|wanted: usize| (wanted, Box::new(())));
+        let (outer, _) = track_with_budget(CancelFlag::new(), budget, || {
+            assert_eq!(track(CancelFlag::new(), || extra_threads(3).0).0, 0);
+            extra_threads(3).0
+        });
+        assert_eq!(outer, 3);
     }
 
     #[test]

@@ -29,6 +29,9 @@ pub(crate) struct LinearPiece {
 pub struct LinerProfile {
     z: Vec<f64>,
     r: Vec<f64>,
+    /// `dr/dz` of each segment, computed once: the root searches look a piece up per lane and
+    /// node, and the division was most of the look-up (docs/PERFORMANCE.md).
+    slopes: Vec<f64>,
 }
 
 impl LinerProfile {
@@ -61,7 +64,8 @@ impl LinerProfile {
                 ));
             }
         }
-        Ok(Self { z: points.iter().map(|p| p.0).collect(), r: points.iter().map(|p| p.1).collect() })
+        let slopes = points.windows(2).map(|p| (p[1].1 - p[0].1) / (p[1].0 - p[0].0)).collect();
+        Ok(Self { z: points.iter().map(|p| p.0).collect(), r: points.iter().map(|p| p.1).collect(), slopes })
     }
 
     /// Lowest profile height (m).
@@ -127,8 +131,7 @@ impl LinerProfile {
             };
         }
         let i = self.segment(z);
-        let slope = (self.r[i + 1] - self.r[i]) / (self.z[i + 1] - self.z[i]);
-        LinearPiece { z0: self.z[i], r0: self.r[i], slope, from: self.z[i], to: self.z[i + 1] }
+        LinearPiece { z0: self.z[i], r0: self.r[i], slope: self.slopes[i], from: self.z[i], to: self.z[i + 1] }
     }
 
     /// Shortest distance (m) from the point at radius `rho` and height `zeta` of a meridional
@@ -170,8 +173,7 @@ impl LinerProfile {
     /// `r(zeta)` on segment `i`, the operations of [`Self::radius_clamped`] there.
     #[inline(always)]
     fn radius_on(&self, i: usize, zeta: f64) -> f64 {
-        let slope = (self.r[i + 1] - self.r[i]) / (self.z[i + 1] - self.z[i]);
-        self.r[i] + slope * (zeta - self.z[i])
+        self.r[i] + self.slopes[i] * (zeta - self.z[i])
     }
 
     /// [`Self::signed_distance`] of four points in lockstep, the same numbers bit for bit: the
@@ -181,7 +183,9 @@ impl LinerProfile {
     pub(crate) fn signed_distance_batch(&self, rho: F64x4, zeta: F64x4) -> F64x4 {
         type S = F64x4;
         let n = self.z.len();
-        let start: [usize; BATCH] = std::array::from_fn(|j| self.segment(zeta.lane(j)));
+        // Written out and inlined: closures and `array::from_fn` left apart lose AVX2 (rays.rs).
+        let segment = |j: usize| self.segment(zeta.lane(j));
+        let start: [usize; BATCH] = [segment(0), segment(1), segment(2), segment(3)];
         let (z0, r0) = (S::from_lanes(|j| self.z[start[j]]), S::from_lanes(|j| self.r[start[j]]));
         let (z1, r1) = (S::from_lanes(|j| self.z[start[j] + 1]), S::from_lanes(|j| self.r[start[j] + 1]));
         let (dz, dr) = (z1 - z0, r1 - r0);
@@ -191,20 +195,23 @@ impl LinerProfile {
         let u = S::select(u.gt(S::splat(1.0)), S::splat(1.0), u);
         let (ez, er) = (zeta - z0 - u * dz, rho - r0 - u * dr);
         let best = (ez * ez + er * er).sqrt();
-        S::from_lanes(|j| {
-            let (i, zeta, rho, best) = (start[j], zeta.lane(j), rho.lane(j), best.lane(j));
-            let below = i > 0 && zeta - self.z[i] < best;
-            let above = i + 2 < n && self.z[i + 1] - zeta < best;
-            if below || above {
-                return self.signed_distance(rho, zeta);
-            }
-            let inside = zeta >= self.z_min() && zeta <= self.z_max() && rho < self.radius_on(i, zeta);
-            if inside {
-                -best
-            } else {
-                best
-            }
-        })
+        S::from_lanes(
+            #[inline(always)]
+            |j| {
+                let (i, zeta, rho, best) = (start[j], zeta.lane(j), rho.lane(j), best.lane(j));
+                let below = i > 0 && zeta - self.z[i] < best;
+                let above = i + 2 < n && self.z[i + 1] - zeta < best;
+                if below || above {
+                    return self.signed_distance(rho, zeta);
+                }
+                let inside = zeta >= self.z_min() && zeta <= self.z_max() && rho < self.radius_on(i, zeta);
+                if inside {
+                    -best
+                } else {
+                    best
+                }
+            },
+        )
     }
 
     /// Lateral area of the surface between heights `a < b` (m²), `2π ∫ r √(1 + r'²) dz` on the
@@ -216,7 +223,7 @@ impl LinerProfile {
             if hi <= lo {
                 continue;
             }
-            let slope = (self.r[i + 1] - self.r[i]) / (self.z[i + 1] - self.z[i]);
+            let slope = self.slopes[i];
             let (r_lo, r_hi) = (self.r[i] + slope * (lo - self.z[i]), self.r[i] + slope * (hi - self.z[i]));
             area += std::f64::consts::PI * (r_lo + r_hi) * (hi - lo) * (1.0 + slope * slope).sqrt();
         }

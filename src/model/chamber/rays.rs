@@ -131,7 +131,12 @@ impl Chamber {
             || {
                 for (c, chunk) in frames.samples.chunks(BATCH).enumerate() {
                     let i0 = c * BATCH;
-                    let lanes = frames.packed.get(c).and_then(|f| self.cell_states_batch(f, chunk, bands, s));
+                    // No closure here: it would be compiled apart, without AVX2 (67 % of the
+                    // loaded example ran in SSE2 so, docs/PERFORMANCE.md).
+                    let lanes = match frames.packed.get(c) {
+                        Some(f) => self.cell_states_batch(f, chunk, bands, s),
+                        None => None,
+                    };
                     match lanes {
                         Some(states) => out.extend_from_slice(&states),
                         None => {
@@ -177,7 +182,9 @@ impl Chamber {
             let b = b0.add(ez.scale(zl));
             // piece_root, lane by lane: the piece holding the ray at the guess.
             let at = b.0[2] + a.0[2] * guess;
-            let pieces: [_; BATCH] = std::array::from_fn(|j| self.mantle.piece(at.lane(j)));
+            // Written out, not `array::from_fn`: that is compiled apart, without AVX2 (14 %).
+            let piece = |j: usize| self.mantle.piece(at.lane(j));
+            let pieces: [_; BATCH] = [piece(0), piece(1), piece(2), piece(3)];
             let z0 = S::from_lanes(|j| pieces[j].z0);
             let r0 = S::from_lanes(|j| pieces[j].r0);
             let slope = S::from_lanes(|j| pieces[j].slope);
