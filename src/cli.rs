@@ -57,7 +57,7 @@ pub fn calibrate_to_json(args: &RunArgs) -> Result<String, CliError> {
         return Err(RequestError::PayloadTooLarge { limit: args.limits.max_body_bytes }.into());
     }
     let body = parse_json::<CalibrateRequest>(&bytes)?;
-    let report = analysis::calibrate(&body.value, &body.ignored_fields)?;
+    let report = analysis::calibrate(&body.value, &body.ignored_fields, &args.limits)?;
     let bytes = to_json(&report, args.pretty)?;
     String::from_utf8(bytes).map_err(|e| RequestError::Internal(format!("serialising the response: {e}")).into())
 }

@@ -175,7 +175,8 @@ pub async fn calibrate(
     State(state): State<AppState>,
     body: ApiJson<CalibrateRequest>,
 ) -> Result<Json<CalibrationReport>, ApiError> {
-    run_blocking(&state, move || Ok(analysis::calibrate(&body.value, &body.ignored_fields)?)).await.map(Json)
+    let limits = state.limits.clone();
+    run_blocking(&state, move || Ok(analysis::calibrate(&body.value, &body.ignored_fields, &limits)?)).await.map(Json)
 }
 
 /// Driving forces of the six actuators over the cycle (leg model per `leg_model`), per-leg and

@@ -26,7 +26,10 @@ use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, StudentsT};
 use utoipa::ToSchema;
 
-use super::{progress, EngineError, Warning, WarningCode};
+use std::borrow::Cow;
+
+use super::{crushing_period, geometry_zone_error, geometry_zones, progress, ChamberInput, CycleInput};
+use super::{EngineError, Warning, WarningCode};
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone, MAX_ZONES};
 use crate::model::validation::{positive, ValidationError};
@@ -220,40 +223,99 @@ pub enum MeasuredEnergy {
     SpecificEnergy(f64),
 }
 
+/// Where a survey's zones come from.
+#[derive(Debug, Clone)]
+pub enum SurveyZones {
+    /// Given by hand (as in `/v1/size-reduction`).
+    ByHand(Vec<Zone>),
+    /// From the chamber geometry over one period of a cycle (as in `/v1/cycle`, MODEL.md §7).
+    Chamber(Box<SurveyChamber>),
+}
+
+impl From<Vec<Zone>> for SurveyZones {
+    fn from(zones: Vec<Zone>) -> Self {
+        SurveyZones::ByHand(zones)
+    }
+}
+
+/// A survey's cycle with its crushing chamber, and the zones it gives under the start pressure law.
+#[derive(Debug, Clone)]
+pub struct SurveyChamber {
+    pub input: CycleInput,
+    pub chamber: ChamberInput,
+    /// Period T of the trajectory (s); the survey's cycle frequency is 1/T.
+    pub period: f64,
+    /// The pressure law `zones` were derived under (the calibration's start values).
+    pub law: PressureLaw,
+    /// The size-reduction zones under `law`, exactly those `/v1/cycle` runs.
+    pub zones: Vec<Zone>,
+    /// Remarks of the derivation (`closed_gap_limited`, one per zone concerned).
+    pub remarks: Vec<Warning>,
+}
+
+impl SurveyChamber {
+    /// The chamber's zones under `law` (field paths from the cycle's root: `crushing`,
+    /// `crushing.chamber…`); runs under the request's cancellation like every chamber.
+    pub fn new(input: CycleInput, chamber: ChamberInput, law: &PressureLaw) -> Result<Self, ValidationError> {
+        let period = crushing_period(&input)?;
+        let derived = geometry_zones(&input, &chamber, period, law)?;
+        Ok(Self { input, chamber, period, law: *law, zones: derived.zones, remarks: derived.remarks })
+    }
+
+    /// The zones under `law`.
+    fn zones(&self, law: &PressureLaw) -> Result<Cow<'_, [Zone]>, ValidationError> {
+        // ε_k is energy-equivalent under k1, k2 at σ = 0 (model/chamber/zones.rs) and nothing else
+        // depends on a law: the zones are recomputed only when k1 or k2 differ from the start's.
+        if law.k1 == self.law.k1 && law.k2 == self.law.k2 {
+            return Ok(Cow::Borrowed(&self.zones));
+        }
+        Ok(Cow::Owned(geometry_zones(&self.input, &self.chamber, self.period, law)?.zones))
+    }
+}
+
+/// Relative difference of two cycle frequencies below which they count as the same (ω/2π and
+/// 1/(2π/ω) differ by rounding).
+const SAME_FREQUENCY: f64 = 8.0 * f64::EPSILON;
+
 /// One plant survey: the crushing conditions (size classes, feed, zones), the measured product
 /// on the same sieves and optionally the measured energy.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Survey {
     pub name: String,
     pub classes: SizeClasses,
     pub feed: Distribution,
-    pub zones: Vec<Zone>,
+    pub zones: SurveyZones,
     pub product: Distribution,
     /// Measured E1 per cycle (J), converted from the given form.
     pub energy: Option<f64>,
     /// Mass throughput (kg/s).
     pub throughput: Option<f64>,
-    /// Cycle frequency (Hz).
+    /// Cycle frequency (Hz): the cycle's 1/T with a chamber, else the one given.
     pub frequency: Option<f64>,
     /// Weight of the survey's squared residuals (> 0).
     pub weight: f64,
+    /// Request-level remarks about the survey, reported with the fit.
+    pub remarks: Vec<Warning>,
 }
 
 impl Survey {
     /// Field paths relative to the survey: `product` (other classes than the feed), `zones`
-    /// (none, too many, none compressing), `weight`, `energy.*`, `throughput`, `cycle_frequency`.
+    /// (none, too many, none compressing; `cycle.crushing.chamber` for zones from a chamber),
+    /// `weight`, `energy.*`, `throughput`, `cycle_frequency`. With a chamber the cycle's
+    /// frequency 1/T replaces `frequency`, with a `cycle_frequency_overridden` remark when they differ.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         name: String,
         classes: SizeClasses,
         feed: Distribution,
-        zones: Vec<Zone>,
+        zones: impl Into<SurveyZones>,
         product: Distribution,
         energy: Option<MeasuredEnergy>,
         throughput: Option<f64>,
         frequency: Option<f64>,
         weight: f64,
     ) -> Result<Self, ValidationError> {
+        let zones = zones.into();
         if feed.retained().len() != classes.len() {
             return Err(ValidationError::new("feed", "the feed distribution does not match the size classes"));
         }
@@ -268,15 +330,19 @@ impl Survey {
                 ),
             ));
         }
-        if zones.is_empty() || zones.len() > MAX_ZONES {
+        let (list, zones_field) = match &zones {
+            SurveyZones::ByHand(z) => (z.as_slice(), "zones"),
+            SurveyZones::Chamber(c) => (c.zones.as_slice(), "cycle.crushing.chamber"),
+        };
+        if list.is_empty() || list.len() > MAX_ZONES {
             return Err(ValidationError::new(
-                "zones",
-                format!("give between 1 and {MAX_ZONES} zones, got {}", zones.len()),
+                zones_field,
+                format!("give between 1 and {MAX_ZONES} zones, got {}", list.len()),
             ));
         }
-        if !zones.iter().any(Zone::compresses) {
+        if !list.iter().any(Zone::compresses) {
             return Err(ValidationError::new(
-                "zones",
+                zones_field,
                 "no zone compresses its bed (every compression_ratio ≤ 0): the survey says nothing about breakage",
             ));
         }
@@ -287,6 +353,28 @@ impl Survey {
         if let Some(f) = frequency {
             positive("cycle_frequency", f)?;
         }
+        let mut remarks = Vec::new();
+        let frequency = match &zones {
+            SurveyZones::ByHand(_) => frequency,
+            SurveyZones::Chamber(c) => {
+                remarks.extend(merged_remarks(&name, &c.remarks));
+                // The strokes per cycle are counted over T: the cycle's frequency is the survey's.
+                let f = 1.0 / c.period;
+                if frequency.is_some_and(|r| (r - f).abs() > SAME_FREQUENCY * f) {
+                    remarks.push(
+                        Warning::remark(
+                            WarningCode::CycleFrequencyOverridden,
+                            format!(
+                                "survey `{name}`: the cycle frequency {f} Hz of its cycle replaces the survey's \
+                                 `cycle_frequency`/`omega`"
+                            ),
+                        )
+                        .about([name.clone()]),
+                    );
+                }
+                Some(f)
+            }
+        };
         let energy = match energy {
             None => None,
             Some(MeasuredEnergy::PerCycle(e)) => Some(positive("energy.crushing_per_cycle", e)?),
@@ -316,19 +404,36 @@ impl Survey {
         if energy.is_some_and(|e| !e.is_finite()) {
             return Err(ValidationError::new("energy", "the measured energy per cycle is not a finite number"));
         }
-        Ok(Self { name, classes, feed, zones, product, energy, throughput, frequency, weight })
+        Ok(Self { name, classes, feed, zones, product, energy, throughput, frequency, weight, remarks })
     }
 
-    /// The size-reduction problem of this survey under `laws` (validity of the laws in its zones).
+    /// Zones of the survey (the start ones for a chamber): the size of one model run.
+    fn zone_count(&self) -> usize {
+        match &self.zones {
+            SurveyZones::ByHand(z) => z.len(),
+            SurveyZones::Chamber(c) => c.zones.len(),
+        }
+    }
+
+    /// The size-reduction problem of this survey under `laws` (validity of the laws in its zones;
+    /// a chamber's zones under `laws.pressure`, their errors naming `cycle.crushing.chamber`).
     fn problem(&self, laws: &Laws) -> Result<SizeReduction, ValidationError> {
+        let zones = match &self.zones {
+            SurveyZones::ByHand(z) => Cow::Borrowed(z.as_slice()),
+            SurveyZones::Chamber(c) => c.zones(&laws.pressure).map_err(|e| e.at("cycle"))?,
+        };
         SizeReduction::new(
             self.classes.clone(),
             self.feed.clone(),
-            self.zones.clone(),
+            zones.into_owned(),
             laws.selection,
             laws.breakage,
             laws.pressure,
         )
+        .map_err(|e| match &self.zones {
+            SurveyZones::Chamber(_) if e.field.starts_with("zones") => geometry_zone_error(e).at("cycle"),
+            _ => e,
+        })
     }
 
     /// Residual count: one per sieve, one more with a measured energy.
@@ -337,8 +442,29 @@ impl Survey {
     }
 }
 
+/// The remarks of a survey's chamber, one per code (the first one's message, the survey named,
+/// every item kept): bounded by the codes, not by the zones.
+fn merged_remarks(name: &str, remarks: &[Warning]) -> Vec<Warning> {
+    let mut merged: Vec<(Warning, usize)> = Vec::new();
+    for w in remarks {
+        match merged.iter_mut().find(|(m, _)| m.code == w.code) {
+            Some((m, n)) => {
+                m.items.extend(w.items.iter().cloned());
+                *n += 1;
+            }
+            None => merged.push((w.clone(), 1)),
+        }
+    }
+    (merged.into_iter())
+        .map(|(w, n)| {
+            let more = if n > 1 { format!(" (and {} more zones, all in `items`)", n - 1) } else { String::new() };
+            Warning { message: format!("survey `{name}`: {}{more}", w.message), ..w }
+        })
+        .collect()
+}
+
 /// A validated calibration problem.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Calibration {
     pub surveys: Vec<Survey>,
     /// Surveys predicted with the fitted parameters, not fitted.
@@ -482,7 +608,7 @@ fn predict(
     let mut out = Vec::with_capacity(problem.surveys.len());
     for (i, s) in problem.surveys.iter().enumerate() {
         // One model run per zone counts as a sample; the cancellation check of the engine.
-        progress::samples(s.zones.len() as u64, iteration as f64)?;
+        progress::samples(s.zone_count() as u64, iteration as f64)?;
         match run_survey(s, &laws) {
             Ok(p) => out.push(p),
             Err(e) if e.is_cancelled() => return Err(e.into()),
@@ -891,7 +1017,8 @@ pub struct CalibrationReport {
 pub fn calibrate(problem: &Calibration) -> Result<CalibrationReport, EngineError> {
     let outcome = levenberg_marquardt(problem)?;
     let laws = problem.laws_at(&outcome.theta);
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<Warning> =
+        problem.surveys.iter().chain(&problem.validate).flat_map(|s| s.remarks.iter().cloned()).collect();
     if !outcome.converged {
         warnings
             .push(Warning::remark(WarningCode::NotConverged, format!("the fit did not converge: {}", outcome.reason)));
@@ -1095,7 +1222,7 @@ fn survey_fits(
     let mut out = Vec::with_capacity(surveys.len());
     let mut undefined = Vec::new();
     for s in surveys {
-        progress::samples(s.zones.len() as u64, iteration as f64)?;
+        progress::samples(s.zone_count() as u64, iteration as f64)?;
         let prediction = run_survey(s, laws)?;
         let classes = &s.classes;
         let measured = s.product.passing();

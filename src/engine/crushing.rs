@@ -199,18 +199,15 @@ pub fn run_cycle(
     crushing: Option<&CrushingInput>,
     spec: &SeriesSpec,
 ) -> Result<CycleReport, EngineError> {
-    let period = period(input);
     let Some(crushing) = crushing else {
-        return Ok(CycleReport { period, forces: run_dynamics(input, None, spec)?, no_load: None, crushing: None });
+        return Ok(CycleReport {
+            period: period(input),
+            forces: run_dynamics(input, None, spec)?,
+            no_load: None,
+            crushing: None,
+        });
     };
-    let Some(period) = period else {
-        return Err(ValidationError::new(
-            "crushing",
-            "crushing energy is per cycle: the trajectory must be periodic (harmonic with ω > 0, gyration with ω ≠ 0, \
-             or a periodic sample table)",
-        )
-        .into());
-    };
+    let period = crushing_period(input)?;
     let frequency = Some(1.0 / period);
     let at_crushing = |e: ValidationError| e.at("crushing");
     let model = |zones| {
@@ -240,19 +237,11 @@ pub fn run_cycle(
             let at_chamber = |e: ValidationError| e.at("crushing.chamber");
             let chamber = &chamber_input.chamber;
             let law = &crushing.pressure;
-            let chamber_period =
-                ChamberPeriod::new(input, chamber, period, chamber_input.gravity, chamber_input.profile_levels, law)
-                    .map_err(at_chamber)?;
-            let mut remarks = Vec::new();
-            let zones = chamber_zones(&chamber_period, &mut remarks).map_err(|e| {
-                // Errors of a geometry-derived zone name the chamber (there is no `zones` field).
-                ValidationError::new("crushing.chamber", format!("geometry-derived {}: {}", e.field, e.reason))
-            })?;
+            let GeometryZones { period: chamber_period, zones, mut remarks } =
+                geometry_zones(input, chamber_input, period, law)?;
             let mut size_reduction =
                 model(zones).and_then(run_size_reduction).map_err(|e| match e.field.starts_with("zones") {
-                    true => {
-                        ValidationError::new("crushing.chamber", format!("geometry-derived {}: {}", e.field, e.reason))
-                    }
+                    true => geometry_zone_error(e),
                     false => e.at("crushing"),
                 })?;
             size_reduction.warnings.append(&mut remarks);
@@ -284,6 +273,62 @@ pub fn run_cycle(
             })
         }
     }
+}
+
+/// The period T (s) of a cycle with a crushing section: E1 is per cycle, so the trajectory must
+/// be periodic (field `crushing`).
+pub fn crushing_period(input: &CycleInput) -> Result<f64, ValidationError> {
+    period(input).ok_or_else(|| {
+        ValidationError::new(
+            "crushing",
+            "crushing energy is per cycle: the trajectory must be periodic (harmonic with ω > 0, gyration with ω ≠ 0, \
+             or a periodic sample table)",
+        )
+    })
+}
+
+/// A chamber's size-reduction zones over one period of the trajectory (MODEL.md §7 → §6).
+#[derive(Debug, Clone)]
+pub struct GeometryZones {
+    /// The chamber over the period: motion and chamber zones (for the load and the capacity).
+    pub period: ChamberPeriod,
+    /// The size-reduction zones, feed end first.
+    pub zones: Vec<Zone>,
+    /// `closed_gap_limited` remarks, one per zone concerned.
+    pub remarks: Vec<Warning>,
+}
+
+impl GeometryZones {
+    /// The cycle frequency 1/T (Hz) the zones' strokes are counted over.
+    pub fn frequency(&self) -> f64 {
+        1.0 / self.period.period
+    }
+}
+
+/// The zones of `chamber` over one period `period` (s) of the input's trajectory, the beds
+/// pressed by `law` (their ε_k are energy-equivalent under it): what `/v1/cycle` runs the size
+/// reduction over. Field paths from the cycle request's root (`crushing.chamber…`).
+pub fn geometry_zones(
+    input: &CycleInput,
+    chamber: &ChamberInput,
+    period: f64,
+    law: &PressureLaw,
+) -> Result<GeometryZones, ValidationError> {
+    let chamber_period =
+        ChamberPeriod::new(input, &chamber.chamber, period, chamber.gravity, chamber.profile_levels, law)
+            .map_err(|e| e.at("crushing.chamber"))?;
+    let mut remarks = Vec::new();
+    let zones = chamber_zones(&chamber_period, &mut remarks).map_err(geometry_zone_error)?;
+    Ok(GeometryZones { period: chamber_period, zones, remarks })
+}
+
+/// An error of a geometry-derived zone (`zones[k].…`) names the chamber: there is no `zones`
+/// field (`crushing.chamber`, the reason saying which zone).
+pub fn geometry_zone_error(e: ValidationError) -> ValidationError {
+    if e.is_cancelled() {
+        return e;
+    }
+    ValidationError::new("crushing.chamber", format!("geometry-derived {}: {}", e.field, e.reason))
 }
 
 /// The zones of a chamber as size-reduction zones (MODEL.md §7 → §6): ε_k, the normal closed gap

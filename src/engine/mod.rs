@@ -14,8 +14,8 @@ mod warning;
 
 pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
 pub use crushing::{
-    run_cycle, size_reduction, ChamberInput, ChamberOutcome, CrushingInput, CrushingReport, CrushingZones, CycleReport,
-    SizeReductionReport,
+    crushing_period, geometry_zone_error, geometry_zones, run_cycle, size_reduction, ChamberInput, ChamberOutcome,
+    CrushingInput, CrushingReport, CrushingZones, CycleReport, GeometryZones, SizeReductionReport,
 };
 
 pub use crate::model::progress;

@@ -70,6 +70,8 @@ warning_codes! {
     AtBound => "at_bound",
     /// Calibration: a survey's measured P80 is not below its F80, so it has no operating work index; `items` names the surveys.
     WorkIndexUndefined => "work_index_undefined",
+    /// Calibration: a survey's `cycle.crushing` gives selection, breakage or pressure laws other than the calibration's top-level ones, which replace them; `items` names them.
+    CycleLawsOverridden => "cycle_laws_overridden",
 }
 
 impl utoipa::PartialSchema for WarningCode {

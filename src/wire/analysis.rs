@@ -197,8 +197,9 @@ pub fn cycle(
 pub fn calibrate(
     request: &super::CalibrateRequest,
     ignored_fields: &IgnoredFields,
+    limits: &Limits,
 ) -> Result<crate::engine::calibration::CalibrationReport, RequestError> {
-    let mut report = crate::engine::calibration::calibrate(&request.to_model()?)?;
+    let mut report = crate::engine::calibration::calibrate(&request.to_model(limits.max_samples)?)?;
     report.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(report)
 }

@@ -6,13 +6,17 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::{BreakageDto, FeedDto, FractionUnitDto, PressureDto, SelectionDto, ZoneDto};
+use super::cycle::{ChamberDto, CrushingDto};
+use super::size_reduction::{laws_to_model, zones_to_model};
+use super::{BreakageDto, CycleRequest, FeedDto, FractionUnitDto, PressureDto, SelectionDto, ZoneDto};
 use crate::engine::calibration::{
-    Calibration, Laws, MeasuredEnergy, Parameter, Survey, DEFAULT_MAX_ITERATIONS, MAX_SURVEYS,
+    Calibration, Laws, MeasuredEnergy, Parameter, Survey, SurveyChamber, SurveyZones, DEFAULT_MAX_ITERATIONS,
+    MAX_SURVEYS,
 };
+use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::pressure::PressureLaw;
-use crate::model::comminution::{Breakage, Distribution, FractionUnit, Selection, SizeClasses, Zone};
-use crate::model::validation::ValidationError;
+use crate::model::comminution::{Breakage, Distribution, FractionUnit, Selection, SizeClasses};
+use crate::model::validation::{positive, ValidationError};
 
 /// A calibration: surveys to fit, optional surveys to validate, start values and the names of
 /// the parameters to fit.
@@ -47,26 +51,39 @@ pub struct CalibrateRequest {
     pub max_iterations: Option<usize>,
 }
 
-/// One plant survey: feed, measured product on the same sieves, the crushing zones and
-/// optionally the measured crushing energy.
+/// One plant survey: feed, measured product on the same sieves, the crushing conditions (zones by
+/// hand or a cycle whose chamber gives them) and optionally the measured crushing energy.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[schema(as = Survey)]
 pub struct SurveyDto {
     /// Name shown in the answer; default `survey i` (1-based; `validation i` for `validate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
-    /// Feed size distribution (any feed form of `/v1/size-reduction`); its sieves are the survey's.
-    pub feed: FeedDto,
+    /// Feed size distribution (any feed form of `/v1/size-reduction`); its sieves are the survey's. Required with
+    /// `zones`; with `cycle` the default is the cycle's `crushing.feed`, and a feed given here wins over it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feed: Option<FeedDto>,
     pub product: MeasuredProductDto,
     /// Crushing zones from the feed end to the discharge (as in `/v1/size-reduction`), 1 to 1000, at least one with
-    /// compression_ratio > 0. (Zones from a `cycle` chamber geometry are not supported yet.)
-    pub zones: Vec<ZoneDto>,
+    /// compression_ratio > 0. Give exactly one of `zones` and `cycle`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zones: Option<Vec<ZoneDto>>,
+    /// The crushing conditions as a `/v1/cycle` request with a `crushing.chamber`: the zones come from the liner
+    /// geometry and the mantle motion over one period, exactly as `/v1/cycle` derives them (and again for every
+    /// trial `pressure.k1`, `k2` of the fit: the zones' ε depend on them). The period T gives the cycle frequency
+    /// 1/T (Hz); `crushing.throughput` (kg/s) is the throughput when the survey gives none. The calibration's
+    /// top-level `selection`, `breakage` and `pressure` replace those of `crushing` (warning
+    /// `cycle_laws_overridden` when they differ); `crushing.zones` must be absent and `output` is not used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle: Option<Box<CycleRequest>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub energy: Option<MeasuredEnergyDto>,
-    /// Mass throughput (kg/s), > 0; needed with `energy.specific_energy` and for the work index.
+    /// Mass throughput (kg/s), > 0; needed with `energy.specific_energy` and for the work index. Default with a
+    /// `cycle`: its `crushing.throughput`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub throughput: Option<f64>,
     /// Cycle (gyration) frequency (Hz), > 0; needed with `energy.power` or `energy.specific_energy`. Or give `omega`.
+    /// With a `cycle` its 1/T is used (warning `cycle_frequency_overridden` when this one differs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycle_frequency: Option<f64>,
     /// Cycle angular frequency ω (rad/s), > 0, instead of `cycle_frequency`.
@@ -144,19 +161,33 @@ impl MeasuredEnergyDto {
 }
 
 impl SurveyDto {
-    /// The engine's survey; field paths relative to the survey.
-    fn to_model(&self, default_name: String) -> Result<Survey, ValidationError> {
-        let (classes, feed) = self.feed.to_model().map_err(|e| e.at("feed"))?;
+    /// The engine's survey, a chamber's zones derived under `start.pressure`; field paths
+    /// relative to the survey.
+    fn to_model(&self, default_name: String, start: &Laws, max_samples: usize) -> Result<Survey, ValidationError> {
+        let cycle = match (&self.zones, &self.cycle) {
+            (Some(_), Some(_)) => {
+                return Err(ValidationError::new(
+                    "cycle",
+                    "give the zones by hand (`zones`) or a cycle whose chamber gives them (`cycle`), not both",
+                ))
+            }
+            (None, None) => {
+                return Err(ValidationError::new(
+                    "zones",
+                    "give the crushing zones (`zones`) or a cycle with a crushing chamber (`cycle`)",
+                ))
+            }
+            (_, Some(cycle)) => Some(SurveyCycle::of(cycle)?),
+            (Some(_), None) => None,
+        };
+        // The survey's own feed wins over its cycle's.
+        let (feed, feed_field) = match (&self.feed, &cycle) {
+            (Some(feed), _) => (feed, "feed"),
+            (None, Some(c)) => (&c.crushing.feed, "cycle.crushing.feed"),
+            (None, None) => return Err(ValidationError::new("feed", "give the feed of the survey")),
+        };
+        let (classes, feed) = feed.to_model().map_err(|e| e.at(feed_field))?;
         let product = self.product.to_model(&classes).map_err(|e| e.at("product"))?;
-        let zones = self
-            .zones
-            .iter()
-            .enumerate()
-            .map(|(k, z)| {
-                Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area)
-                    .map_err(|e| e.at(&format!("zones[{k}]")))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
         let energy = self.energy.as_ref().map(|e| e.to_model().map_err(|e| e.at("energy"))).transpose()?;
         let frequency = match (self.cycle_frequency, self.omega) {
             (Some(_), Some(_)) => {
@@ -166,29 +197,91 @@ impl SurveyDto {
             (None, Some(w)) => Some(w / std::f64::consts::TAU),
         };
         let frequency_field = if self.omega.is_some() { "omega" } else { "cycle_frequency" };
-        Survey::new(
-            self.name.clone().unwrap_or(default_name),
-            classes,
-            feed,
-            zones,
-            product,
-            energy,
-            self.throughput,
-            frequency,
-            self.weight.unwrap_or(1.0),
-        )
-        .map_err(|mut e| {
-            if e.field == "cycle_frequency" {
-                e.field = frequency_field.into();
+        let name = self.name.clone().unwrap_or(default_name);
+        let mut throughput = self.throughput;
+        let mut remarks = Vec::new();
+        let zones = match cycle {
+            None => SurveyZones::ByHand(zones_to_model(self.zones.as_deref().unwrap_or(&[]))?),
+            Some(c) => {
+                if throughput.is_none() {
+                    throughput = c.crushing.throughput.map(|t| positive("cycle.crushing.throughput", t)).transpose()?;
+                }
+                remarks.extend(overridden_laws(&name, c.crushing, start));
+                let input = c.request.to_model(max_samples).map_err(|e| e.at("cycle"))?;
+                let chamber = c.chamber.to_input().map_err(|e| e.at("cycle.crushing.chamber"))?;
+                let chamber = SurveyChamber::new(input, chamber, &start.pressure).map_err(|e| e.at("cycle"))?;
+                SurveyZones::Chamber(Box::new(chamber))
             }
-            e
-        })
+        };
+        let weight = self.weight.unwrap_or(1.0);
+        let mut survey = Survey::new(name, classes, feed, zones, product, energy, throughput, frequency, weight)
+            .map_err(|mut e| {
+                if e.field == "cycle_frequency" {
+                    e.field = frequency_field.into();
+                }
+                e
+            })?;
+        survey.remarks.extend(remarks);
+        Ok(survey)
     }
 }
 
+/// A survey's cycle with its crushing section and chamber.
+struct SurveyCycle<'a> {
+    request: &'a CycleRequest,
+    crushing: &'a CrushingDto,
+    chamber: &'a ChamberDto,
+}
+
+impl<'a> SurveyCycle<'a> {
+    /// Field paths relative to the survey: `cycle.crushing.chamber` (none), `cycle.crushing.zones` (given).
+    fn of(request: &'a CycleRequest) -> Result<Self, ValidationError> {
+        let Some((crushing, chamber)) = request.crushing.as_ref().and_then(|c| c.chamber.as_ref().map(|ch| (c, ch)))
+        else {
+            return Err(ValidationError::new(
+                "cycle.crushing.chamber",
+                "a survey's cycle needs a crushing chamber: its zones come from the liner geometry (zones by hand go \
+                 in the survey's `zones`, without a cycle)",
+            ));
+        };
+        if crushing.zones.is_some() {
+            return Err(ValidationError::new(
+                "cycle.crushing.zones",
+                "the zones of a survey's cycle come from `crushing.chamber`: leave out `crushing.zones`",
+            ));
+        }
+        Ok(Self { request, crushing, chamber })
+    }
+}
+
+/// The `cycle_laws_overridden` remark when the cycle's `crushing` laws differ from the
+/// calibration's `start` (an invalid law differs too: it is not used); `items` names the laws.
+fn overridden_laws(name: &str, crushing: &CrushingDto, start: &Laws) -> Option<Warning> {
+    let laws = laws_to_model(&crushing.selection, crushing.breakage.as_ref(), &crushing.pressure).ok();
+    let differ = [
+        ("selection", laws.is_none_or(|l| l.0 != start.selection)),
+        ("breakage", laws.is_none_or(|l| l.1 != start.breakage)),
+        ("pressure", laws.is_none_or(|l| l.2 != start.pressure)),
+    ];
+    let items: Vec<String> = differ.iter().filter(|d| d.1).map(|d| d.0.to_string()).collect();
+    (!items.is_empty()).then(|| {
+        Warning::remark(
+            WarningCode::CycleLawsOverridden,
+            format!(
+                "survey `{name}`: the laws of its cycle's `crushing` ({}) differ from the calibration's top-level ones, \
+                 which replace them",
+                items.join(", ")
+            ),
+        )
+        .about(items.iter().map(|i| format!("cycle.crushing.{i}")))
+    })
+}
+
 impl CalibrateRequest {
-    /// Validate and convert to the engine's problem; field paths relative to the request.
-    pub fn to_model(&self) -> Result<Calibration, ValidationError> {
+    /// Validate and convert to the engine's problem (the zones of the surveys' chambers derived,
+    /// under the request's cancellation); field paths relative to the request. `max_samples`
+    /// bounds the time grid and sample tables of a survey's cycle, as in `/v1/cycle`.
+    pub fn to_model(&self, max_samples: usize) -> Result<Calibration, ValidationError> {
         if self.surveys.is_empty() || self.surveys.len() > MAX_SURVEYS {
             return Err(ValidationError::new(
                 "surveys",
@@ -201,10 +294,22 @@ impl CalibrateRequest {
                 format!("give at most {MAX_SURVEYS} surveys to validate, got {}", self.validate.len()),
             ));
         }
+        // Each law's own checks name its fields (`selection.alpha2`, …).
+        let s = &self.selection;
+        let b = &self.breakage;
+        let p = &self.pressure;
+        let start = Laws {
+            selection: Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?,
+            breakage: Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?,
+            pressure: PressureLaw::new(p.k1, p.k2, p.k_sigma).map_err(|e| e.at("pressure"))?,
+        };
         let convert = |list: &[SurveyDto], label: &str, name: &str| {
             list.iter()
                 .enumerate()
-                .map(|(i, s)| s.to_model(format!("{name} {}", i + 1)).map_err(|e| e.at(&format!("{label}[{i}]"))))
+                .map(|(i, s)| {
+                    s.to_model(format!("{name} {}", i + 1), &start, max_samples)
+                        .map_err(|e| e.at(&format!("{label}[{i}]")))
+                })
                 .collect::<Result<Vec<_>, _>>()
         };
         let surveys = convert(&self.surveys, "surveys", "survey")?;
@@ -233,15 +338,6 @@ impl CalibrateRequest {
                     .ok_or_else(|| unknown_parameter(format!("bounds.{name}"), name))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        // Each law's own checks name its fields (`selection.alpha2`, …).
-        let s = &self.selection;
-        let b = &self.breakage;
-        let p = &self.pressure;
-        let start = Laws {
-            selection: Selection::new(s.alpha1, s.alpha2, s.k3).map_err(|e| e.at("selection"))?,
-            breakage: Breakage::new(b.a1, b.a2, b.a3, b.a4).map_err(|e| e.at("breakage"))?,
-            pressure: PressureLaw::new(p.k1, p.k2, p.k_sigma).map_err(|e| e.at("pressure"))?,
-        };
         let max_iterations = self.max_iterations.unwrap_or(DEFAULT_MAX_ITERATIONS);
         Calibration::new(surveys, validate, start, fit, &bounds, max_iterations)
     }

@@ -102,6 +102,16 @@ impl ChamberDto {
         crate::model::validation::positive("bulk_density", self.bulk_density)?;
         Chamber::new(concave, mantle, self.feed_level, self.sectors, self.bands_per_zone)
     }
+
+    /// The chamber with the settings of its zone stacking and capacity; field paths as [`Self::to_model`].
+    pub fn to_input(&self) -> Result<ChamberInput, ValidationError> {
+        Ok(ChamberInput {
+            chamber: self.to_model()?,
+            gravity: self.gravity,
+            profile_levels: self.profile_levels,
+            bulk_density: self.bulk_density,
+        })
+    }
 }
 
 impl CrushingDto {
@@ -119,12 +129,7 @@ impl CrushingDto {
                 return Err(ValidationError::new("zones", "give the zones (`zones`) or a crushing chamber (`chamber`)"))
             }
             (Some(zones), None) => CrushingZones::ByHand(zones_to_model(zones)?),
-            (None, Some(chamber)) => CrushingZones::Chamber(ChamberInput {
-                chamber: chamber.to_model().map_err(|e| e.at("chamber"))?,
-                gravity: chamber.gravity,
-                profile_levels: chamber.profile_levels,
-                bulk_density: chamber.bulk_density,
-            }),
+            (None, Some(chamber)) => CrushingZones::Chamber(chamber.to_input().map_err(|e| e.at("chamber"))?),
         };
         let (classes, feed) = self.feed.to_model().map_err(|e| e.at("feed"))?;
         let (selection, breakage, pressure) = laws_to_model(&self.selection, self.breakage.as_ref(), &self.pressure)?;

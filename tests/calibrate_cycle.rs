@@ -1,0 +1,222 @@
+//! `POST /v1/calibrate` with surveys whose zones come from a cycle's crushing chamber (issue
+//! #15): products measured through `/v1/cycle` (the loaded example) with known parameters are
+//! fitted back, the answer's `parameters` pasted into `/v1/cycle` reproduce `product_predicted`,
+//! the calibration's top-level laws replace those of the survey's `cycle.crushing`, and bad
+//! input is a 422 naming the field under the survey.
+
+mod common;
+
+use common::{assert_problem, post_json};
+use crusher_cycle::api::routes::LOADED_EXAMPLE;
+use serde_json::{json, Value};
+
+/// Noise-free surveys give the parameters back to 1e-6 relative (issue #15).
+const RECOVERY: f64 = 1e-6;
+/// serde_json parses floats without its `float_roundtrip` feature, which can put a pasted
+/// parameter (or a measured fraction) one ulp off the value the fit used; the model then moves
+/// a fraction by a few ulps (as in tests/calibrate_api.rs).
+const JSON_PARSE: f64 = 1e-14;
+/// Objective of a fit started at the parameters that made its surveys: the measured fractions
+/// differ from the model's by the JSON round trip only (a few ulps per sieve, squared).
+const ROUND_TRIP_OBJECTIVE: f64 = 1e-26;
+
+/// Parameters the surveys are made with (away from the defaults, m > 0 and κ ∈ [0, 1] for
+/// every ε < 0.4).
+fn truth() -> Value {
+    json!({
+        "selection": { "alpha1": 0.6, "alpha2": 2.0, "k3": 2.3 },
+        "breakage": { "a1": 5.2, "a2": -12.5, "a3": 0.18, "a4": -0.45 },
+        "pressure": { "k1": 0.0, "k2": 3.2e8, "k_sigma": 0.0 }
+    })
+}
+
+/// The loaded example with its laws set to `laws`: three settings (eccentric angle, feed d63),
+/// so that m and κ are seen at several ε.
+fn cycle(setting: usize, laws: &Value) -> Value {
+    let (eccentric, d63) = [(0.003, 0.030), (0.0025, 0.025), (0.0035, 0.035)][setting];
+    let mut c: Value = serde_json::from_str(LOADED_EXAMPLE).unwrap();
+    c["trajectory"]["gyration"]["eccentric_angle"] = json!(eccentric);
+    c["crushing"]["feed"]["rosin_rammler"]["d63"] = json!(d63);
+    for key in ["selection", "breakage", "pressure"] {
+        c["crushing"][key] = laws[key].clone();
+    }
+    c
+}
+
+/// `/v1/cycle`'s size reduction of `cycle`.
+async fn size_reduction(cycle: &Value) -> Value {
+    let mut body = cycle.clone();
+    body["output"] = json!({ "fields": ["size_reduction", "energy"] });
+    let reply = post_json("/v1/cycle", &body).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    reply.body["size_reduction"].clone()
+}
+
+/// Surveys "measured" through `/v1/cycle` under the true parameters; each survey's cycle
+/// carries `laws` in its `crushing` (the feed is the cycle's).
+async fn surveys(laws: &Value, with_energy: bool) -> Vec<Value> {
+    let mut out = Vec::new();
+    for setting in 0..3 {
+        let measured = size_reduction(&cycle(setting, &truth())).await;
+        let mut survey = json!({
+            "name": format!("setting {}", setting + 1),
+            "cycle": cycle(setting, laws),
+            "product": { "passing": measured["product"]["passing"] },
+        });
+        if with_energy {
+            survey["energy"] = json!({ "crushing_per_cycle": measured["energy"]["crushing_per_cycle"] });
+        }
+        out.push(survey);
+    }
+    out
+}
+
+fn assert_close(a: &Value, b: &Value) {
+    let (a, b) = (a.as_array().unwrap(), b.as_array().unwrap());
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+        assert!((x - y).abs() <= JSON_PARSE, "{x} vs {y}");
+    }
+}
+
+#[tokio::test]
+async fn cycle_surveys_are_fitted_back_and_the_parameters_reproduce_the_cycle() {
+    // The surveys' cycles carry the defaults, as the calibration's start does.
+    let defaults = json!({ "selection": {}, "breakage": {}, "pressure": {} });
+    let request = json!({ "surveys": surveys(&defaults, true).await });
+    let reply = post_json("/v1/calibrate", &request).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    let answer = &reply.body;
+    assert_eq!(answer["converged"], true, "{}", answer["termination"]);
+    // Default fit with energies: a1..a4 and k2; k2 moves the chamber zones' ε at every trial.
+    let names: Vec<&str> = answer["fitted"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["breakage.a1", "breakage.a2", "breakage.a3", "breakage.a4", "pressure.k2"]);
+    for f in answer["fitted"].as_array().unwrap() {
+        let name = f["name"].as_str().unwrap();
+        let (law, key) = name.split_once('.').unwrap();
+        let want = truth()[law][key].as_f64().unwrap();
+        let got = f["value"].as_f64().unwrap();
+        assert!((got - want).abs() < RECOVERY * want.abs(), "{name}: {got} vs {want}");
+    }
+    assert!(answer["warnings"].as_array().unwrap().iter().all(|w| w["code"] != "cycle_laws_overridden"));
+    // Paste the parameters into /v1/cycle: its size reduction is the predicted one.
+    for (setting, survey) in answer["surveys"].as_array().unwrap().iter().enumerate() {
+        let pasted = size_reduction(&cycle(setting, &answer["parameters"])).await;
+        for key in ["retained", "passing"] {
+            assert_close(&pasted["product"][key], &survey["product_predicted"][key]);
+        }
+        let (e, e_fit) =
+            (pasted["energy"]["crushing_per_cycle"].as_f64().unwrap(), survey["energy_predicted"].as_f64().unwrap());
+        assert!((e - e_fit).abs() <= JSON_PARSE * e_fit, "{e} vs {e_fit}");
+        // Frequency 1/T and throughput from the cycle: the work index is the cycle's specific
+        // energy over the Bond term of the measured P80 and the feed F80 (sizes in µm).
+        let measured = size_reduction(&cycle(setting, &truth())).await;
+        let specific = measured["specific_energy"].as_f64().expect("the loaded example has a throughput");
+        let (p80, f80) = (survey["p80_measured"].as_f64().unwrap(), survey["f80"].as_f64().unwrap());
+        let bond = 10.0 / (p80 * 1e6).sqrt() - 10.0 / (f80 * 1e6).sqrt();
+        let wi = survey["work_index"].as_f64().expect("a work index");
+        assert!((wi * bond - specific).abs() <= JSON_PARSE * specific, "{wi} · {bond} vs {specific}");
+    }
+}
+
+#[tokio::test]
+async fn the_top_level_laws_replace_those_of_the_survey_cycles() {
+    // The surveys' cycles carry other laws, the pressure among them (it sets the zones' ε).
+    let other = json!({
+        "selection": { "alpha1": 0.7, "alpha2": 2.4, "k3": 1.8 },
+        "breakage": { "a1": 5.9, "a2": -13.0, "a3": 0.14, "a4": -0.3 },
+        "pressure": { "k1": 4.0e7, "k2": 2.0e8, "k_sigma": 0.0 }
+    });
+    let surveys = surveys(&other, false).await;
+    let calibrate = |laws: &Value| {
+        let mut body = json!({ "surveys": surveys, "fit": ["breakage.a1"] });
+        for key in ["selection", "breakage", "pressure"] {
+            body[key] = laws[key].clone();
+        }
+        body
+    };
+    // Started at the truth, the fit predicts the measured products: the cycles' laws are unused.
+    let reply = post_json("/v1/calibrate", &calibrate(&truth())).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    let objective = reply.body["objective"].as_f64().unwrap();
+    assert!(objective < ROUND_TRIP_OBJECTIVE, "objective {objective}");
+    let overridden: Vec<&Value> =
+        reply.body["warnings"].as_array().unwrap().iter().filter(|w| w["code"] == "cycle_laws_overridden").collect();
+    assert_eq!(overridden.len(), 3, "{:?}", reply.body["warnings"]);
+    assert_eq!(
+        overridden[0]["items"],
+        json!(["cycle.crushing.selection", "cycle.crushing.breakage", "cycle.crushing.pressure"])
+    );
+    // Started at the cycles' laws instead, the same surveys are not reproduced.
+    let reply = post_json("/v1/calibrate", &calibrate(&other)).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    assert!(reply.body["objective"].as_f64().unwrap() > 1e3 * ROUND_TRIP_OBJECTIVE);
+    assert!(reply.body["warnings"].as_array().unwrap().iter().all(|w| w["code"] != "cycle_laws_overridden"));
+}
+
+#[tokio::test]
+async fn a_survey_frequency_other_than_the_cycles_is_replaced_with_a_warning() {
+    let mut surveys = surveys(&truth(), true).await;
+    surveys.truncate(1);
+    // ω of the loaded example is 30 rad/s: the same frequency given as ω is no override.
+    surveys[0]["omega"] = json!(30.0);
+    let body = |s: &Vec<Value>| json!({ "surveys": s, "fit": ["breakage.a1"], "breakage": truth()["breakage"], "pressure": truth()["pressure"] });
+    let reply = post_json("/v1/calibrate", &body(&surveys)).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    assert!(reply.body["warnings"].as_array().unwrap().iter().all(|w| w["code"] != "cycle_frequency_overridden"));
+    surveys[0]["omega"] = json!(31.0);
+    let reply = post_json("/v1/calibrate", &body(&surveys)).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    let warned = reply.body["warnings"].as_array().unwrap().iter().any(|w| w["code"] == "cycle_frequency_overridden");
+    assert!(warned, "{:?}", reply.body["warnings"]);
+}
+
+#[tokio::test]
+async fn bad_cycle_surveys_are_a_422_naming_the_field() {
+    let base = json!({ "surveys": surveys(&truth(), false).await });
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut b = base.clone();
+        f(&mut b);
+        b
+    };
+    let by_hand = json!([{ "compression_ratio": 0.2, "closed_gap": 0.02, "bed_height": 0.025, "area": 0.5 }]);
+    let cases: Vec<(Value, &str)> = vec![
+        (with(&|b| b["surveys"][1]["zones"] = by_hand.clone()), "surveys[1].cycle"),
+        (with(&|b| drop(b["surveys"][1].as_object_mut().unwrap().remove("cycle"))), "surveys[1].zones"),
+        (
+            with(&|b| drop(b["surveys"][0]["cycle"].as_object_mut().unwrap().remove("crushing"))),
+            "surveys[0].cycle.crushing.chamber",
+        ),
+        (
+            with(&|b| {
+                let crushing = b["surveys"][0]["cycle"]["crushing"].as_object_mut().unwrap();
+                crushing.remove("chamber");
+                crushing.insert("zones".into(), by_hand.clone());
+            }),
+            "surveys[0].cycle.crushing.chamber",
+        ),
+        (with(&|b| b["surveys"][0]["cycle"]["crushing"]["zones"] = by_hand.clone()), "surveys[0].cycle.crushing.zones"),
+        (with(&|b| b["surveys"][2]["cycle"]["time"]["step"] = json!(-1.0)), "surveys[2].cycle.time.step"),
+        (
+            with(&|b| b["surveys"][2]["cycle"]["trajectory"]["gyration"]["eccentric_angle"] = json!(f64::NAN)),
+            "surveys[2].cycle.trajectory.gyration.eccentric_angle",
+        ),
+        (
+            with(&|b| b["surveys"][2]["cycle"]["crushing"]["chamber"]["feed_level"] = json!(5.0)),
+            "surveys[2].cycle.crushing.chamber.feed_level",
+        ),
+        (
+            with(&|b| b["surveys"][1]["cycle"]["crushing"]["throughput"] = json!(-5.0)),
+            "surveys[1].cycle.crushing.throughput",
+        ),
+        (
+            with(&|b| b["surveys"][1]["product"]["passing"].as_array_mut().unwrap().truncate(3)),
+            "surveys[1].product.passing",
+        ),
+    ];
+    for (body, field) in cases {
+        let reply = post_json("/v1/calibrate", &body).await;
+        assert_problem(&reply, 422, Some(field));
+    }
+}
