@@ -8,6 +8,9 @@ mod common;
 
 use common::{assert_problem, post_json};
 use crusher_cycle::api::routes::LOADED_EXAMPLE;
+use crusher_cycle::config::Limits;
+use crusher_cycle::engine::IgnoredFields;
+use crusher_cycle::wire::{analysis, CalibrateRequest, CycleRequest};
 use serde_json::{json, Value};
 
 /// Noise-free surveys give the parameters back to 1e-6 relative (issue #15).
@@ -218,5 +221,33 @@ async fn bad_cycle_surveys_are_a_422_naming_the_field() {
     for (body, field) in cases {
         let reply = post_json("/v1/calibrate", &body).await;
         assert_problem(&reply, 422, Some(field));
+    }
+}
+
+#[tokio::test]
+async fn the_pasted_parameters_reproduce_the_prediction_bit_for_bit() {
+    // Through the engine with values (no JSON text in between): the parameters of a fit that
+    // moved k2, so the predicted zones were derived again, give /v1/cycle's product exactly.
+    let mut body =
+        json!({ "surveys": surveys(&truth(), true).await, "fit": ["breakage.a1", "pressure.k2"], "max_iterations": 2 });
+    body["breakage"] = truth()["breakage"].clone();
+    let request: CalibrateRequest = serde_json::from_value(body).unwrap();
+    let limits = Limits::default();
+    let report = analysis::calibrate(&request, &IgnoredFields::default(), &limits).unwrap();
+    let k2 = report.fitted.iter().find(|f| f.name == "pressure.k2").unwrap();
+    assert_ne!(k2.value, k2.start, "the fit moved k2");
+    let p = &report.parameters;
+    let laws = json!({
+        "selection": { "alpha1": p.selection.alpha1, "alpha2": p.selection.alpha2, "k3": p.selection.k3 },
+        "breakage": { "a1": p.breakage.a1, "a2": p.breakage.a2, "a3": p.breakage.a3, "a4": p.breakage.a4 },
+        "pressure": { "k1": p.pressure.k1, "k2": p.pressure.k2, "k_sigma": p.pressure.k_sigma },
+    });
+    for (setting, survey) in report.surveys.iter().enumerate() {
+        let cycle: CycleRequest = serde_json::from_value(cycle(setting, &laws)).unwrap();
+        let response = analysis::cycle(&cycle, &IgnoredFields::default(), &limits).unwrap();
+        let sr = response.size_reduction.expect("a size reduction");
+        assert_eq!(sr.product.retained, survey.product_predicted.retained);
+        assert_eq!(sr.product.passing, survey.product_predicted.passing);
+        assert_eq!(sr.energy.crushing_per_cycle, survey.energy_predicted);
     }
 }

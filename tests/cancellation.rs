@@ -12,7 +12,8 @@ use axum::http::{header, Request};
 use crusher_cycle::api::app;
 use crusher_cycle::api::routes::LOADED_EXAMPLE;
 use crusher_cycle::config::Limits;
-use crusher_cycle::engine::{self, ChamberPeriod, CycleInput, LoadError};
+use crusher_cycle::engine::IgnoredFields;
+use crusher_cycle::engine::{self, ChamberPeriod, CycleInput, EngineError, LoadError};
 use crusher_cycle::model::chamber::pressure::PressureLaw;
 use crusher_cycle::model::chamber::Chamber;
 use crusher_cycle::model::comminution::{
@@ -22,8 +23,8 @@ use crusher_cycle::model::forward_kinematics::{forward_kinematics_series, FkErro
 use crusher_cycle::model::math::Vec6;
 use crusher_cycle::model::progress::{self, CancelFlag, Counts, WORK_CHECK_EVERY};
 use crusher_cycle::model::trajectory::{fit_harmonic, OmegaChoice};
-use crusher_cycle::wire::parse_json;
-use crusher_cycle::wire::CycleRequest;
+use crusher_cycle::wire::{analysis, parse_json, RequestError};
+use crusher_cycle::wire::{CalibrateRequest, CycleRequest};
 use serde_json::{json, Value};
 
 /// Run `work` with its flag raised before it starts, and once without a flag raised.
@@ -62,6 +63,25 @@ fn chamber_zones_and_gaps_stop_once_cancelled() {
     // sector (or gap height) over every sample of the period.
     let step = done.expect("analysable").motion.period_len() as u64;
     assert_stopped_early(at, whole, step);
+}
+
+#[test]
+fn calibration_with_a_cycle_survey_stops_once_cancelled() {
+    // The survey's zones come from the loaded example's chamber: derived inside the tracking.
+    let (input, chamber, raw) = loaded();
+    let request = parse_json::<CycleRequest>(LOADED_EXAMPLE.as_bytes()).unwrap().value;
+    let (_, feed) = request.crushing.as_ref().unwrap().feed.to_model().unwrap();
+    let body = json!({ "surveys": [{ "cycle": raw, "product": { "passing": feed.passing() } }], "max_iterations": 1 });
+    let calibration: CalibrateRequest = serde_json::from_value(body).unwrap();
+    let limits = Limits::default();
+    let ((stopped, at), (done, whole)) =
+        cancelled_and_not(|| analysis::calibrate(&calibration, &IgnoredFields::default(), &limits));
+    assert!(matches!(stopped, Err(RequestError::Unanalysable(EngineError::Cancelled { .. }))), "{:?}", stopped.err());
+    assert!(done.is_ok(), "{:?}", done.err());
+    let period = engine::period(&input).unwrap();
+    let step =
+        ChamberPeriod::new(&input, &chamber, period, 9.80665, 5, &PressureLaw::default()).unwrap().motion.period_len();
+    assert_stopped_early(at, whole, step as u64);
 }
 
 #[test]
