@@ -1,6 +1,7 @@
 //! `POST /v1/calibrate` with surveys whose zones come from a cycle's crushing chamber (issue
 //! #15): products measured through `/v1/cycle` (the loaded example) with known parameters are
-//! fitted back, the answer's `parameters` pasted into `/v1/cycle` reproduce `product_predicted`,
+//! fitted back, the answer's `parameters` pasted into `/v1/cycle` reproduce `product_predicted`
+//! bit for bit (numbers are parsed correctly rounded),
 //! the calibration's top-level laws replace those of the survey's `cycle.crushing`, and bad
 //! input is a 422 naming the field under the survey.
 
@@ -15,13 +16,8 @@ use serde_json::{json, Value};
 
 /// Noise-free surveys give the parameters back to 1e-6 relative (issue #15).
 const RECOVERY: f64 = 1e-6;
-/// serde_json parses floats without its `float_roundtrip` feature, which can put a pasted
-/// parameter (or a measured fraction) one ulp off the value the fit used; the model then moves
-/// a fraction by a few ulps (as in tests/calibrate_api.rs).
-const JSON_PARSE: f64 = 1e-14;
-/// Objective of a fit started at the parameters that made its surveys: the measured fractions
-/// differ from the model's by the JSON round trip only (a few ulps per sieve, squared).
-const ROUND_TRIP_OBJECTIVE: f64 = 1e-26;
+/// The work index times the Bond term against the specific energy: a few roundings apart.
+const ARITHMETIC: f64 = 1e-14;
 
 /// Parameters the surveys are made with (away from the defaults, m > 0 and κ ∈ [0, 1] for
 /// every ε < 0.4).
@@ -74,15 +70,6 @@ async fn surveys(laws: &Value, with_energy: bool) -> Vec<Value> {
     out
 }
 
-fn assert_close(a: &Value, b: &Value) {
-    let (a, b) = (a.as_array().unwrap(), b.as_array().unwrap());
-    assert_eq!(a.len(), b.len());
-    for (x, y) in a.iter().zip(b) {
-        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-        assert!((x - y).abs() <= JSON_PARSE, "{x} vs {y}");
-    }
-}
-
 #[tokio::test]
 async fn cycle_surveys_are_fitted_back_and_the_parameters_reproduce_the_cycle() {
     // The surveys' cycles carry the defaults, as the calibration's start does.
@@ -107,11 +94,9 @@ async fn cycle_surveys_are_fitted_back_and_the_parameters_reproduce_the_cycle() 
     for (setting, survey) in answer["surveys"].as_array().unwrap().iter().enumerate() {
         let pasted = size_reduction(&cycle(setting, &answer["parameters"])).await;
         for key in ["retained", "passing"] {
-            assert_close(&pasted["product"][key], &survey["product_predicted"][key]);
+            assert_eq!(pasted["product"][key], survey["product_predicted"][key]);
         }
-        let (e, e_fit) =
-            (pasted["energy"]["crushing_per_cycle"].as_f64().unwrap(), survey["energy_predicted"].as_f64().unwrap());
-        assert!((e - e_fit).abs() <= JSON_PARSE * e_fit, "{e} vs {e_fit}");
+        assert_eq!(pasted["energy"]["crushing_per_cycle"], survey["energy_predicted"]);
         // Frequency 1/T and throughput from the cycle: the work index is the cycle's specific
         // energy over the Bond term of the measured P80 and the feed F80 (sizes in µm).
         let measured = size_reduction(&cycle(setting, &truth())).await;
@@ -119,7 +104,7 @@ async fn cycle_surveys_are_fitted_back_and_the_parameters_reproduce_the_cycle() 
         let (p80, f80) = (survey["p80_measured"].as_f64().unwrap(), survey["f80"].as_f64().unwrap());
         let bond = 10.0 / (p80 * 1e6).sqrt() - 10.0 / (f80 * 1e6).sqrt();
         let wi = survey["work_index"].as_f64().expect("a work index");
-        assert!((wi * bond - specific).abs() <= JSON_PARSE * specific, "{wi} · {bond} vs {specific}");
+        assert!((wi * bond - specific).abs() <= ARITHMETIC * specific, "{wi} · {bond} vs {specific}");
     }
 }
 
@@ -142,8 +127,7 @@ async fn the_top_level_laws_replace_those_of_the_survey_cycles() {
     // Started at the truth, the fit predicts the measured products: the cycles' laws are unused.
     let reply = post_json("/v1/calibrate", &calibrate(&truth())).await;
     assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
-    let objective = reply.body["objective"].as_f64().unwrap();
-    assert!(objective < ROUND_TRIP_OBJECTIVE, "objective {objective}");
+    assert_eq!(reply.body["objective"], 0.0);
     let overridden: Vec<&Value> =
         reply.body["warnings"].as_array().unwrap().iter().filter(|w| w["code"] == "cycle_laws_overridden").collect();
     assert_eq!(overridden.len(), 3, "{:?}", reply.body["warnings"]);
@@ -154,7 +138,7 @@ async fn the_top_level_laws_replace_those_of_the_survey_cycles() {
     // Started at the cycles' laws instead, the same surveys are not reproduced.
     let reply = post_json("/v1/calibrate", &calibrate(&other)).await;
     assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
-    assert!(reply.body["objective"].as_f64().unwrap() > 1e3 * ROUND_TRIP_OBJECTIVE);
+    assert!(reply.body["objective"].as_f64().unwrap() > 0.0);
     assert!(reply.body["warnings"].as_array().unwrap().iter().all(|w| w["code"] != "cycle_laws_overridden"));
 }
 

@@ -48,7 +48,7 @@ warning_codes! {
     ForceAboveMax => "force_above_max",
     /// Samples above the condition bound carry no forces (force and power 0, `force_valid` false).
     ForcesOmitted => "forces_omitted",
-    /// The trajectory's cycle frequency replaces the one of the size-reduction request.
+    /// The trajectory's cycle frequency replaces the one of the size-reduction request (or of a calibration survey with a `cycle`).
     CycleFrequencyOverridden => "cycle_frequency_overridden",
     /// A zone's horizontal closed gap exceeds its bed height; the selection uses the bed height.
     ClosedGapLimited => "closed_gap_limited",

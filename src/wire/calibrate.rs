@@ -25,12 +25,15 @@ pub struct CalibrateRequest {
     /// Plant surveys to fit, 1 to 50.
     pub surveys: Vec<SurveyDto>,
     /// Start values of the fitted selection parameters and values of the others (defaults as in `/v1/size-reduction`).
+    /// These top-level laws replace those inside a survey's `cycle.crushing`.
     #[serde(default)]
     pub selection: SelectionDto,
-    /// Start values of the fitted breakage parameters and values of the others.
+    /// Start values of the fitted breakage parameters and values of the others; they replace a survey's
+    /// `cycle.crushing.breakage`.
     #[serde(default)]
     pub breakage: BreakageDto,
-    /// Start values of the fitted pressure parameters and values of the others.
+    /// Start values of the fitted pressure parameters and values of the others; they replace a survey's
+    /// `cycle.crushing.pressure` (also in the derivation of its chamber's zones).
     #[serde(default)]
     pub pressure: PressureDto,
     /// Parameters to fit, by name: `selection.alpha1`, `selection.alpha2`, `selection.k3`, `breakage.a1` … `breakage.a4`,
