@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{assert_problem, post_json};
+use common::{assert_fitted, assert_problem, post_json};
 use serde_json::{json, Value};
 
 /// Noise-free surveys give the parameters back to 1e-6 relative (issue #15).
@@ -82,17 +82,9 @@ async fn calibrate_recovers_the_parameters_and_they_reproduce_the_prediction_exa
     let reply = post_json("/v1/calibrate", &request).await;
     assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
     let answer = &reply.body;
-    assert_eq!(answer["converged"], true, "{}", answer["termination"]);
     // Default fit: a1..a4, and k2 since energies are given.
-    let names: Vec<&str> = answer["fitted"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["breakage.a1", "breakage.a2", "breakage.a3", "breakage.a4", "pressure.k2"]);
-    for f in answer["fitted"].as_array().unwrap() {
-        let name = f["name"].as_str().unwrap();
-        let (law, key) = name.split_once('.').unwrap();
-        let want = truth()[law][key].as_f64().unwrap();
-        let got = f["value"].as_f64().unwrap();
-        assert!((got - want).abs() < RECOVERY * want.abs(), "{name}: {got} vs {want}");
-    }
+    let names = ["breakage.a1", "breakage.a2", "breakage.a3", "breakage.a4", "pressure.k2"];
+    assert_fitted(answer, &names, &truth(), RECOVERY);
     // Paste the parameters into /v1/size-reduction: the same products, bit for bit.
     let parameters = &answer["parameters"];
     for ((_, feed, zones), survey) in conditions().iter().zip(answer["surveys"].as_array().unwrap()) {

@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{assert_problem, post_json};
+use common::{assert_fitted, assert_problem, post_json};
 use crusher_cycle::api::routes::LOADED_EXAMPLE;
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::IgnoredFields;
@@ -78,17 +78,9 @@ async fn cycle_surveys_are_fitted_back_and_the_parameters_reproduce_the_cycle() 
     let reply = post_json("/v1/calibrate", &request).await;
     assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
     let answer = &reply.body;
-    assert_eq!(answer["converged"], true, "{}", answer["termination"]);
     // Default fit with energies: a1..a4 and k2; k2 moves the chamber zones' ε at every trial.
-    let names: Vec<&str> = answer["fitted"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["breakage.a1", "breakage.a2", "breakage.a3", "breakage.a4", "pressure.k2"]);
-    for f in answer["fitted"].as_array().unwrap() {
-        let name = f["name"].as_str().unwrap();
-        let (law, key) = name.split_once('.').unwrap();
-        let want = truth()[law][key].as_f64().unwrap();
-        let got = f["value"].as_f64().unwrap();
-        assert!((got - want).abs() < RECOVERY * want.abs(), "{name}: {got} vs {want}");
-    }
+    let names = ["breakage.a1", "breakage.a2", "breakage.a3", "breakage.a4", "pressure.k2"];
+    assert_fitted(answer, &names, &truth(), RECOVERY);
     assert!(answer["warnings"].as_array().unwrap().iter().all(|w| w["code"] != "cycle_laws_overridden"));
     // Paste the parameters into /v1/cycle: its size reduction is the predicted one.
     for (setting, survey) in answer["surveys"].as_array().unwrap().iter().enumerate() {
@@ -201,6 +193,15 @@ async fn bad_cycle_surveys_are_a_422_naming_the_field() {
             with(&|b| b["surveys"][1]["product"]["passing"].as_array_mut().unwrap().truncate(3)),
             "surveys[1].product.passing",
         ),
+        (
+            // Zones by hand need the survey's own feed: there is no cycle to take it from.
+            with(&|b| {
+                let survey = b["surveys"][1].as_object_mut().unwrap();
+                survey.remove("cycle");
+                survey.insert("zones".into(), by_hand.clone());
+            }),
+            "surveys[1].feed",
+        ),
     ];
     for (body, field) in cases {
         let reply = post_json("/v1/calibrate", &body).await;
@@ -234,4 +235,29 @@ async fn the_pasted_parameters_reproduce_the_prediction_bit_for_bit() {
         assert_eq!(sr.product.passing, survey.product_predicted.passing);
         assert_eq!(sr.energy.crushing_per_cycle, survey.energy_predicted);
     }
+}
+
+#[tokio::test]
+async fn the_survey_feed_wins_over_the_cycles() {
+    // Measured with the feed of setting 2 through the chamber of setting 1.
+    let mut measured_with = cycle(0, &truth());
+    measured_with["crushing"]["feed"] = cycle(1, &truth())["crushing"]["feed"].clone();
+    let measured = size_reduction(&measured_with).await;
+    let survey = json!({
+        "cycle": cycle(0, &truth()),
+        "feed": measured_with["crushing"]["feed"],
+        "product": { "passing": measured["product"]["passing"] },
+    });
+    let mut body = json!({ "surveys": [survey], "fit": ["breakage.a1"] });
+    for key in ["selection", "breakage", "pressure"] {
+        body[key] = truth()[key].clone();
+    }
+    let reply = post_json("/v1/calibrate", &body).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    assert_eq!(reply.body["objective"], 0.0, "the survey's feed is the one predicted");
+    // Without it, the cycle's own feed is predicted, and misses the product.
+    body["surveys"][0].as_object_mut().unwrap().remove("feed");
+    let reply = post_json("/v1/calibrate", &body).await;
+    assert_eq!(reply.status.as_u16(), 200, "{}", reply.short());
+    assert!(reply.body["objective"].as_f64().unwrap() > 0.0);
 }

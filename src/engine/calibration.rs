@@ -1,5 +1,8 @@
 //! Calibration of the crushing parameters to plant surveys (issue #15; MODEL.md §6–7).
 //!
+//! A survey's zones are given by hand or come from a cycle's crushing chamber ([`SurveyChamber`],
+//! derived by [`super::geometry_zones`] exactly as `/v1/cycle` derives them).
+//!
 //! Weighted least squares over the surveys: per survey, the residuals are the differences of
 //! cumulative passing (fractions) between the size-reduction model and the measured product on
 //! every sieve and, where an energy was measured, the relative energy difference
@@ -26,7 +29,7 @@ use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, StudentsT};
 use utoipa::ToSchema;
 
-use std::borrow::Cow;
+use std::sync::Mutex;
 
 use super::{crushing_period, geometry_zone_error, geometry_zones, progress, ChamberInput, CycleInput};
 use super::{EngineError, Warning, WarningCode};
@@ -251,6 +254,24 @@ pub struct SurveyChamber {
     pub zones: Vec<Zone>,
     /// Remarks of the derivation (`closed_gap_limited`, one per zone concerned).
     pub remarks: Vec<Warning>,
+    /// Zones derived under other (k1, k2) during the fit.
+    derived: ZoneCache,
+}
+
+/// Most (k1, k2) whose zones a cycle survey keeps: the current point's, reused by the Jacobian
+/// columns of the other parameters, and the latest trials'.
+const CACHED_ZONE_SETS: usize = 4;
+
+/// The zones of the latest (k1, k2), most recent first. The zones are a function of (k1, k2),
+/// so a hit gives the same numbers as a new derivation (the fit stays deterministic).
+#[derive(Debug, Default)]
+struct ZoneCache(Mutex<Vec<((f64, f64), Vec<Zone>)>>);
+
+impl Clone for ZoneCache {
+    /// A copy starts empty (the cache holds no meaning).
+    fn clone(&self) -> Self {
+        Self::default()
+    }
 }
 
 impl SurveyChamber {
@@ -259,17 +280,35 @@ impl SurveyChamber {
     pub fn new(input: CycleInput, chamber: ChamberInput, law: &PressureLaw) -> Result<Self, ValidationError> {
         let period = crushing_period(&input)?;
         let derived = geometry_zones(&input, &chamber, period, law)?;
-        Ok(Self { input, chamber, period, law: *law, zones: derived.zones, remarks: derived.remarks })
+        Ok(Self {
+            input,
+            chamber,
+            period,
+            law: *law,
+            zones: derived.zones,
+            remarks: derived.remarks,
+            derived: ZoneCache::default(),
+        })
     }
 
     /// The zones under `law`.
-    fn zones(&self, law: &PressureLaw) -> Result<Cow<'_, [Zone]>, ValidationError> {
+    fn zones(&self, law: &PressureLaw) -> Result<Vec<Zone>, ValidationError> {
         // ε_k is energy-equivalent under k1, k2 at σ = 0 (model/chamber/zones.rs) and nothing else
-        // depends on a law: the zones are recomputed only when k1 or k2 differ from the start's.
-        if law.k1 == self.law.k1 && law.k2 == self.law.k2 {
-            return Ok(Cow::Borrowed(&self.zones));
+        // depends on a law: the zones are derived again only for a (k1, k2) not met before.
+        let key = (law.k1, law.k2);
+        if key == (self.law.k1, self.law.k2) {
+            return Ok(self.zones.clone());
         }
-        Ok(Cow::Owned(geometry_zones(&self.input, &self.chamber, self.period, law)?.zones))
+        // A poisoned lock (a panic elsewhere) only loses the cache.
+        if let Some(hit) = self.derived.0.lock().ok().and_then(|c| c.iter().find(|e| e.0 == key).map(|e| e.1.clone())) {
+            return Ok(hit);
+        }
+        let zones = geometry_zones(&self.input, &self.chamber, self.period, law)?.zones;
+        if let Ok(mut cache) = self.derived.0.lock() {
+            cache.insert(0, (key, zones.clone()));
+            cache.truncate(CACHED_ZONE_SETS);
+        }
+        Ok(zones)
     }
 }
 
@@ -419,21 +458,14 @@ impl Survey {
     /// a chamber's zones under `laws.pressure`, their errors naming `cycle.crushing.chamber`).
     fn problem(&self, laws: &Laws) -> Result<SizeReduction, ValidationError> {
         let zones = match &self.zones {
-            SurveyZones::ByHand(z) => Cow::Borrowed(z.as_slice()),
+            SurveyZones::ByHand(z) => z.clone(),
             SurveyZones::Chamber(c) => c.zones(&laws.pressure).map_err(|e| e.at("cycle"))?,
         };
-        SizeReduction::new(
-            self.classes.clone(),
-            self.feed.clone(),
-            zones.into_owned(),
-            laws.selection,
-            laws.breakage,
-            laws.pressure,
-        )
-        .map_err(|e| match &self.zones {
-            SurveyZones::Chamber(_) if e.field.starts_with("zones") => geometry_zone_error(e).at("cycle"),
-            _ => e,
-        })
+        SizeReduction::new(self.classes.clone(), self.feed.clone(), zones, laws.selection, laws.breakage, laws.pressure)
+            .map_err(|e| match &self.zones {
+                SurveyZones::Chamber(_) if e.field.starts_with("zones") => geometry_zone_error(e).at("cycle"),
+                _ => e,
+            })
     }
 
     /// Residual count: one per sieve, one more with a measured energy.

@@ -80,3 +80,19 @@ pub fn column(v: &Value) -> Vec<f64> {
 
 /// The endpoint whose JSON `crusher-cycle run` prints.
 pub const CLI_ENDPOINT: &str = "/v1/cycle";
+
+/// A calibration answer converged and fitted exactly `names`, each within `tolerance` (relative)
+/// of its value in `truth` (`{"breakage": {"a1": …}, …}`).
+pub fn assert_fitted(answer: &Value, names: &[&str], truth: &Value, tolerance: f64) {
+    assert_eq!(answer["converged"], true, "{}", answer["termination"]);
+    let fitted = answer["fitted"].as_array().expect("fitted");
+    let got: Vec<&str> = fitted.iter().map(|f| f["name"].as_str().expect("a name")).collect();
+    assert_eq!(got, names);
+    for f in fitted {
+        let name = f["name"].as_str().expect("a name");
+        let (law, key) = name.split_once('.').expect("law.parameter");
+        let want = truth[law][key].as_f64().expect("a true value");
+        let value = f["value"].as_f64().expect("a value");
+        assert!((value - want).abs() < tolerance * want.abs(), "{name}: {value} vs {want}");
+    }
+}
