@@ -265,7 +265,10 @@ const CACHED_ZONE_SETS: usize = 4;
 /// The zones of the latest (k1, k2), most recent first. The zones are a function of (k1, k2),
 /// so a hit gives the same numbers as a new derivation (the fit stays deterministic).
 #[derive(Debug, Default)]
-struct ZoneCache(Mutex<Vec<((f64, f64), Vec<Zone>)>>);
+struct ZoneCache(Mutex<Vec<ZoneSet>>);
+
+/// The zones derived under one (k1, k2) (Pa, Pa).
+type ZoneSet = ((f64, f64), Vec<Zone>);
 
 impl Clone for ZoneCache {
     /// A copy starts empty (the cache holds no meaning).
