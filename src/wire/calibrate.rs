@@ -72,8 +72,8 @@ pub struct SurveyDto {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub zones: Option<Vec<ZoneDto>>,
     /// The crushing conditions as a `/v1/cycle` request with a `crushing.chamber`: the zones come from the liner
-    /// geometry and the mantle motion over one period, exactly as `/v1/cycle` derives them (and again for every
-    /// trial `pressure.k1`, `k2` of the fit: the zones' ε depend on them). The period T gives the cycle frequency
+    /// geometry and the mantle motion over one period, exactly as `/v1/cycle` derives them (and again for each new
+    /// `pressure.k1`, `k2` a trial of the fit meets: the zones' ε depend on them). The period T gives the cycle frequency
     /// 1/T (Hz); `crushing.throughput` (kg/s) is the throughput when the survey gives none. The calibration's
     /// top-level `selection`, `breakage` and `pressure` replace those of `crushing` (warning
     /// `cycle_laws_overridden` when they differ); `crushing.zones` must be absent and `output` is not used.
