@@ -33,6 +33,9 @@ pub enum Command {
     /// Fit the crushing parameters to plant surveys from one request file and print the same
     /// JSON as `POST /v1/calibrate`.
     Calibrate(RunArgs),
+    /// Run a sweep file (the body of `POST /v1/sweep`), or one shard of it, printing NDJSON
+    /// lines; or `--merge` shard outputs into the full JSON answer. Exit codes as `run`.
+    Sweep(SweepArgs),
 }
 
 /// Options of the HTTP server.
@@ -247,6 +250,34 @@ pub struct RunArgs {
     pub limits: Limits,
 }
 
+/// Options of `sweep`.
+#[derive(Debug, Clone, Args)]
+pub struct SweepArgs {
+    /// Sweep file (JSON, the body of `POST /v1/sweep`); `-` reads standard input.
+    #[arg(long, short, required_unless_present = "merge", conflicts_with = "merge")]
+    pub input: Option<PathBuf>,
+    /// Only the points with `index % N == I`, given as `I/N` (e.g. `--shard 2/8`); the last line
+    /// says which shard it was, for `--merge`.
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Join the NDJSON outputs of every shard of one sweep into the full JSON answer.
+    #[arg(long, num_args = 1.., value_name = "FILES")]
+    pub merge: Vec<PathBuf>,
+    #[command(flatten)]
+    pub limits: Limits,
+}
+
+/// `I/N` with 0 ≤ I < N.
+pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: give the shard as I/N, e.g. 0/4"))?;
+    let i: usize = i.trim().parse().map_err(|_| format!("`{s}`: I is not a whole number"))?;
+    let n: usize = n.trim().parse().map_err(|_| format!("`{s}`: N is not a whole number"))?;
+    if n == 0 || i >= n {
+        return Err(format!("`{s}`: need 0 ≤ I < N"));
+    }
+    Ok((i, n))
+}
+
 /// Bounds on the work of one request (bad or huge input must never hang the service).
 #[derive(Debug, Clone, Args)]
 pub struct Limits {
@@ -280,6 +311,22 @@ pub struct Limits {
     /// `--body-read-timeout-ms`.
     #[arg(long, env = "CRUSHER_BODY_MIN_RATE", default_value_t = DEFAULT_BODY_MIN_RATE)]
     pub body_min_rate: u64,
+    /// Most points in one sweep (`POST /v1/sweep`, `crusher-cycle sweep`); more is a 422 naming
+    /// `axes` and this limit.
+    #[arg(long, env = "CRUSHER_MAX_SWEEP_POINTS", default_value_t = DEFAULT_MAX_SWEEP_POINTS)]
+    pub max_sweep_points: usize,
+    /// Most time samples over all the points of one sweep; more is a 422 naming `axes` and this
+    /// limit.
+    #[arg(long, env = "CRUSHER_MAX_SWEEP_SAMPLES", default_value_t = DEFAULT_MAX_SWEEP_SAMPLES)]
+    pub max_sweep_samples: u64,
+    /// Threads one sweep computes on (0: one per core). On the server each thread takes one of
+    /// the `--max-concurrent` permits; a sweep takes what is free, at least one (else 503).
+    #[arg(long, env = "CRUSHER_SWEEP_THREADS", default_value_t = 0)]
+    pub sweep_threads: usize,
+    /// Server: longest computation of one sweep (milliseconds); beyond it the JSON answer is a
+    /// 504 and the stream ends with `{"done": false, …}`; the remaining points are not computed.
+    #[arg(long, env = "CRUSHER_SWEEP_TIMEOUT_MS", default_value_t = DEFAULT_SWEEP_TIMEOUT_MS)]
+    pub sweep_timeout_ms: u64,
 }
 
 /// 16 MiB: room for a sampled trajectory of ~100 000 poses.
@@ -301,12 +348,35 @@ pub const DEFAULT_MAX_INFLIGHT_BODY_BYTES: usize = 64 * 1024 * 1024;
 pub const DEFAULT_BODY_READ_TIMEOUT_MS: u64 = 10_000;
 /// 64 kB/s: a 16 MiB body may take 10 s + 256 s; a trickle of a few bytes a second may not.
 pub const DEFAULT_BODY_MIN_RATE: u64 = 64 * 1024;
+/// 1024 points: a 32 × 32 grid; the JSON answer holds every point.
+pub const DEFAULT_MAX_SWEEP_POINTS: usize = 1024;
+/// Four single requests' worth of samples (1024 loaded-example points are about 0.4 million).
+pub const DEFAULT_MAX_SWEEP_SAMPLES: u64 = 4 * DEFAULT_MAX_SAMPLES as u64;
+/// 5 min: a designer's grid, not a batch job (shard those with `crusher-cycle sweep --shard`).
+pub const DEFAULT_SWEEP_TIMEOUT_MS: u64 = 300_000;
 /// Below Kubernetes' default 30 s grace period, leaving time for the preStop pause.
 pub const DEFAULT_DRAIN_TIMEOUT_S: u64 = 20;
 
 impl Limits {
     pub fn timeout(&self) -> Duration {
         Duration::from_millis(self.timeout_ms)
+    }
+
+    pub fn sweep_timeout(&self) -> Duration {
+        Duration::from_millis(self.sweep_timeout_ms)
+    }
+
+    /// The sweep bounds of the engine.
+    pub fn sweep(&self) -> crate::engine::sweep::SweepLimits {
+        crate::engine::sweep::SweepLimits { max_points: self.max_sweep_points, max_samples: self.max_sweep_samples }
+    }
+
+    /// Threads for one sweep: `sweep_threads`, or one per core when 0.
+    pub fn sweep_threads(&self) -> usize {
+        match self.sweep_threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            n => n,
+        }
     }
 }
 
@@ -321,6 +391,10 @@ impl Default for Limits {
             max_inflight_body_bytes: DEFAULT_MAX_INFLIGHT_BODY_BYTES,
             body_read_timeout_ms: DEFAULT_BODY_READ_TIMEOUT_MS,
             body_min_rate: DEFAULT_BODY_MIN_RATE,
+            max_sweep_points: DEFAULT_MAX_SWEEP_POINTS,
+            max_sweep_samples: DEFAULT_MAX_SWEEP_SAMPLES,
+            sweep_threads: 0,
+            sweep_timeout_ms: DEFAULT_SWEEP_TIMEOUT_MS,
         }
     }
 }

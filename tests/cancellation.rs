@@ -179,3 +179,41 @@ async fn an_abandoned_analysis_gives_its_slot_back() {
     call.abort();
     wait_for_free_slots(&router).await;
 }
+
+/// A sweep of heavy points on two workers: each worker runs its point under the sweep's flag.
+fn heavy_sweep() -> Value {
+    json!({"base": heavy_request(), "axes": [{"path": "/trajectory/gyration/omega", "values": [30.0, 31.0, 32.0, 33.0]}]})
+}
+
+fn sweep_limits() -> Limits {
+    Limits { max_concurrent: 2, sweep_threads: 2, ..Limits::default() }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_timed_out_sweep_gives_every_slot_back() {
+    let router = app(Limits { sweep_timeout_ms: 50, ..sweep_limits() });
+    let reply = common::send_to(router.clone(), post("/v1/sweep", &heavy_sweep())).await;
+    assert_eq!(reply.status.as_u16(), 504, "{}", reply.short());
+    wait_for_free_slots(&router).await;
+}
+
+/// A client that goes away (JSON answer or NDJSON stream) stops the remaining points and the
+/// running ones: both workers give their slots back.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_abandoned_sweep_gives_every_slot_back() {
+    for accept in ["application/json", "application/x-ndjson"] {
+        let router = app(sweep_limits());
+        let mut request = post("/v1/sweep", &heavy_sweep());
+        request.headers_mut().insert(header::ACCEPT, accept.parse().unwrap());
+        let call = tokio::spawn(common::send_to(router.clone(), request));
+        for _ in 0..400 {
+            if in_flight(&router).await == 2.0 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        assert_eq!(in_flight(&router).await, 2.0, "the sweep holds one slot per worker ({accept})");
+        call.abort();
+        wait_for_free_slots(&router).await;
+    }
+}

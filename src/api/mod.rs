@@ -9,6 +9,7 @@ pub mod metrics;
 pub mod openapi;
 pub mod routes;
 pub mod state;
+pub mod sweep;
 pub mod ui;
 
 use axum::extract::DefaultBodyLimit;
@@ -39,7 +40,8 @@ pub fn app(config: impl Into<AppConfig>) -> Router {
         .route("/v1/size-reduction", post(routes::size_reduction))
         .route("/v1/calibrate", post(routes::calibrate))
         .route("/v1/dynamics", post(routes::dynamics))
-        .route("/v1/cycle", post(routes::cycle));
+        .route("/v1/cycle", post(routes::cycle))
+        .route("/v1/sweep", post(sweep::sweep));
     let mut open = Router::new().route("/healthz", get(routes::healthz)).route("/readyz", get(routes::readyz));
     if config.metrics_require_key {
         keyed = keyed.route("/metrics", get(metrics::metrics));

@@ -16,7 +16,7 @@ use crate::engine::calibration::CalibrationReport;
 use crate::engine::progress::{self, CancelFlag};
 use crate::engine::{EngineError, IgnoredFields, Warning};
 use crate::wire::analysis;
-use crate::wire::output::to_json;
+use crate::wire::output::{to_json, CYCLE_BYTES_PER_SAMPLE, DYNAMICS_BYTES_PER_SAMPLE, KINEMATICS_BYTES_PER_SAMPLE};
 use crate::wire::RequestError;
 use crate::wire::{
     CalibrateRequest, CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse,
@@ -252,13 +252,6 @@ async fn shaped_analysis<T: serde::Serialize + 'static>(
     .await
     .map(json_bytes)
 }
-
-/// Upper bounds of the JSON bytes per returned sample with every series (the golden answers of
-/// the examples: 505–529 B kinematics, 755–782 B dynamics, 759–1165 B cycle, plus a margin for
-/// longer numbers).
-const KINEMATICS_BYTES_PER_SAMPLE: usize = 650;
-const DYNAMICS_BYTES_PER_SAMPLE: usize = 950;
-const CYCLE_BYTES_PER_SAMPLE: usize = 1400;
 
 /// Refuse, before computing, a full-series answer estimated over `--max-response-bytes`
 /// (422 naming `time`). With `output.fields` the answer may be a summary: no estimate.

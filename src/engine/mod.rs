@@ -11,6 +11,7 @@ mod cycle;
 mod dynamics;
 mod kinematics;
 mod warning;
+pub mod sweep;
 
 pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
 pub use crushing::{

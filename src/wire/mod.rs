@@ -16,6 +16,7 @@ mod parse;
 mod problem;
 mod request;
 mod size_reduction;
+mod sweep;
 mod trajectory;
 
 pub use calibrate::*;
@@ -26,4 +27,5 @@ pub use parse::{parse_json, Parsed};
 pub use problem::{clip, clip_message, Problem, RequestError, MAX_MESSAGE_CHARS, MAX_QUOTE_CHARS};
 pub use request::*;
 pub use size_reduction::*;
+pub use sweep::*;
 pub use trajectory::*;

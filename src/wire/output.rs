@@ -31,6 +31,17 @@ pub const CYCLE_FIELDS: &[&str] = &[
     "chamber",
 ];
 
+/// Upper bounds of the JSON bytes per returned sample with every series (the golden answers of
+/// the examples: 505–529 B kinematics, 755–782 B dynamics, 759–1165 B cycle, plus a margin for
+/// longer numbers): the answer-size estimates of the analyses and of sweeps.
+pub const KINEMATICS_BYTES_PER_SAMPLE: usize = 650;
+pub const DYNAMICS_BYTES_PER_SAMPLE: usize = 950;
+pub const CYCLE_BYTES_PER_SAMPLE: usize = 1400;
+
+/// Fields of a `/v1/cycle` answer that hold a value per (kept) sample.
+pub const CYCLE_SERIES_FIELDS: &[&str] =
+    &["t", "pose", "legs", "jacobian_condition", "force_valid", "power", "power_no_load", "crushing_wrench"];
+
 /// What a response returns: the fields named by `output.fields` (all by default), the series
 /// decimated to every `output.every`-th sample.
 #[derive(Debug, Clone)]
