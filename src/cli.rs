@@ -90,12 +90,13 @@ fn read_input(input: &Path, max_body_bytes: usize) -> Result<Vec<u8>, CliError> 
 /// naming the shard. Exit codes as [`run`].
 pub fn sweep(args: &SweepArgs) -> i32 {
     let result = match &args.input {
-        _ if !args.merge.is_empty() => merge_shards(&args.merge).and_then(|json| {
-            writeln!(std::io::stdout().lock(), "{json}").map_err(CliError::Output)
-        }),
+        _ if !args.merge.is_empty() => merge_shards(&args.merge)
+            .and_then(|json| writeln!(std::io::stdout().lock(), "{json}").map_err(CliError::Output)),
         Some(input) => sweep_shard(input, args),
-        None => Err(RequestError::Shape { field: "--input".into(), reason: "give --input FILE or --merge FILES".into() }
-            .into()),
+        None => {
+            Err(RequestError::Shape { field: "--input".into(), reason: "give --input FILE or --merge FILES".into() }
+                .into())
+        }
     };
     match result {
         Ok(()) => 0,

@@ -10,8 +10,8 @@ mod crushing;
 mod cycle;
 mod dynamics;
 mod kinematics;
-mod warning;
 pub mod sweep;
+mod warning;
 
 pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
 pub use crushing::{

@@ -247,7 +247,12 @@ impl ObjectiveDto {
                     return Err(at(field, "must be a finite number".into()));
                 }
             }
-            subject_to.push(Constraint { pointer: c.pointer.clone(), min: c.min, max: c.max, equals: c.equals.clone() });
+            subject_to.push(Constraint {
+                pointer: c.pointer.clone(),
+                min: c.min,
+                max: c.max,
+                equals: c.equals.clone(),
+            });
         }
         Ok(Objective { goals, subject_to })
     }

@@ -478,17 +478,18 @@ impl Shard {
 /// `0..total` exactly once, else an error saying which is missing or repeated.
 pub fn merge(mut points: Vec<SweepPoint>, total: usize) -> Result<Vec<SweepPoint>, String> {
     points.sort_by_key(|p| p.index);
-    for (expected, point) in points.iter().enumerate() {
-        if point.index != expected {
-            return Err(if point.index < expected {
-                format!("point {} appears more than once", point.index)
-            } else {
-                format!("point {expected} is missing")
-            });
-        }
+    if let Some(pair) = points.windows(2).find(|pair| pair[0].index == pair[1].index) {
+        return Err(format!("point {} appears more than once", pair[0].index));
     }
-    if points.len() != total {
+    // Distinct and ascending: the first index out of step is a gap.
+    if let Some(expected) = points.iter().enumerate().find(|(i, p)| p.index != *i).map(|(i, _)| i) {
+        return Err(format!("point {expected} is missing"));
+    }
+    if points.len() < total {
         return Err(format!("point {} is missing ({} of {total} points)", points.len(), points.len()));
+    }
+    if points.len() > total {
+        return Err(format!("point {total} is not in the sweep ({total} points)"));
     }
     Ok(points)
 }
@@ -585,6 +586,7 @@ mod tests {
         assert!(merge(vec![point(1), point(1)], 2).unwrap_err().contains("more than once"));
         assert!(merge(vec![point(0), point(2)], 3).unwrap_err().contains("point 1 is missing"));
         assert!(merge(vec![point(0)], 2).unwrap_err().contains("point 1 is missing"));
+        assert!(merge(vec![point(0), point(1)], 1).unwrap_err().contains("point 1 is not in the sweep"));
     }
 
     #[test]
@@ -610,14 +612,22 @@ mod tests {
         assert!(points.iter().enumerate().all(|(i, p)| p.index == i && p.values.0[0].1 == json!(i)));
         assert_eq!(points.iter().filter(|p| p.failed()).count(), 1);
         assert!(points[7].problem.is_some() && points[7].result.is_none());
-        // The consumer stops after three points: the rest never start.
+        // The consumer stops after three points (point 3 waits for the flag, as a long point
+        // would): the rest never start.
+        let waits = |request: Result<Value, ValidationError>| {
+            let a = request.as_ref().ok()?["a"].as_u64()?;
+            for k in 0..if a >= 3 { 50_000_000 } else { 0 } {
+                progress::samples(1, k as f64).ok()?;
+            }
+            echo(request)
+        };
         let mut seen = 0;
-        let stopped = run(&sweep, &indices, 1, &CancelFlag::new(), echo, |_| {
+        let stopped = run(&sweep, &indices, 1, &CancelFlag::new(), waits, |_| {
             seen += 1;
             seen < 3
         });
         assert_eq!(stopped.unwrap_err(), Stopped);
-        assert!(seen < 20);
+        assert_eq!(seen, 3);
     }
 
     /// The flag reaches the workers' own sample loops (thread-local accounting): a point that
