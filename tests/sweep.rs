@@ -291,3 +291,14 @@ async fn shards_cover_every_point_once_and_merge_into_the_unsharded_answer() {
     assert!(String::from_utf8_lossy(&partial.stderr).contains("point 3 is missing"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The stream is not gzipped even when the client accepts it (gzip would hold lines back).
+#[tokio::test]
+async fn the_stream_is_not_compressed() {
+    let mut request = sweep_request(&study(), Some("application/x-ndjson"));
+    request.headers_mut().insert(header::ACCEPT_ENCODING, "gzip".parse().unwrap());
+    let reply = send_with(Limits::default(), request).await;
+    assert_eq!(reply.status, 200);
+    assert!(reply.headers.get(header::CONTENT_ENCODING).is_none());
+    assert_eq!(String::from_utf8(reply.raw).unwrap().lines().count(), 6 + 1);
+}

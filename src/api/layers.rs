@@ -13,6 +13,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Router;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::classify::ServerErrorsFailureClass;
+use tower_http::compression::predicate::{DefaultPredicate, NotForContentType, Predicate};
 use tower_http::compression::CompressionLayer;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
@@ -51,7 +52,12 @@ pub fn operational(router: Router<AppState>, state: &AppState, cors: &Cors) -> R
     router
         // Fastest level: on the ~1 MB columnar JSON of a 2001-sample cycle it gives 45 % of the
         // size (level 6: 42 %) for a quarter of the CPU; gzip costs more CPU than the analysis.
-        .layer(CompressionLayer::new().quality(CompressionLevel::Fastest))
+        // A sweep's NDJSON stream is not compressed: gzip would hold its lines back.
+        .layer(
+            CompressionLayer::new()
+                .quality(CompressionLevel::Fastest)
+                .compress_when(DefaultPredicate::new().and(NotForContentType::const_new(crate::wire::NDJSON))),
+        )
         .layer(CatchPanicLayer::custom(|_panic: Box<dyn std::any::Any + Send>| {
             ApiError::Internal("a handler panicked".to_string()).into_response()
         }))
