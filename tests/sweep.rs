@@ -197,6 +197,13 @@ async fn bad_sweeps_are_problems_naming_the_field_and_the_limit() {
     assert_problem(&reply, 422, Some("axes"));
     assert!(reply.body["detail"].as_str().unwrap().contains("1000 time samples"), "{}", reply.short());
 
+    // Series at every point are estimated before computing against --max-response-bytes.
+    let mut series = study();
+    series["base"]["output"] = json!({"fields": ["t", "legs"]});
+    let reply = post_sweep(Limits { max_response_bytes: 1_000_000, ..Limits::default() }, &series, None).await;
+    assert_problem(&reply, 422, Some("base.output"));
+    assert!(reply.body["detail"].as_str().unwrap().contains("1000000 bytes"), "{}", reply.short());
+
     let mut zip = study();
     zip["combine"] = json!("zip");
     assert_problem(&post_sweep(Limits::default(), &zip, None).await, 422, Some("axes[1].values"));
