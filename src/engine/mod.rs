@@ -10,6 +10,7 @@ mod crushing;
 mod cycle;
 mod dynamics;
 mod kinematics;
+pub mod sweep;
 mod warning;
 
 pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
