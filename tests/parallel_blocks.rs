@@ -1,5 +1,5 @@
 //! Long grids on several threads (issue 18, engine/blocks.rs): the blocks of a grid are
-//! independent, so an answer computed on four threads equals the one-thread answer byte for
+//! independent, so an answer computed on up to four threads (as many as the cores) equals the one-thread answer byte for
 //! byte, every series included (cond(J_x) too: each block starts its own tracker whatever the
 //! thread), for harmonic, sampled and gyration trajectories and the loaded cycle; cancellation
 //! stops the worker threads as well.
@@ -15,6 +15,11 @@ use crusher_cycle::wire::analysis;
 use crusher_cycle::wire::output::to_json;
 use crusher_cycle::wire::CycleRequest;
 use serde_json::{json, Value};
+
+/// The engine uses no more threads than cores: on one core there is nothing to ask for.
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |c| c.get())
+}
 
 /// A budget granting up to `extra` threads, recording the most it was asked for.
 fn budget(extra: usize, asked: Arc<AtomicUsize>) -> ThreadBudget {
@@ -46,7 +51,9 @@ fn long(mut request: Value, blocks: f64) -> Value {
 fn assert_threads_change_nothing(name: &str, request: &Value) {
     let (one, asked_one) = cycle_bytes(request, 0);
     let (four, asked_four) = cycle_bytes(request, 3);
-    assert!(asked_one >= 1 && asked_four >= 1, "{name}: the engine did not ask for threads");
+    if cores() > 1 {
+        assert!(asked_one >= 1 && asked_four >= 1, "{name}: the engine did not ask for threads");
+    }
     assert!(one == four, "{name}: the four-thread answer differs from the one-thread answer");
 }
 
@@ -94,7 +101,9 @@ fn cancellation_stops_the_worker_threads() {
     let (result, counts) =
         progress::track_with_budget(raised, budget(3, asked.clone()), || run_kinematics(&input, &SeriesSpec::NONE));
     assert!(matches!(result, Err(EngineError::Cancelled { .. })), "{result:?}");
-    assert!(asked.load(Ordering::Relaxed) >= 1, "the run did not ask for threads");
+    if cores() > 1 {
+        assert!(asked.load(Ordering::Relaxed) >= 1, "the run did not ask for threads");
+    }
     // This thread stopped at its first check (the workers' own flag checks: engine/blocks.rs).
     assert!(counts.samples <= 2 * progress::CHECK_EVERY, "{counts:?}");
     let whole = progress::track(CancelFlag::new(), || run_kinematics(&input, &SeriesSpec::NONE)).1;

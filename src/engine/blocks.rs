@@ -22,8 +22,8 @@ pub(super) fn blocks(count: usize) -> impl Iterator<Item = Range<usize>> {
 /// Compute every block of a grid of `count` samples and `reduce` the results in time order.
 ///
 /// Blocks are independent (each starts its own cond(J_x) tracker), so with more than one block
-/// they are computed on up to [`MAX_THREADS`] threads, as many as [`progress::extra_threads`]
-/// grants (issue 18): worker `w` of `n` takes the blocks `b ≡ w (mod n)` and hands each one
+/// they are computed on up to [`MAX_THREADS`] threads (and no more than the cores), as many as
+/// [`progress::extra_threads`] grants (issue 18): worker `w` of `n` takes the blocks `b ≡ w (mod n)` and hands each one
 /// over when the reducer is ready for it, so at most one finished block per thread waits.
 /// The reduction runs on this thread in time order: the answer is the same bit for bit on any
 /// number of threads, and an error is the first block's in time order, as on one thread.
@@ -33,10 +33,13 @@ pub(super) fn for_each_block<T: Send>(
     mut reduce: impl FnMut(T),
 ) -> Result<(), EngineError> {
     let block_count = count.div_ceil(BLOCK_SAMPLES);
-    let (extra, _grant) = match block_count {
-        0 | 1 => (0, None),
-        n => {
-            let (extra, grant) = progress::extra_threads((n - 1).min(MAX_THREADS - 1));
+    // More threads than cores would only take slots from other requests.
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let wanted = block_count.saturating_sub(1).min(MAX_THREADS - 1).min(cores.saturating_sub(1));
+    let (extra, _grant) = match wanted {
+        0 => (0, None),
+        wanted => {
+            let (extra, grant) = progress::extra_threads(wanted);
             (extra, Some(grant))
         }
     };
@@ -164,7 +167,7 @@ impl SeriesSpec {
 mod tests {
     use super::*;
 
-    /// On four threads every block is computed once, reduced in time order, under the flag of
+    /// On up to four threads (as many as the cores) every block is computed once, reduced in time order, under the flag of
     /// the computation (the workers see it raised) and with its work counted here.
     #[test]
     fn threaded_blocks_are_reduced_in_order_under_the_callers_flag() {
@@ -187,7 +190,8 @@ mod tests {
         let reduced = result.unwrap();
         assert_eq!(reduced.iter().map(|(r, _)| r.clone()).collect::<Vec<_>>(), blocks(count).collect::<Vec<_>>());
         assert!(reduced.iter().all(|(_, raised)| *raised), "a worker ran without the caller's flag");
-        assert_eq!(threads.lock().unwrap().len(), 4);
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        assert_eq!(threads.lock().unwrap().len(), cores.clamp(1, MAX_THREADS));
         assert_eq!(counts.work, 10, "every block's work is credited to the caller");
     }
 
