@@ -10,10 +10,9 @@ use serde_json::{json, Value};
 
 /// Noise-free surveys give the parameters back to 1e-6 relative (issue #15).
 const RECOVERY: f64 = 1e-6;
-/// serde_json parses floats without its `float_roundtrip` feature, which can put a pasted
-/// parameter one ulp off the value the fit used; the model then moves a fraction by a few ulps.
-/// (The engine-level test `fitted_parameters_reproduce_the_predicted_products_exactly` is exact.)
-const JSON_PARSE: f64 = 1e-14;
+/// Pasted parameters reproduce the prediction exactly: with serde_json's `float_roundtrip` every
+/// float is parsed correctly rounded, so a pasted parameter is the value the fit used.
+const JSON_PARSE: f64 = 0.0;
 
 fn assert_close(a: &Value, b: &Value) {
     let (a, b) = (a.as_array().unwrap(), b.as_array().unwrap());
