@@ -16,15 +16,21 @@ pub const BLOCK_SAMPLES: usize = 4096;
 
 /// The blocks of a grid of `count` samples, in time order.
 pub(super) fn blocks(count: usize) -> impl Iterator<Item = Range<usize>> {
-    (0..count.div_ceil(BLOCK_SAMPLES)).map(move |b| b * BLOCK_SAMPLES..((b + 1) * BLOCK_SAMPLES).min(count))
+    (0..count.div_ceil(BLOCK_SAMPLES)).map(move |b| block(b, count))
+}
+
+/// Block `b` of a grid of `count` samples.
+fn block(b: usize, count: usize) -> Range<usize> {
+    b * BLOCK_SAMPLES..((b + 1) * BLOCK_SAMPLES).min(count)
 }
 
 /// Compute every block of a grid of `count` samples and `reduce` the results in time order.
 ///
 /// Blocks are independent (each starts its own cond(J_x) tracker), so with more than one block
-/// they are computed on up to [`MAX_THREADS`] threads (and no more than the cores), as many as
-/// [`progress::extra_threads`] grants (issue 18): worker `w` of `n` takes the blocks `b ≡ w (mod n)` and hands each one
-/// over when the reducer is ready for it, so at most one finished block per thread waits.
+/// they are computed on up to [`MAX_THREADS`] threads, as many as [`progress::extra_threads`]
+/// grants (no more than the cores; issue 18): worker `w` of `n` takes the blocks `b ≡ w (mod n)`
+/// and hands each one over when the reducer is ready for it, so at most one finished block per
+/// thread waits.
 /// The reduction runs on this thread in time order: the answer is the same bit for bit on any
 /// number of threads, and an error is the first block's in time order, as on one thread.
 pub(super) fn for_each_block<T: Send>(
@@ -36,13 +42,7 @@ pub(super) fn for_each_block<T: Send>(
     // More threads than cores would only take slots from other requests.
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let wanted = block_count.saturating_sub(1).min(MAX_THREADS - 1).min(cores.saturating_sub(1));
-    let (extra, _grant) = match wanted {
-        0 => (0, None),
-        wanted => {
-            let (extra, grant) = progress::extra_threads(wanted);
-            (extra, Some(grant))
-        }
-    };
+    let (extra, _grant) = progress::extra_threads(wanted);
     if extra == 0 {
         for samples in blocks(count) {
             reduce(compute(samples)?);
@@ -50,7 +50,6 @@ pub(super) fn for_each_block<T: Send>(
         return Ok(());
     }
     let threads = extra + 1;
-    let block = |b: usize| b * BLOCK_SAMPLES..((b + 1) * BLOCK_SAMPLES).min(count);
     let flag = progress::current_flag();
     std::thread::scope(|scope| {
         let workers: Vec<mpsc::Receiver<_>> = (1..threads)
@@ -60,7 +59,7 @@ pub(super) fn for_each_block<T: Send>(
                 let (flag, compute) = (flag.clone(), &compute);
                 scope.spawn(move || {
                     for b in (w..block_count).step_by(threads) {
-                        let (result, counts) = progress::track(flag.clone(), || compute(block(b)));
+                        let (result, counts) = progress::track(flag.clone(), || compute(block(b, count)));
                         let failed = result.is_err();
                         // The reducer stopped (an earlier block failed): nothing more is wanted.
                         if sender.send((result, counts)).is_err() || failed {
@@ -73,7 +72,7 @@ pub(super) fn for_each_block<T: Send>(
             .collect();
         for b in 0..block_count {
             let result = match b % threads {
-                0 => compute(block(b)),
+                0 => compute(block(b, count)),
                 w => match workers[w - 1].recv() {
                     Ok((result, counts)) => {
                         progress::credit(counts);
