@@ -5,8 +5,9 @@
 //! length (issue 13). Block boundaries depend on the sample count alone, never on load or cores.
 
 use std::ops::Range;
-use std::sync::mpsc;
+use std::sync::{Condvar, Mutex, PoisonError};
 
+use super::columns::ColumnPool;
 use super::progress;
 use super::EngineError;
 
@@ -15,7 +16,8 @@ use super::EngineError;
 pub const BLOCK_SAMPLES: usize = 4096;
 
 /// The blocks of a grid of `count` samples, in time order.
-pub(super) fn blocks(count: usize) -> impl Iterator<Item = Range<usize>> {
+#[cfg(test)]
+fn blocks(count: usize) -> impl Iterator<Item = Range<usize>> {
     (0..count.div_ceil(BLOCK_SAMPLES)).map(move |b| block(b, count))
 }
 
@@ -28,65 +30,122 @@ fn block(b: usize, count: usize) -> Range<usize> {
 ///
 /// Blocks are independent (each starts its own cond(J_x) tracker), so with more than one block
 /// they are computed on up to [`MAX_THREADS`] threads, as many as [`progress::extra_threads`]
-/// grants (no more than the cores; issue 18): worker `w` of `n` takes the blocks `b ≡ w (mod n)`
-/// and hands each one over when the reducer is ready for it, so at most one finished block per
-/// thread waits.
-/// The reduction runs on this thread in time order: the answer is the same bit for bit on any
-/// number of threads, and an error is the first block's in time order, as on one thread.
+/// grants (no more than the cores; issue 18): thread `w` of `n` takes the blocks `b ≡ w (mod n)`
+/// and reduces each one itself when its turn comes, so the reduction of one block overlaps the
+/// computation of the next and at most one finished block per thread waits.
+/// The reduction runs in time order whatever the thread: the answer is the same bit for bit on
+/// any number of threads, and an error is the first block's in time order, as on one thread.
+/// Both take their columns from, and give them back to, one [`ColumnPool`].
 pub(super) fn for_each_block<T: Send>(
     count: usize,
-    compute: impl Fn(Range<usize>) -> Result<T, EngineError> + Sync,
-    mut reduce: impl FnMut(T),
+    compute: impl Fn(Range<usize>, &ColumnPool) -> Result<T, EngineError> + Sync,
+    reduce: impl FnMut(T, &ColumnPool) + Send,
 ) -> Result<(), EngineError> {
+    let pool = ColumnPool::default();
     let block_count = count.div_ceil(BLOCK_SAMPLES);
     // More threads than cores would only take slots from other requests.
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let wanted = block_count.saturating_sub(1).min(MAX_THREADS - 1).min(cores.saturating_sub(1));
     let (extra, _grant) = progress::extra_threads(wanted);
-    if extra == 0 {
-        for samples in blocks(count) {
-            reduce(compute(samples)?);
-        }
-        return Ok(());
-    }
     let threads = extra + 1;
-    let flag = progress::current_flag();
-    std::thread::scope(|scope| {
-        let workers: Vec<mpsc::Receiver<_>> = (1..threads)
-            .map(|w| {
-                // Rendezvous: a worker's finished block waits until the reducer takes it.
-                let (sender, receiver) = mpsc::sync_channel(0);
-                let (flag, compute) = (flag.clone(), &compute);
-                scope.spawn(move || {
-                    for b in (w..block_count).step_by(threads) {
-                        let (result, counts) = progress::track(flag.clone(), || compute(block(b, count)));
-                        let failed = result.is_err();
-                        // The reducer stopped (an earlier block failed): nothing more is wanted.
-                        if sender.send((result, counts)).is_err() || failed {
-                            return;
-                        }
-                    }
-                });
-                receiver
-            })
-            .collect();
-        for b in 0..block_count {
-            let result = match b % threads {
-                0 => compute(block(b, count)),
-                w => match workers[w - 1].recv() {
-                    Ok((result, counts)) => {
-                        progress::credit(counts);
-                        result
-                    }
-                    // A worker ends early only after sending a failure, so this is its panic,
-                    // which the scope passes on.
-                    Err(_) => panic!("a block worker thread panicked"),
-                },
-            };
-            reduce(result?);
+    let turns =
+        Turns { state: Mutex::new(Turn { next: 0, failed: None, abandoned: false, reduce }), changed: Condvar::new() };
+    // Thread `w`'s blocks, each reduced at its turn, until the blocks stop (a failure).
+    let run = |w: usize| {
+        for b in (w..block_count).step_by(threads) {
+            let result = compute(block(b, count), &pool);
+            if !turns.reduce_at(b, result, &pool) {
+                return;
+            }
         }
-        Ok(())
-    })
+    };
+    if threads == 1 {
+        run(0);
+    } else {
+        let flag = progress::current_flag();
+        let counts = std::thread::scope(|scope| {
+            let workers: Vec<_> = (1..threads)
+                .map(|w| {
+                    let (flag, run, turns) = (flag.clone(), &run, &turns);
+                    scope.spawn(move || {
+                        // A panicking worker releases the others waiting for its block's turn.
+                        let _abandon = Abandon(turns);
+                        progress::track(flag, || run(w)).1
+                    })
+                })
+                .collect();
+            // A panic here releases the workers waiting for this thread's blocks.
+            let _abandon = Abandon(&turns);
+            run(0);
+            // A worker's panic passes on (the scope would re-raise it too).
+            workers
+                .into_iter()
+                .map(|worker| worker.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                .collect::<Vec<_>>()
+        });
+        counts.into_iter().for_each(progress::credit);
+    }
+    let state = turns.state.into_inner().unwrap_or_else(PoisonError::into_inner);
+    state.failed.map_or(Ok(()), Err)
+}
+
+/// Whose turn it is to reduce, shared by the threads of [`for_each_block`].
+struct Turns<R> {
+    state: Mutex<Turn<R>>,
+    changed: Condvar,
+}
+
+struct Turn<R> {
+    /// The next block to reduce.
+    next: usize,
+    /// The first failure in time order: no later block is reduced.
+    failed: Option<EngineError>,
+    /// A thread panicked: its blocks never come.
+    abandoned: bool,
+    reduce: R,
+}
+
+impl<R> Turns<R> {
+    /// Wait for block `b`'s turn and reduce its `result` (or record its failure); false when the
+    /// blocks stop here or stopped before.
+    fn reduce_at<T>(&self, b: usize, result: Result<T, EngineError>, pool: &ColumnPool) -> bool
+    where
+        R: FnMut(T, &ColumnPool),
+    {
+        let mut turn = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        while turn.next != b && turn.failed.is_none() && !turn.abandoned {
+            turn = self.changed.wait(turn).unwrap_or_else(PoisonError::into_inner);
+        }
+        if turn.failed.is_some() || turn.abandoned {
+            return false;
+        }
+        let going = match result {
+            Ok(block) => {
+                (turn.reduce)(block, pool);
+                turn.next += 1;
+                true
+            }
+            Err(e) => {
+                turn.failed = Some(e);
+                false
+            }
+        };
+        drop(turn);
+        self.changed.notify_all();
+        going
+    }
+}
+
+/// Marks the blocks abandoned if its thread unwinds, so that no thread waits for them.
+struct Abandon<'t, R>(&'t Turns<R>);
+
+impl<R> Drop for Abandon<'_, R> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.state.lock().unwrap_or_else(PoisonError::into_inner).abandoned = true;
+            self.0.changed.notify_all();
+        }
+    }
 }
 
 /// Most threads one analysis uses: beyond 4 the blocks' reduction on one thread binds.
@@ -145,20 +204,38 @@ impl SeriesSpec {
     }
 
     /// Append to `kept` the samples of `column` (the block starting at grid sample `start`) that
-    /// this spec returns. The first block of an undecimated series is moved, not copied.
-    pub(super) fn keep<T: Copy>(&self, kept: &mut Vec<T>, column: Vec<T>, start: usize) {
+    /// this spec returns. The first block of an undecimated series is moved, not copied;
+    /// otherwise the column is handed back, for reuse.
+    #[must_use]
+    pub(super) fn keep<T: Copy>(&self, kept: &mut Vec<T>, column: Vec<T>, start: usize) -> Option<Vec<T>> {
         let every = self.every.max(1);
         if every == 1 {
             if kept.is_empty() {
                 *kept = column;
-            } else {
-                kept.extend_from_slice(&column);
+                return None;
             }
-            return;
+            kept.extend_from_slice(&column);
+            return Some(column);
         }
         // The first sample of the block that is a multiple of `every` in grid numbering.
         let first = (every - start % every) % every;
-        kept.extend(column.into_iter().skip(first).step_by(every));
+        kept.extend(column.iter().skip(first).step_by(every));
+        Some(column)
+    }
+
+    /// [`Self::keep`] for a column of the pool when `selected`; the rest goes back to the pool.
+    pub(super) fn keep_column(
+        &self,
+        selected: bool,
+        kept: &mut Vec<f64>,
+        column: Vec<f64>,
+        start: usize,
+        pool: &ColumnPool,
+    ) {
+        let unused = if selected { self.keep(kept, column, start) } else { Some(column) };
+        if let Some(column) = unused {
+            pool.recycle(column);
+        }
     }
 }
 
@@ -178,12 +255,12 @@ mod tests {
         let threads = std::sync::Mutex::new(std::collections::HashSet::new());
         let (result, counts) = progress::track_with_budget(flag, budget, || {
             let mut reduced = Vec::new();
-            let compute = |samples: Range<usize>| {
+            let compute = |samples: Range<usize>, _: &ColumnPool| {
                 threads.lock().unwrap().insert(std::thread::current().id());
                 let _ = progress::work(1);
                 Ok((samples, progress::current_flag().is_cancelled()))
             };
-            for_each_block(count, compute, |block| reduced.push(block))?;
+            for_each_block(count, compute, |block, _| reduced.push(block))?;
             Ok::<_, EngineError>(reduced)
         });
         let reduced = result.unwrap();
@@ -192,6 +269,49 @@ mod tests {
         let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
         assert_eq!(threads.lock().unwrap().len(), cores.clamp(1, MAX_THREADS));
         assert_eq!(counts.work, 10, "every block's work is credited to the caller");
+    }
+
+    /// Run `compute` over a grid of 9 blocks with as many threads as the cores grant.
+    fn on_every_core<T: Send>(
+        compute: impl Fn(Range<usize>, &ColumnPool) -> Result<T, EngineError> + Sync,
+    ) -> (Result<(), EngineError>, Vec<T>) {
+        use crate::model::progress::{self, CancelFlag};
+        let budget: progress::ThreadBudget = std::sync::Arc::new(|wanted: usize| (wanted, Box::new(())));
+        let mut reduced = Vec::new();
+        let (result, _) = progress::track_with_budget(CancelFlag::new(), budget, || {
+            for_each_block(9 * BLOCK_SAMPLES, compute, |block, _| reduced.push(block))
+        });
+        (result, reduced)
+    }
+
+    /// Blocks 3 and 6 fail (on whichever threads): the answer is block 3's failure, and only
+    /// the blocks before it are reduced.
+    #[test]
+    fn the_first_failure_in_time_order_is_the_answer() {
+        let (result, reduced) = on_every_core(|samples: Range<usize>, _: &ColumnPool| {
+            let b = samples.start / BLOCK_SAMPLES;
+            if b == 3 || b == 6 {
+                return Err(EngineError::Singular { max_condition: b as f64 });
+            }
+            Ok(b)
+        });
+        assert!(matches!(result, Err(EngineError::Singular { max_condition }) if max_condition == 3.0), "{result:?}");
+        assert_eq!(reduced, vec![0, 1, 2]);
+    }
+
+    /// A block that panics does not leave the other threads waiting for its turn: the panic
+    /// reaches the caller.
+    #[test]
+    fn a_panicking_block_reaches_the_caller() {
+        for panicking in [0, 1, 4] {
+            let outcome = std::panic::catch_unwind(|| {
+                on_every_core(|samples: Range<usize>, _: &ColumnPool| {
+                    assert_ne!(samples.start / BLOCK_SAMPLES, panicking, "block {panicking} panics");
+                    Ok(())
+                })
+            });
+            assert!(outcome.is_err(), "block {panicking}'s panic was lost");
+        }
     }
 
     #[test]
@@ -210,7 +330,7 @@ mod tests {
             let mut kept = Vec::new();
             for range in blocks(count) {
                 let start = range.start;
-                spec.keep(&mut kept, range.collect(), start);
+                let _ = spec.keep(&mut kept, range.collect(), start);
             }
             let whole: Vec<usize> = (0..count).step_by(every).collect();
             assert_eq!(kept, whole, "every {every}");

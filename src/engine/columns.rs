@@ -5,6 +5,8 @@
 //! them. Minimum and maximum are exact whatever the order, so the results equal the plain folds
 //! (columns are checked finite first; on equal values the sample reported is the earliest).
 
+use std::sync::{Mutex, PoisonError};
+
 use crate::model::lane::{F64x4, Mask4, BATCH};
 
 /// One quantity of a cycle as the lockstep batches produce it: entry `s` holds step `s` of every
@@ -23,28 +25,73 @@ impl<E: Copy> Steps<E> {
         self.0.push(batch);
     }
 
-    /// The `count` samples in time order: lane 0's run, then lane 1's, …; lanes past the end of
-    /// the grid (repeats of the last sample) are dropped.
-    fn into_samples<T>(self, count: usize, lane: impl Fn(&E, usize) -> T) -> Vec<T> {
+    /// Append the `count` samples to `samples` in time order: lane 0's run, then lane 1's, …;
+    /// lanes past the end of the grid (repeats of the last sample) are dropped.
+    fn samples_into<T>(&self, count: usize, samples: &mut Vec<T>, lane: impl Fn(&E, usize) -> T) {
         let run = self.0.len();
-        let mut samples = Vec::with_capacity(count);
+        samples.reserve(count);
         for j in 0..BATCH {
             let own = count.saturating_sub(j * run).min(run);
             samples.extend(self.0[..own].iter().map(|e| lane(e, j)));
         }
-        samples
     }
 }
 
 impl Steps<F64x4> {
-    pub(super) fn into_column(self, count: usize) -> Vec<f64> {
-        self.into_samples(count, |v, j| v.0[j])
+    /// The `count` samples in time order, in a column from `pool`; the steps go back to it.
+    pub(super) fn into_column(self, count: usize, pool: &ColumnPool) -> Vec<f64> {
+        let mut column = pool.column(count);
+        self.samples_into(count, &mut column, |v, j| v.0[j]);
+        give(&pool.steps, self.0);
+        column
     }
 }
 
 impl Steps<Mask4> {
     pub(super) fn into_column(self, count: usize) -> Vec<bool> {
-        self.into_samples(count, |m, j| m.0[j] != 0)
+        let mut column = Vec::new();
+        self.samples_into(count, &mut column, |m, j| m.0[j] != 0);
+        column
+    }
+}
+
+/// The buffers of the blocks of one analysis: a reduced block's columns come back here and the
+/// next block takes them. Without it every block's columns were fresh pages from the kernel
+/// (glibc returns a freed block's memory to the system), a third of the time of a long
+/// summary-only run (docs/PERFORMANCE.md). It holds no more buffers than the blocks in flight.
+#[derive(Default)]
+pub(super) struct ColumnPool {
+    columns: Mutex<Vec<Vec<f64>>>,
+    steps: Mutex<Vec<Vec<F64x4>>>,
+}
+
+impl ColumnPool {
+    /// An empty column with room for `capacity` samples.
+    pub(super) fn column(&self, capacity: usize) -> Vec<f64> {
+        take(&self.columns, capacity)
+    }
+
+    /// Empty steps with room for `capacity` batches.
+    pub(super) fn steps(&self, capacity: usize) -> Steps<F64x4> {
+        Steps(take(&self.steps, capacity))
+    }
+
+    /// A column no longer needed.
+    pub(super) fn recycle(&self, column: Vec<f64>) {
+        give(&self.columns, column);
+    }
+}
+
+fn take<E>(free: &Mutex<Vec<Vec<E>>>, capacity: usize) -> Vec<E> {
+    let mut buffer = free.lock().unwrap_or_else(PoisonError::into_inner).pop().unwrap_or_default();
+    buffer.reserve(capacity);
+    buffer
+}
+
+fn give<E>(free: &Mutex<Vec<Vec<E>>>, mut buffer: Vec<E>) {
+    if buffer.capacity() > 0 {
+        buffer.clear();
+        free.lock().unwrap_or_else(PoisonError::into_inner).push(buffer);
     }
 }
 

@@ -4,7 +4,7 @@
 use std::ops::Range;
 
 use super::blocks::{for_each_block, SeriesSpec};
-use super::columns::{self, Steps};
+use super::columns::{self, ColumnPool, Steps};
 use super::kinematics::{for_each_batch, Batch, KinematicsBlock, KinematicsReducer, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
@@ -83,8 +83,8 @@ struct ForceBlock {
 }
 
 impl<'d> ForceCollector<'d> {
-    fn new(input: &'d CycleInput, samples: usize) -> Self {
-        let column = || Steps::with_capacity(samples.div_ceil(BATCH));
+    fn new(input: &'d CycleInput, samples: usize, pool: &ColumnPool) -> Self {
+        let column = || pool.steps(samples.div_ceil(BATCH));
         Self {
             design: &input.design,
             model: input.leg_model,
@@ -121,12 +121,12 @@ impl<'d> ForceCollector<'d> {
         self.valid.push(valid);
     }
 
-    fn finish(self) -> ForceBlock {
+    fn finish(self, pool: &ColumnPool) -> ForceBlock {
         let count = self.samples;
         ForceBlock {
-            force: self.force.map(|c| c.into_column(count)),
-            leg_power: self.leg_power.map(|c| c.into_column(count)),
-            power: self.power.into_column(count),
+            force: self.force.map(|c| c.into_column(count, pool)),
+            leg_power: self.leg_power.map(|c| c.into_column(count, pool)),
+            power: self.power.into_column(count, pool),
             valid: self.valid.into_column(count),
             overflowed: self.overflowed,
         }
@@ -190,8 +190,9 @@ impl<'d> ForceReducer<'d> {
         }
     }
 
-    /// Reduce the next block; `kinematics` is the same block's kinematic columns.
-    fn add(&mut self, block: ForceBlock, kinematics: &KinematicsBlock) {
+    /// Reduce the next block; `kinematics` is the same block's kinematic columns. The columns
+    /// not kept go back to `pool`.
+    fn add(&mut self, block: ForceBlock, kinematics: &KinematicsBlock, pool: &ColumnPool) {
         let ForceBlock { force, leg_power, power, valid, overflowed } = block;
         let t = &kinematics.t;
         self.overflowed |= overflowed;
@@ -234,17 +235,12 @@ impl<'d> ForceReducer<'d> {
             self.omitted = self.omitted.then(seen, |a, b| a > b);
         }
         let (spec, start) = (self.spec, kinematics.start);
-        if spec.legs {
-            for i in 0..LEG_COUNT {
-                spec.keep(&mut self.force[i], force[i].clone(), start);
-                spec.keep(&mut self.leg_power[i], leg_power[i].clone(), start);
-            }
+        for (kept, column) in self.force.iter_mut().zip(force).chain(self.leg_power.iter_mut().zip(leg_power)) {
+            spec.keep_column(spec.legs, kept, column, start, pool);
         }
-        if self.keep_power {
-            spec.keep(&mut self.power, power, start);
-        }
+        spec.keep_column(self.keep_power, &mut self.power, power, start, pool);
         if spec.force_valid {
-            spec.keep(&mut self.valid, valid, start);
+            let _ = spec.keep(&mut self.valid, valid, start);
         }
     }
 
@@ -359,9 +355,10 @@ fn run_force_passes<const N: usize>(
 ) -> Result<[DynamicsSeries; N], EngineError> {
     let mut kinematics = KinematicsReducer::new(input, spec);
     let mut forces = keep_power.map(|keep| ForceReducer::new(input, spec, keep));
-    let compute = |samples: Range<usize>| {
-        let mut kin_block = KinematicsCollector::for_block(input, samples.clone());
-        let mut force_blocks: [ForceCollector; N] = std::array::from_fn(|_| ForceCollector::new(input, samples.len()));
+    let compute = |samples: Range<usize>, pool: &ColumnPool| {
+        let mut kin_block = KinematicsCollector::for_block(input, samples.clone(), pool);
+        let mut force_blocks: [ForceCollector; N] =
+            std::array::from_fn(|_| ForceCollector::new(input, samples.len(), pool));
         with_widest_lanes(
             #[inline(always)]
             || {
@@ -378,13 +375,13 @@ fn run_force_passes<const N: usize>(
                 )
             },
         )?;
-        Ok((kin_block.finish(), force_blocks.map(ForceCollector::finish)))
+        Ok((kin_block.finish(pool), force_blocks.map(|block| block.finish(pool))))
     };
-    for_each_block(input.time.count, compute, |(kin_block, force_blocks)| {
+    for_each_block(input.time.count, compute, |(kin_block, force_blocks), pool| {
         for (reducer, block) in forces.iter_mut().zip(force_blocks) {
-            reducer.add(block, &kin_block);
+            reducer.add(block, &kin_block, pool);
         }
-        kinematics.add(kin_block);
+        kinematics.add(kin_block, pool);
     })?;
     let kinematics = kinematics.finish()?;
     // Every run but the last gets a copy of the kinematic columns; the last takes them.

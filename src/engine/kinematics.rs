@@ -3,7 +3,7 @@
 use std::ops::Range;
 
 use super::blocks::{for_each_block, SeriesSpec};
-use super::columns::{self, Steps};
+use super::columns::{self, ColumnPool, Steps};
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
@@ -132,12 +132,14 @@ pub(super) struct KinematicsBlock {
 }
 
 impl KinematicsCollector {
-    /// A collector for the samples `samples` of the input's grid.
-    pub(super) fn for_block(input: &CycleInput, samples: Range<usize>) -> Self {
+    /// A collector for the samples `samples` of the input's grid, its columns from `pool`.
+    pub(super) fn for_block(input: &CycleInput, samples: Range<usize>, pool: &ColumnPool) -> Self {
         let steps = samples.len().div_ceil(BATCH);
-        let column = || Steps::with_capacity(steps);
+        let column = || pool.steps(steps);
+        let mut t = pool.column(samples.len());
+        t.extend(samples.clone().map(|k| input.time.time(k)));
         Self {
-            t: samples.clone().map(|k| input.time.time(k)).collect(),
+            t,
             samples,
             pose: std::array::from_fn(|_| column()),
             legs: std::array::from_fn(|_| std::array::from_fn(|_| column())),
@@ -164,18 +166,18 @@ impl KinematicsCollector {
         condition
     }
 
-    pub(super) fn finish(self) -> KinematicsBlock {
+    pub(super) fn finish(self, pool: &ColumnPool) -> KinematicsBlock {
         let count = self.samples.len();
         KinematicsBlock {
             start: self.samples.start,
             t: self.t,
-            pose: self.pose.map(|c| c.into_column(count)),
+            pose: self.pose.map(|c| c.into_column(count, pool)),
             legs: self.legs.map(|[length, velocity, acceleration]| LegSeries {
-                length: length.into_column(count),
-                velocity: velocity.into_column(count),
-                acceleration: acceleration.into_column(count),
+                length: length.into_column(count, pool),
+                velocity: velocity.into_column(count, pool),
+                acceleration: acceleration.into_column(count, pool),
             }),
-            condition: self.condition.into_column(count),
+            condition: self.condition.into_column(count, pool),
         }
     }
 }
@@ -236,8 +238,9 @@ impl<'d> KinematicsReducer<'d> {
         }
     }
 
-    /// Reduce the next block (the one after those fed before) and keep what the spec returns.
-    pub(super) fn add(&mut self, block: KinematicsBlock) {
+    /// Reduce the next block (the one after those fed before) and keep what the spec returns;
+    /// the other columns go back to `pool`.
+    pub(super) fn add(&mut self, block: KinematicsBlock, pool: &ColumnPool) {
         let KinematicsBlock { start, t, pose, legs, condition } = block;
         self.samples += t.len();
         self.all_capped &= condition.iter().all(|c| *c >= CONDITION_CAP);
@@ -286,24 +289,16 @@ impl<'d> KinematicsReducer<'d> {
             self.near_singular = self.near_singular.then(seen, |a, b| a > b);
         }
         let (spec, kept) = (self.spec, &mut self.kept);
-        if spec.t {
-            spec.keep(&mut kept.t, t, start);
+        spec.keep_column(spec.t, &mut kept.t, t, start, pool);
+        for (kept, column) in kept.pose.iter_mut().zip(pose) {
+            spec.keep_column(spec.pose, kept, column, start, pool);
         }
-        if spec.pose {
-            for (kept, column) in kept.pose.iter_mut().zip(pose) {
-                spec.keep(kept, column, start);
-            }
+        for (kept, leg) in kept.legs.iter_mut().zip(legs) {
+            spec.keep_column(spec.legs, &mut kept.length, leg.length, start, pool);
+            spec.keep_column(spec.legs, &mut kept.velocity, leg.velocity, start, pool);
+            spec.keep_column(spec.legs, &mut kept.acceleration, leg.acceleration, start, pool);
         }
-        if spec.legs {
-            for (kept, leg) in kept.legs.iter_mut().zip(legs) {
-                spec.keep(&mut kept.length, leg.length, start);
-                spec.keep(&mut kept.velocity, leg.velocity, start);
-                spec.keep(&mut kept.acceleration, leg.acceleration, start);
-            }
-        }
-        if spec.jacobian_condition {
-            spec.keep(&mut kept.condition, condition, start);
-        }
+        spec.keep_column(spec.jacobian_condition, &mut kept.condition, condition, start, pool);
     }
 
     pub(super) fn finish(self) -> Result<KinematicsSeries, EngineError> {
@@ -384,8 +379,8 @@ impl<'d> KinematicsReducer<'d> {
 /// the series `spec` selects, and the summary over every sample.
 pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<KinematicsSeries, EngineError> {
     let mut reducer = KinematicsReducer::new(input, spec);
-    let compute = |samples: Range<usize>| {
-        let mut collector = KinematicsCollector::for_block(input, samples.clone());
+    let compute = |samples: Range<usize>, pool: &ColumnPool| {
+        let mut collector = KinematicsCollector::for_block(input, samples.clone(), pool);
         with_widest_lanes(
             #[inline(always)]
             || {
@@ -399,9 +394,9 @@ pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<Kinematic
                 )
             },
         )?;
-        Ok(collector.finish())
+        Ok(collector.finish(pool))
     };
-    for_each_block(input.time.count, compute, |block| reducer.add(block))?;
+    for_each_block(input.time.count, compute, |block, pool| reducer.add(block, pool))?;
     reducer.finish()
 }
 

@@ -424,10 +424,16 @@ pub fn mat_vec<S: Lane>(m: &Matrix3<S>, v: &Vector3<S>) -> Vector3<S> {
 /// `a b`, column by column with [`mat_vec`].
 #[inline(always)]
 pub fn mat_mat<S: Lane>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
-    // Not `[0, 1, 2].map(..)` nor `from_columns`: neither is inlined (measured: 1.6 % of a cycle).
-    let column = |c: usize| mat_vec(a, &Vector3::new(b[(0, c)], b[(1, c)], b[(2, c)]));
-    let (c0, c1, c2) = (column(0), column(1), column(2));
+    // Not `[0, 1, 2].map(..)` nor `from_columns`: neither is inlined (measured: 1.6 % of a cycle);
+    // nor a closure, which was compiled apart from the AVX2 caller (3 % of a long cycle).
+    let (c0, c1, c2) = (mat_column(a, b, 0), mat_column(a, b, 1), mat_column(a, b, 2));
     Matrix3::new(c0.x, c1.x, c2.x, c0.y, c1.y, c2.y, c0.z, c1.z, c2.z)
+}
+
+/// Column `c` of `a b`.
+#[inline(always)]
+fn mat_column<S: Lane>(a: &Matrix3<S>, b: &Matrix3<S>, c: usize) -> Vector3<S> {
+    mat_vec(a, &Vector3::new(b[(0, c)], b[(1, c)], b[(2, c)]))
 }
 
 /// The zero 6-vector, entry by entry: nalgebra's `zeros()` and `Default` fill through an
