@@ -44,8 +44,7 @@ pub(super) fn for_each_block<T: Send>(
     let pool = ColumnPool::default();
     let block_count = count.div_ceil(BLOCK_SAMPLES);
     // More threads than cores would only take slots from other requests.
-    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-    let wanted = block_count.saturating_sub(1).min(MAX_THREADS - 1).min(cores.saturating_sub(1));
+    let wanted = block_count.saturating_sub(1).min(MAX_THREADS - 1).min(progress::cores().saturating_sub(1));
     let (extra, _grant) = progress::extra_threads(wanted);
     let threads = extra + 1;
     let turns =
@@ -266,8 +265,7 @@ mod tests {
         let reduced = result.unwrap();
         assert_eq!(reduced.iter().map(|(r, _)| r.clone()).collect::<Vec<_>>(), blocks(count).collect::<Vec<_>>());
         assert!(reduced.iter().all(|(_, raised)| *raised), "a worker ran without the caller's flag");
-        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-        assert_eq!(threads.lock().unwrap().len(), cores.clamp(1, MAX_THREADS));
+        assert_eq!(threads.lock().unwrap().len(), progress::cores().clamp(1, MAX_THREADS));
         assert_eq!(counts.work, 10, "every block's work is credited to the caller");
     }
 

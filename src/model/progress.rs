@@ -118,11 +118,15 @@ pub fn extra_threads(wanted: usize) -> (usize, ThreadGrant) {
             let (granted, grant) = budget(wanted);
             (granted.min(wanted), grant)
         }
-        None => {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            (wanted.min(cores.saturating_sub(1)), Box::new(()))
-        }
+        None => (wanted.min(cores().saturating_sub(1)), Box::new(())),
     }
+}
+
+/// The cores this process may use, read once: `available_parallelism` reads the cgroup files
+/// on every call (≈ 70 µs, a tenth of a 2001-sample cycle).
+pub fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
 /// The flag of the computation running on this thread (a never-raised one outside [`track`]),
