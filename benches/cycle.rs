@@ -110,6 +110,15 @@ fn whole_cycle(c: &mut Criterion) {
             serde_json::to_writer(&mut bytes, black_box(&response)).map(|_| bytes)
         })
     });
+    // The floor of the JSON time: only the shortest round-trip formatting of every number of the
+    // response (zmij, what serde_json calls per number), nothing written.
+    let numbers = numbers_of(&serde_json::to_value(&response).expect("serialises"));
+    group.bench_function("paper_example_json_numbers_only", |b| {
+        b.iter(|| {
+            let mut buffer = zmij::Buffer::new();
+            numbers.iter().map(|x| buffer.format_finite(black_box(*x)).len()).sum::<usize>()
+        })
+    });
     // Summary only, shaped before computing (the engine keeps no series) against the full
     // answer in the same run.
     let mut summary_request = request.clone();
@@ -127,6 +136,16 @@ fn whole_cycle(c: &mut Criterion) {
         b.iter(|| analysis::cycle(black_box(&loaded), &Default::default(), &limits).expect("analysable"))
     });
     group.finish();
+}
+
+/// Every floating-point number of a JSON value, in document order.
+fn numbers_of(value: &serde_json::Value) -> Vec<f64> {
+    match value {
+        serde_json::Value::Number(n) if !(n.is_i64() || n.is_u64()) => n.as_f64().into_iter().collect(),
+        serde_json::Value::Array(items) => items.iter().flat_map(numbers_of).collect(),
+        serde_json::Value::Object(fields) => fields.values().flat_map(numbers_of).collect(),
+        _ => Vec::new(),
+    }
 }
 
 criterion_group!(benches, per_sample, whole_cycle);
