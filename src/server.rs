@@ -302,11 +302,16 @@ impl AsyncWrite for Tracked {
 /// How often freed heap memory is handed back to the system (`return_memory`).
 const TRIM_INTERVAL: Duration = Duration::from_secs(5);
 
-/// Every `TRIM_INTERVAL`, free heap pages go back to the system (`allocator::trim`).
+/// Every `TRIM_INTERVAL`, the kept response buffers are freed and free heap pages go back to the
+/// system (`allocator::trim`).
 async fn return_memory() {
     loop {
         tokio::time::sleep(TRIM_INTERVAL).await;
-        let _ = tokio::task::spawn_blocking(allocator::trim).await;
+        let _ = tokio::task::spawn_blocking(|| {
+            crate::wire::output::release_kept_buffers();
+            allocator::trim();
+        })
+        .await;
     }
 }
 

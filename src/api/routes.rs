@@ -16,7 +16,9 @@ use crate::engine::calibration::CalibrationReport;
 use crate::engine::progress::{self, CancelFlag};
 use crate::engine::{EngineError, IgnoredFields, Warning};
 use crate::wire::analysis;
-use crate::wire::output::{to_json, CYCLE_BYTES_PER_SAMPLE, DYNAMICS_BYTES_PER_SAMPLE, KINEMATICS_BYTES_PER_SAMPLE};
+use crate::wire::output::{
+    recycle, to_json, CYCLE_BYTES_PER_SAMPLE, DYNAMICS_BYTES_PER_SAMPLE, KINEMATICS_BYTES_PER_SAMPLE,
+};
 use crate::wire::RequestError;
 use crate::wire::{
     CalibrateRequest, CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse,
@@ -286,9 +288,23 @@ fn check_response_size(
     Ok(())
 }
 
-/// A JSON body already serialised (on the blocking thread, where the CPU work belongs).
+/// A JSON body already serialised (on the blocking thread, where the CPU work belongs); its
+/// buffer is recycled once sent (`wire::output::recycle`).
 fn json_bytes(bytes: Vec<u8>) -> Response {
-    ([(header::CONTENT_TYPE, "application/json")], bytes).into_response()
+    /// Gives the buffer back when the body is dropped.
+    struct Recycled(Vec<u8>);
+    impl AsRef<[u8]> for Recycled {
+        fn as_ref(&self) -> &[u8] {
+            &self.0
+        }
+    }
+    impl Drop for Recycled {
+        fn drop(&mut self) {
+            recycle(std::mem::take(&mut self.0));
+        }
+    }
+    let body = axum::body::Bytes::from_owner(Recycled(bytes));
+    ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
 /// Run one analysis off the async executor, keeping the current tracing span, under the

@@ -3,6 +3,8 @@
 //! selected columns) and the response leaves out the fields `output.fields` does not name.
 //! Summaries and energies always cover every sample.
 
+use std::sync::{Mutex, PoisonError};
+
 use serde::Serialize;
 
 use super::problem::RequestError;
@@ -99,8 +101,68 @@ impl Shape {
     }
 }
 
-/// A response as JSON bytes (compact, or indented for people).
+/// A response as JSON bytes (compact, or indented for people), in a buffer kept from an earlier
+/// answer when there is one (give it back with [`recycle`]).
 pub fn to_json<T: Serialize + ?Sized>(value: &T, pretty: bool) -> Result<Vec<u8>, RequestError> {
-    let bytes = if pretty { serde_json::to_vec_pretty(value) } else { serde_json::to_vec(value) };
-    bytes.map_err(|e| RequestError::Internal(format!("serialising the response: {e}")))
+    let mut bytes = KEPT.lock().unwrap_or_else(PoisonError::into_inner).pop().unwrap_or_default();
+    let written =
+        if pretty { serde_json::to_writer_pretty(&mut bytes, value) } else { serde_json::to_writer(&mut bytes, value) };
+    written.map_err(|e| RequestError::Internal(format!("serialising the response: {e}")))?;
+    Ok(bytes)
+}
+
+/// Response buffers kept for the next answers. A full cycle's answer (1.5 MB) is above glibc's
+/// mapping threshold (1 MiB, server.rs), so a new buffer is a fresh mapping whose page faults
+/// cost a quarter of the full-cycle throughput (docs/PERFORMANCE.md). Bounded: at most
+/// [`KEPT_BUFFERS`] of at most [`KEPT_CAPACITY`] bytes, and [`release_kept_buffers`] frees them
+/// (the server does so every few seconds, so an idle server holds none).
+static KEPT: Mutex<Vec<Vec<u8>>> = Mutex::new(Vec::new());
+/// Most buffers kept (the default `--max-concurrent`).
+const KEPT_BUFFERS: usize = 4;
+/// Buffers from this capacity are kept (smaller ones cost little to allocate).
+const KEPT_FROM: usize = 256 << 10;
+/// Buffers up to this capacity are kept.
+const KEPT_CAPACITY: usize = 4 << 20;
+
+/// An answer's buffer, sent: kept for a later [`to_json`] when there is room.
+pub fn recycle(mut bytes: Vec<u8>) {
+    if (KEPT_FROM..=KEPT_CAPACITY).contains(&bytes.capacity()) {
+        let mut kept = KEPT.lock().unwrap_or_else(PoisonError::into_inner);
+        if kept.len() < KEPT_BUFFERS {
+            bytes.clear();
+            kept.push(bytes);
+        }
+    }
+}
+
+/// Free the kept buffers.
+pub fn release_kept_buffers() {
+    let released = std::mem::take(&mut *KEPT.lock().unwrap_or_else(PoisonError::into_inner));
+    drop(released);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recycled buffer starts empty: the answer is serde_json's, byte for byte; the kept
+    /// buffers stay within their bounds.
+    #[test]
+    fn recycled_buffers_give_the_same_json_and_stay_bounded() {
+        let value = serde_json::json!({ "t": (0..1000).map(|k| k as f64 * 0.1).collect::<Vec<_>>(), "name": "x" });
+        for _ in 0..2 * KEPT_BUFFERS {
+            let mut dirty = Vec::with_capacity(KEPT_FROM);
+            dirty.extend_from_slice(b"stale bytes of an earlier answer");
+            recycle(dirty);
+        }
+        recycle(Vec::with_capacity(KEPT_CAPACITY + 1));
+        {
+            let kept = KEPT.lock().unwrap();
+            assert!(kept.len() <= KEPT_BUFFERS);
+            assert!(kept.iter().all(|b| b.is_empty() && b.capacity() <= KEPT_CAPACITY));
+        }
+        assert_eq!(to_json(&value, false).unwrap(), serde_json::to_vec(&value).unwrap());
+        assert_eq!(to_json(&value, true).unwrap(), serde_json::to_vec_pretty(&value).unwrap());
+        release_kept_buffers();
+    }
 }
