@@ -134,6 +134,35 @@ impl LinerProfile {
         LinearPiece { z0: self.z[i], r0: self.r[i], slope: self.slopes[i], from: self.z[i], to: self.z[i + 1] }
     }
 
+    /// [`Self::piece`] for `z`, starting from the segment `hint` (and the one above it) before
+    /// searching: a ray's next node usually lies on the same piece (the binary search was 17 %
+    /// of a loaded cycle). `hint` becomes the segment found. The same piece as `piece(z)`.
+    #[inline(always)]
+    pub(crate) fn piece_near(&self, z: f64, hint: &mut usize) -> LinearPiece {
+        // Beyond the ends (and NaN) as `piece`.
+        if !(z >= self.z_min() && z <= self.z_max()) {
+            return self.piece(z);
+        }
+        let h = *hint;
+        let i = if self.segment_holds(h, z) {
+            h
+        } else if self.segment_holds(h + 1, z) {
+            h + 1
+        } else {
+            self.segment(z)
+        };
+        *hint = i;
+        LinearPiece { z0: self.z[i], r0: self.r[i], slope: self.slopes[i], from: self.z[i], to: self.z[i + 1] }
+    }
+
+    /// Segment `i` is the one [`Self::segment`] gives for `z` (on the profile): the last with
+    /// `z_i ≤ z`.
+    #[inline(always)]
+    fn segment_holds(&self, i: usize, z: f64) -> bool {
+        let last = self.z.len() - 2;
+        i <= last && self.z[i] <= z && (i == last || z < self.z[i + 1])
+    }
+
     /// Shortest distance (m) from the point at radius `rho` and height `zeta` of a meridional
     /// half-plane to the profile curve, negative when the point lies inside the surface (`rho <
     /// r(zeta)` on the profile). For a surface of revolution this is the 3-D distance to the
@@ -246,6 +275,24 @@ mod tests {
         assert_eq!(p.radius_clamped(9.0), (0.15, 0.0));
         // The ends themselves belong to their segments (slope kept).
         assert!((p.radius_clamped(0.0).1 + 0.5).abs() < 1e-15 && (p.radius_clamped(0.3).1 + 0.5).abs() < 1e-15);
+    }
+
+    /// From any starting segment, `piece_near` finds the piece `piece` does: inside, at every
+    /// knot, at and beyond the ends, and for NaN; and it leaves the segment found as the hint.
+    #[test]
+    fn piece_near_is_piece_from_any_hint() {
+        let p = LinerProfile::new(&[(0.0, 0.30), (0.1, 0.25), (0.12, 0.24), (0.3, 0.15), (0.31, 0.149)]).unwrap();
+        let heights = [-1.0, 0.0, 0.05, 0.1, 0.11, 0.12, 0.2, 0.3, 0.305, 0.31, 0.31 + 1e-17, 2.0, f64::NAN];
+        for &z in &heights {
+            for start in 0..6 {
+                let mut hint = start;
+                let (near, plain) = (p.piece_near(z, &mut hint), p.piece(z));
+                assert!(near == plain || (z.is_nan() && near.z0 == plain.z0), "z {z} from segment {start}");
+                if p.covers(z, 0.0) {
+                    assert_eq!(hint, p.segment(z), "z {z} from segment {start}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -176,15 +176,22 @@ impl Chamber {
         let (mut force, mut moment) = (V3([zero; 3]), V3([zero; 3]));
         let mut guess = S::splat(bands.nodes.first().map_or(0.0, |n| n.1));
         let tol = S::splat(PROFILE_TOLERANCE);
+        // Each lane's mantle segment at the previous node, where the next search starts.
+        let mut segments = [0usize; BATCH];
         for &(z, r_c) in &bands.nodes {
             let zl = S::splat(z);
             let rcl = S::splat(r_c);
             let b = b0.add(ez.scale(zl));
             // piece_root, lane by lane: the piece holding the ray at the guess.
             let at = b.0[2] + a.0[2] * guess;
-            // Written out, not `array::from_fn`: that is compiled apart, without AVX2 (14 %).
-            let piece = |j: usize| self.mantle.piece(at.lane(j));
-            let pieces: [_; BATCH] = [piece(0), piece(1), piece(2), piece(3)];
+            // Written out, neither `array::from_fn` nor a closure: both are compiled apart (14 %).
+            let mantle = &self.mantle;
+            let pieces: [_; BATCH] = [
+                mantle.piece_near(at.lane(0), &mut segments[0]),
+                mantle.piece_near(at.lane(1), &mut segments[1]),
+                mantle.piece_near(at.lane(2), &mut segments[2]),
+                mantle.piece_near(at.lane(3), &mut segments[3]),
+            ];
             let z0 = S::from_lanes(|j| pieces[j].z0);
             let r0 = S::from_lanes(|j| pieces[j].r0);
             let slope = S::from_lanes(|j| pieces[j].slope);
