@@ -13,24 +13,13 @@ use axum::response::{IntoResponse, Response};
 /// Media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
 
-/// Every way a request can fail.
+/// Every way a request can fail: a failure of the request itself (the one type the CLI shares,
+/// [`RequestError`]) or of its transport.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ApiError {
-    /// The body is not JSON at all (syntax error, truncated).
-    MalformedJson(String),
-    /// The body is JSON but of the wrong shape (missing field, wrong type or array length).
-    Shape {
-        field: String,
-        reason: String,
-    },
-    /// A value violates a physical or documented bound.
-    Invalid(ValidationError),
-    /// Valid input the physics cannot analyse (degenerate or singular pose …).
-    Unanalysable(EngineError),
+    /// Malformed or invalid, unanalysable, too large, or a bug: what the CLI reports too.
+    Request(RequestError),
     UnsupportedMediaType(String),
-    PayloadTooLarge {
-        limit: usize,
-    },
     NotFound(String),
     MethodNotAllowed(String),
     /// Too many heavy requests in flight; retry after the given seconds.
@@ -41,8 +30,6 @@ pub enum ApiError {
     Timeout {
         limit_ms: u64,
     },
-    /// A bug: logged, not detailed to the client.
-    Internal(String),
     /// No API key, or not one of the keys (`--api-keys-file`).
     Unauthorized {
         invalid_token: bool,
@@ -60,42 +47,32 @@ pub enum ApiError {
 impl ApiError {
     pub fn status(&self) -> StatusCode {
         match self {
-            ApiError::MalformedJson(_) => StatusCode::BAD_REQUEST,
-            ApiError::Shape { .. } | ApiError::Invalid(_) | ApiError::Unanalysable(_) => {
-                StatusCode::UNPROCESSABLE_ENTITY
-            }
+            ApiError::Request(e) => StatusCode::from_u16(e.status()).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR),
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Overloaded { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Timeout { .. } => StatusCode::GATEWAY_TIMEOUT,
-            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
             ApiError::Unauthorized { .. } => StatusCode::UNAUTHORIZED,
             ApiError::BodyTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
             ApiError::BodyBudget { .. } => StatusCode::SERVICE_UNAVAILABLE,
         }
     }
 
-    /// The transport-independent failure this error is, if it is one.
-    fn request_error(&self) -> Option<RequestError> {
-        Some(match self {
-            ApiError::MalformedJson(m) => RequestError::MalformedJson(m.clone()),
-            ApiError::Shape { field, reason } => RequestError::Shape { field: field.clone(), reason: reason.clone() },
-            ApiError::Invalid(e) => RequestError::Invalid(e.clone()),
-            ApiError::Unanalysable(e) => RequestError::Unanalysable(e.clone()),
-            ApiError::PayloadTooLarge { limit } => RequestError::PayloadTooLarge { limit: *limit },
-            ApiError::Internal(m) => RequestError::Internal(m.clone()),
-            _ => return None,
-        })
+    /// A bug: logged, answered with a generic message.
+    pub fn internal(message: impl Into<String>) -> Self {
+        ApiError::Request(RequestError::Internal(message.into()))
+    }
+
+    /// The body is JSON (or text) of the wrong shape at `field`.
+    pub fn shape(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        ApiError::Request(RequestError::Shape { field: field.into(), reason: reason.into() })
     }
 
     /// The problem-details body of this error.
     pub fn problem(&self) -> Problem {
-        if let Some(e) = self.request_error() {
-            return e.problem();
-        }
         let (slug, title, detail) = match self {
+            ApiError::Request(e) => return e.problem(),
             ApiError::UnsupportedMediaType(m) => ("unsupported-media-type", "Unsupported media type", m.clone()),
             ApiError::NotFound(path) => {
                 ("not-found", "Not found", format!("no route for {path}; see /openapi.json or /docs/"))
@@ -131,7 +108,6 @@ impl ApiError {
                 "Computation timed out",
                 format!("the analysis did not finish within {limit_ms} ms; ask for fewer samples"),
             ),
-            _ => ("internal", "Internal server error", "an internal error occurred; it has been logged".to_string()),
         };
         Problem::new(slug, title, self.status().as_u16(), detail, None, None)
     }
@@ -139,20 +115,13 @@ impl ApiError {
 
 impl From<RequestError> for ApiError {
     fn from(e: RequestError) -> Self {
-        match e {
-            RequestError::MalformedJson(m) => ApiError::MalformedJson(m),
-            RequestError::Shape { field, reason } => ApiError::Shape { field, reason },
-            RequestError::Invalid(e) => ApiError::Invalid(e),
-            RequestError::Unanalysable(e) => ApiError::Unanalysable(e),
-            RequestError::PayloadTooLarge { limit } => ApiError::PayloadTooLarge { limit },
-            RequestError::Internal(m) => ApiError::Internal(m),
-        }
+        ApiError::Request(e)
     }
 }
 
 impl From<ValidationError> for ApiError {
     fn from(e: ValidationError) -> Self {
-        EngineError::from(e).into()
+        RequestError::from(e).into()
     }
 }
 
@@ -170,16 +139,13 @@ pub fn status_problem(status: StatusCode) -> Response {
 
 impl From<EngineError> for ApiError {
     fn from(e: EngineError) -> Self {
-        match e {
-            EngineError::Invalid(v) => ApiError::Invalid(v),
-            other => ApiError::Unanalysable(other),
-        }
+        RequestError::from(e).into()
     }
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        if let ApiError::Internal(msg) = &self {
+        if let ApiError::Request(RequestError::Internal(msg)) = &self {
             tracing::error!(error = %msg, "internal error");
         }
         let problem = self.problem();

@@ -18,7 +18,7 @@ use tokio::sync::OwnedSemaphorePermit;
 use super::error::ApiError;
 use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
-use crate::wire::clip;
+use crate::wire::{clip, RequestError};
 
 /// A JSON request body of type `T`, with the paths of any fields that were not recognised.
 pub type ApiJson<T> = crate::wire::Parsed<T>;
@@ -69,9 +69,8 @@ where
             return ApiJson::from_request(req, state).await.map(JsonOrCsv::Json);
         }
         let body = read_body(req, state).await?;
-        String::from_utf8(body.bytes.to_vec()).map(JsonOrCsv::Csv).map_err(|e| ApiError::Shape {
-            field: String::new(),
-            reason: format!("the text/csv body is not valid UTF-8 (byte {})", e.utf8_error().valid_up_to()),
+        String::from_utf8(body.bytes.to_vec()).map(JsonOrCsv::Csv).map_err(|e| {
+            ApiError::shape("", format!("the text/csv body is not valid UTF-8 (byte {})", e.utf8_error().valid_up_to()))
         })
     }
 }
@@ -93,7 +92,7 @@ pub async fn read_body(req: Request, state: &AppState) -> Result<Body, ApiError>
     let declared =
         req.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
     if declared.is_some_and(|n| n > limit as u64) {
-        return Err(ApiError::PayloadTooLarge { limit });
+        return Err(RequestError::PayloadTooLarge { limit }.into());
     }
     let start = Instant::now();
     let grace = Duration::from_millis(limits.body_read_timeout_ms);
@@ -110,15 +109,19 @@ pub async fn read_body(req: Request, state: &AppState) -> Result<Body, ApiError>
             Ok(Some(Err(e))) => {
                 // axum's own body limit (DefaultBodyLimit) is an error of the stream.
                 if std::error::Error::source(&e).is_some_and(|s| s.is::<http_body_util::LengthLimitError>()) {
-                    return Err(ApiError::PayloadTooLarge { limit });
+                    return Err(RequestError::PayloadTooLarge { limit }.into());
                 }
-                return Err(ApiError::MalformedJson(format!("the body could not be read: {}", clip(&e.to_string()))));
+                return Err(RequestError::MalformedJson(format!(
+                    "the body could not be read: {}",
+                    clip(&e.to_string())
+                ))
+                .into());
             }
             Ok(Some(Ok(frame))) => frame,
         };
         let Ok(chunk) = frame.into_data() else { continue };
         if data.len() + chunk.len() > limit {
-            return Err(ApiError::PayloadTooLarge { limit });
+            return Err(RequestError::PayloadTooLarge { limit }.into());
         }
         let Ok(share) = state.body_bytes.clone().try_acquire_many_owned(chunk.len().min(u32::MAX as usize) as u32)
         else {

@@ -59,7 +59,7 @@ pub fn operational(router: Router<AppState>, state: &AppState, cors: &Cors) -> R
                 .compress_when(DefaultPredicate::new().and(NotForContentType::const_new(crate::wire::NDJSON))),
         )
         .layer(CatchPanicLayer::custom(|_panic: Box<dyn std::any::Any + Send>| {
-            ApiError::Internal("a handler panicked".to_string()).into_response()
+            ApiError::internal("a handler panicked").into_response()
         }))
         .layer(cors_layer(cors))
         .layer(middleware::from_fn(problem_for_bare_errors))

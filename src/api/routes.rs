@@ -119,8 +119,7 @@ pub async fn trajectory_fit(
     let (request, ignored) = match body {
         JsonOrCsv::Json(json) => (json.value, json.ignored_fields),
         JsonOrCsv::Csv(csv) => {
-            let Query(query) =
-                query.map_err(|e| ApiError::Shape { field: "query".to_string(), reason: e.body_text() })?;
+            let Query(query) = query.map_err(|e| ApiError::shape("query", e.body_text()))?;
             (query.into_request(csv)?, IgnoredFields::default())
         }
     };
@@ -356,7 +355,7 @@ where
     });
     let limit_ms = state.limits.timeout_ms;
     match tokio::time::timeout(state.limits.timeout(), task).await {
-        Ok(Ok(Err(ApiError::Unanalysable(EngineError::Cancelled { .. })))) | Err(_) => {
+        Ok(Ok(Err(ApiError::Request(RequestError::Unanalysable(EngineError::Cancelled { .. }))))) | Err(_) => {
             state.metrics.heavy_timed_out();
             Err(ApiError::Timeout { limit_ms })
         }
@@ -366,7 +365,7 @@ where
             Err(ApiError::Timeout { limit_ms })
         }
         Ok(Ok(result)) => result,
-        Ok(Err(e)) => Err(ApiError::Internal(format!("analysis task failed: {e}"))),
+        Ok(Err(e)) => Err(ApiError::internal(format!("analysis task failed: {e}"))),
     }
 }
 

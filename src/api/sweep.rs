@@ -114,12 +114,12 @@ impl Run {
         let timeout = ApiError::Timeout { limit_ms: state.limits.sweep_timeout_ms };
         match tokio::time::timeout(state.limits.sweep_timeout(), task).await {
             Ok(Ok(Ok(Ok(bytes)))) => Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response()),
-            Ok(Ok(Ok(Err(e)))) => Err(ApiError::Internal(format!("serialising the sweep: {e}"))),
+            Ok(Ok(Ok(Err(e)))) => Err(ApiError::internal(format!("serialising the sweep: {e}"))),
             Ok(Ok(Err(Stopped))) | Err(_) => {
                 state.metrics.heavy_timed_out();
                 Err(timeout)
             }
-            Ok(Err(e)) => Err(ApiError::Internal(format!("sweep task failed: {e}"))),
+            Ok(Err(e)) => Err(ApiError::internal(format!("sweep task failed: {e}"))),
         }
     }
 
