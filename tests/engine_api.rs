@@ -131,3 +131,56 @@ fn the_loaded_cycle_runs_through_the_engine_alone() {
     assert_eq!(summary_only.forces.energy, report.forces.energy);
     assert_eq!(summary_only.crushing.unwrap().crushing_energy, e1);
 }
+
+/// The trajectory fit through the engine alone gives back the harmonic that made its samples.
+#[test]
+fn a_fit_through_the_engine_gives_back_the_harmonic_of_its_samples() {
+    use crusher_cycle::engine::fit_trajectory;
+    use crusher_cycle::model::math::Vec6;
+    use crusher_cycle::model::trajectory::{Harmonic, OmegaChoice};
+    let mean = Vec6::new(0.001, -0.002, 0.55, 0.01, -0.02, 0.003);
+    let cos = vec![Vec6::new(0.004, 0.0, 0.001, 0.02, 0.0, 0.001), Vec6::new(0.0, 0.001, 0.0, 0.0, 0.005, 0.0)];
+    let sin = vec![Vec6::new(0.0, 0.004, 0.0, 0.0, 0.02, 0.0), Vec6::new(0.0005, 0.0, 0.0, 0.003, 0.0, 0.0)];
+    let harmonic = Harmonic::new(30.0, mean, cos.clone(), sin.clone()).unwrap();
+    let t: Vec<f64> = (0..400).map(|k| k as f64 * 1e-3).collect();
+    let pose: Vec<Vec6> = t.iter().map(|&tk| harmonic.state(tk).q).collect();
+    let report = fit_trajectory(&t, &pose, 2, OmegaChoice::Given(30.0), false).unwrap();
+    let fitted = &report.fit.harmonic;
+    assert!((fitted.mean - mean).amax() < 1e-12, "mean {:?}", fitted.mean);
+    for k in 0..2 {
+        assert!((fitted.cos[k] - cos[k]).amax() < 1e-12 && (fitted.sin[k] - sin[k]).amax() < 1e-12, "harmonic {k}");
+    }
+    assert_eq!(report.samples, t.len());
+    assert!(report.warnings.is_empty());
+    // Displacements from home are said to be such.
+    let relative = fit_trajectory(&t, &pose, 2, OmegaChoice::Given(30.0), true).unwrap();
+    assert_eq!(relative.warnings.len(), 1);
+}
+
+/// Forward kinematics through the engine alone: the leg lengths of known poses of the loaded
+/// example's gyration give those poses back, within the stroke (no warnings).
+#[test]
+fn forward_kinematics_through_the_engine_gives_back_the_poses() {
+    use crusher_cycle::engine::forward_kinematics;
+    use crusher_cycle::model::forward_kinematics::FkOptions;
+    use crusher_cycle::model::kinematics::inverse_kinematics;
+    let (input, _) = loaded_example();
+    let times: Vec<f64> = (0..25).map(|k| k as f64 * 0.01).collect();
+    let states: Vec<_> = times.iter().map(|&t| input.trajectory.state(t)).collect();
+    let lengths: Vec<[f64; 6]> = states
+        .iter()
+        .map(|s| {
+            let kin = inverse_kinematics(&input.design, s).unwrap();
+            std::array::from_fn(|i| kin.legs[i].length)
+        })
+        .collect();
+    let options = FkOptions::new(1e-12, 50, DEFAULT_MAX_CONDITION).unwrap();
+    let report = forward_kinematics(&input.design, &lengths, None, &options, Some(&times)).unwrap();
+    for (k, state) in states.iter().enumerate() {
+        for j in 0..6 {
+            assert!((report.pose[j][k] - state.q[j]).abs() < 1e-9, "sample {k}, coordinate {j}");
+        }
+        assert!(report.residual[k] <= 1e-12);
+    }
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+}

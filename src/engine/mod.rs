@@ -10,6 +10,7 @@ mod crushing;
 mod cycle;
 mod dynamics;
 mod kinematics;
+mod measured;
 pub mod sweep;
 mod warning;
 
@@ -23,6 +24,9 @@ pub use crate::model::progress;
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
 pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary};
 pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
+pub use measured::{
+    fit_trajectory, forward_kinematics, ForwardKinematicsError, ForwardKinematicsReport, TrajectoryFitReport,
+};
 pub use warning::{IgnoredFields, Warning, WarningCode, MAX_LISTED_FIELDS};
 
 use crate::model::design::Design;

@@ -9,11 +9,10 @@ use super::{
     SizeReductionResponse, WorkspaceResponse,
 };
 use crate::config::Limits;
-use crate::engine::{check_finite, run_cycle, run_dynamics, run_kinematics, SeriesSpec};
-use crate::engine::{IgnoredFields, Warning, WarningCode};
-use crate::model::forward_kinematics::{forward_kinematics_series, FkError};
+use crate::engine::{self, check_finite, fit_trajectory, run_cycle, run_dynamics, run_kinematics, SeriesSpec};
+use crate::engine::{EngineError, ForwardKinematicsError, IgnoredFields, Warning};
 use crate::model::math::Vec3;
-use crate::model::trajectory::{fit_harmonic, OmegaChoice};
+use crate::model::trajectory::OmegaChoice;
 use crate::model::validation::{finite_slice, ValidationError};
 
 /// `POST /v1/kinematics`.
@@ -67,17 +66,11 @@ pub fn trajectory_fit(
             return Err(ValidationError::new("omega_range", "give `omega` or `omega_range`, not both").into())
         }
     };
-    let fit = fit_harmonic(&t, &pose, request.order, choice).map_err(|e| {
-        if e.field.starts_with('t') {
-            e.at("samples")
-        } else {
-            e
-        }
+    let report = fit_trajectory(&t, &pose, request.order, choice, relative).map_err(|e| match e {
+        EngineError::Invalid(v) if v.field.starts_with('t') => RequestError::Invalid(v.at("samples")),
+        other => other.into(),
     })?;
-    let mut response = FitResponse::new(fit, t.len(), relative);
-    for (name, column) in [("residual_rms", &response.residual_rms), ("r_squared", &response.r_squared)] {
-        check_finite(name, column, &[])?;
-    }
+    let mut response = FitResponse::new(report);
     response.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(response)
 }
@@ -89,75 +82,28 @@ pub fn forward_kinematics(
     limits: &Limits,
 ) -> Result<ForwardKinematicsResponse, RequestError> {
     let (design, rows, start, options) = request.to_model(limits.max_samples)?;
-    let solutions = forward_kinematics_series(&design, &rows, start, &options).map_err(|(k, e)| {
-        if e == FkError::Cancelled {
-            return RequestError::Unanalysable(crate::engine::EngineError::Cancelled { t: None });
-        }
-        let field = match request.lengths {
-            LegLengthsDto::One(_) => "lengths".to_string(),
-            LegLengthsDto::Series(_) => format!("lengths[{k}]"),
-        };
-        RequestError::Invalid(ValidationError::new(field, e.to_string()))
-    })?;
-    let times: Vec<f64> = match &request.t {
-        Some(t) => t.clone(),
-        None => (0..rows.len()).map(|k| k as f64).collect(),
-    };
-    let column = |j: usize| solutions.iter().map(|s| s.pose[j]).collect::<Vec<f64>>();
-    let pose =
-        PoseSeriesDto { x: column(0), y: column(1), z: column(2), alpha: column(3), beta: column(4), gamma: column(5) };
-    for (name, c) in [
-        ("pose.x", &pose.x),
-        ("pose.y", &pose.y),
-        ("pose.z", &pose.z),
-        ("pose.alpha", &pose.alpha),
-        ("pose.beta", &pose.beta),
-        ("pose.gamma", &pose.gamma),
-    ] {
-        check_finite(name, c, &times)?;
-    }
-    let mut warnings =
-        stroke_warnings(&rows, design.actuator.stroke_min, design.actuator.stroke_max, request.t.as_deref());
+    let report =
+        engine::forward_kinematics(&design, &rows, start, &options, request.t.as_deref()).map_err(|e| match e {
+            ForwardKinematicsError::Sample { index, error } => {
+                let field = match request.lengths {
+                    LegLengthsDto::One(_) => "lengths".to_string(),
+                    LegLengthsDto::Series(_) => format!("lengths[{index}]"),
+                };
+                RequestError::Invalid(ValidationError::new(field, error.to_string()))
+            }
+            ForwardKinematicsError::Engine(e) => e.into(),
+        })?;
+    let [x, y, z, alpha, beta, gamma] = report.pose;
+    let mut warnings = report.warnings;
     warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(ForwardKinematicsResponse {
         t: request.t.clone(),
-        pose,
-        iterations: solutions.iter().map(|s| s.iterations).collect(),
-        residual: solutions.iter().map(|s| s.residual).collect(),
-        jacobian_condition: solutions.iter().map(|s| s.condition).collect(),
+        pose: PoseSeriesDto { x, y, z, alpha, beta, gamma },
+        iterations: report.iterations,
+        residual: report.residual,
+        jacobian_condition: report.jacobian_condition,
         warnings,
     })
-}
-
-/// Measured lengths outside the stroke: one warning per leg and side, with the sample count.
-fn stroke_warnings(rows: &[[f64; 6]], min: f64, max: f64, t: Option<&[f64]>) -> Vec<Warning> {
-    let mut out = Vec::new();
-    let when = |k: usize| t.and_then(|t| t.get(k).copied());
-    for leg in 0..6 {
-        for (code, outside, bound) in
-            [(WarningCode::StrokeBelowMin, true, min), (WarningCode::StrokeAboveMax, false, max)]
-        {
-            let hits: Vec<usize> = (0..rows.len())
-                .filter(|&k| if outside { rows[k][leg] < bound } else { rows[k][leg] > bound })
-                .collect();
-            if let (Some(&first), Some(&last)) = (hits.first(), hits.last()) {
-                out.push(Warning {
-                    code,
-                    message: format!(
-                        "measured length of leg {} is outside the stroke [{min}, {max}] m at {} samples (first sample {first})",
-                        leg + 1,
-                        hits.len()
-                    ),
-                    leg: Some(leg + 1),
-                    count: hits.len(),
-                    first_time: when(first),
-                    last_time: when(last),
-                    items: Vec::new(),
-                });
-            }
-        }
-    }
-    out
 }
 
 /// `POST /v1/dynamics`: the kinematics plus driving forces, power and no-load energy.

@@ -6,13 +6,13 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::kinematics::PoseSeriesDto;
 use super::request::{DesignDto, HarmonicDto};
-use crate::engine::{KinematicsSeries, DEFAULT_MAX_CONDITION};
-use crate::engine::{Warning, WarningCode};
+use crate::engine::Warning;
+use crate::engine::{KinematicsSeries, TrajectoryFitReport, DEFAULT_MAX_CONDITION};
 use crate::model::csv::parse_sample_table;
 use crate::model::design::Design;
 use crate::model::forward_kinematics::{FkOptions, DEFAULT_FK_ITERATIONS, DEFAULT_FK_TOLERANCE};
 use crate::model::math::{Vec3, Vec6};
-use crate::model::trajectory::{Gyration, HarmonicFit, Periodicity, SampleConversion, Sampled};
+use crate::model::trajectory::{Gyration, Periodicity, SampleConversion, Sampled};
 use crate::model::validation::{finite_slice, positive, ValidationError};
 
 /// Unit of the x, y, z sample columns.
@@ -309,18 +309,10 @@ pub struct FitResponse {
 }
 
 impl FitResponse {
-    pub fn new(fit: HarmonicFit, samples: usize, relative_to_home: bool) -> Self {
+    pub fn new(report: TrajectoryFitReport) -> Self {
+        let TrajectoryFitReport { fit, samples, relative_to_home, warnings } = report;
         let h = &fit.harmonic;
         let arr = |v: &Vec6| -> [f64; 6] { std::array::from_fn(|j| v[j]) };
-        let mut warnings = Vec::new();
-        if relative_to_home {
-            warnings.push(Warning::remark(
-                WarningCode::RelativeToHome,
-                "the samples are relative to home and no `home` was given: the mean positions are displacements; \
-                 add design.home to `mean[0..3]` before pasting into a cycle request"
-                    .to_string(),
-            ));
-        }
         Self {
             harmonic: HarmonicDto {
                 omega: h.omega,

@@ -1,0 +1,132 @@
+//! The use cases on measured data: a harmonic trajectory fitted to sampled poses (MODEL.md §2)
+//! and poses from measured leg lengths (forward kinematics, warm-started sample to sample).
+
+use super::{check_finite, EngineError, Warning, WarningCode};
+use crate::model::design::{Design, LEG_COUNT};
+use crate::model::forward_kinematics::{forward_kinematics_series, FkError, FkOptions};
+use crate::model::math::Vec6;
+use crate::model::trajectory::{fit_harmonic, HarmonicFit, OmegaChoice};
+
+/// A harmonic fit and what to say about it.
+#[derive(Debug, Clone)]
+pub struct TrajectoryFitReport {
+    pub fit: HarmonicFit,
+    /// Samples fitted.
+    pub samples: usize,
+    /// The poses were displacements from home (no `home` given).
+    pub relative_to_home: bool,
+    pub warnings: Vec<Warning>,
+}
+
+/// Fit an order-`order` harmonic to the poses `pose` at times `t` (validated samples). Field
+/// paths of a failure: `order`, `omega`, `omega_range`, `t`, `residual_rms`, `r_squared`.
+pub fn fit_trajectory(
+    t: &[f64],
+    pose: &[Vec6],
+    order: usize,
+    omega: OmegaChoice,
+    relative_to_home: bool,
+) -> Result<TrajectoryFitReport, EngineError> {
+    let fit = fit_harmonic(t, pose, order, omega)?;
+    let coordinates = |v: &Vec6| -> [f64; 6] { std::array::from_fn(|j| v[j]) };
+    check_finite("residual_rms", &coordinates(&fit.residual_rms), &[])?;
+    check_finite("r_squared", &coordinates(&fit.r_squared), &[])?;
+    let mut warnings = Vec::new();
+    if relative_to_home {
+        warnings.push(Warning::remark(
+            WarningCode::RelativeToHome,
+            "the samples are relative to home and no `home` was given: the mean positions are displacements; \
+             add design.home to `mean[0..3]` before pasting into a cycle request"
+                .to_string(),
+        ));
+    }
+    Ok(TrajectoryFitReport { fit, samples: t.len(), relative_to_home, warnings })
+}
+
+/// Poses solved from measured leg lengths, columnar.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForwardKinematicsReport {
+    /// Pose columns x, y, z (m), α, β, γ (rad).
+    pub pose: [Vec<f64>; 6],
+    /// Newton iterations per sample.
+    pub iterations: Vec<usize>,
+    /// Largest |l_i(q) − l_i| per sample (m).
+    pub residual: Vec<f64>,
+    /// cond(J_x) per sample.
+    pub jacobian_condition: Vec<f64>,
+    /// Measured lengths outside the stroke.
+    pub warnings: Vec<Warning>,
+}
+
+/// Why the poses could not be solved.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ForwardKinematicsError {
+    /// The lengths of sample `index` (0-based) have no pose.
+    Sample { index: usize, error: FkError },
+    /// Cancelled, or a pose that is not finite.
+    Engine(EngineError),
+}
+
+/// The poses of every row of `lengths` (m), each solve starting from the previous pose (the first
+/// from `start`, or home); `t` are the sample times when given (for the warnings and errors).
+pub fn forward_kinematics(
+    design: &Design,
+    lengths: &[[f64; LEG_COUNT]],
+    start: Option<Vec6>,
+    options: &FkOptions,
+    t: Option<&[f64]>,
+) -> Result<ForwardKinematicsReport, ForwardKinematicsError> {
+    let solutions = forward_kinematics_series(design, lengths, start, options).map_err(|(index, error)| {
+        if error == FkError::Cancelled {
+            ForwardKinematicsError::Engine(EngineError::Cancelled { t: None })
+        } else {
+            ForwardKinematicsError::Sample { index, error }
+        }
+    })?;
+    let times: Vec<f64> = match t {
+        Some(t) => t.to_vec(),
+        None => (0..lengths.len()).map(|k| k as f64).collect(),
+    };
+    let pose: [Vec<f64>; 6] = std::array::from_fn(|j| solutions.iter().map(|s| s.pose[j]).collect());
+    for (name, column) in ["pose.x", "pose.y", "pose.z", "pose.alpha", "pose.beta", "pose.gamma"].iter().zip(&pose) {
+        check_finite(name, column, &times).map_err(ForwardKinematicsError::Engine)?;
+    }
+    Ok(ForwardKinematicsReport {
+        pose,
+        iterations: solutions.iter().map(|s| s.iterations).collect(),
+        residual: solutions.iter().map(|s| s.residual).collect(),
+        jacobian_condition: solutions.iter().map(|s| s.condition).collect(),
+        warnings: stroke_warnings(lengths, design.actuator.stroke_min, design.actuator.stroke_max, t),
+    })
+}
+
+/// Measured lengths outside the stroke: one warning per leg and side, with the sample count.
+fn stroke_warnings(rows: &[[f64; LEG_COUNT]], min: f64, max: f64, t: Option<&[f64]>) -> Vec<Warning> {
+    let mut out = Vec::new();
+    let when = |k: usize| t.and_then(|t| t.get(k).copied());
+    for leg in 0..LEG_COUNT {
+        for (code, outside, bound) in
+            [(WarningCode::StrokeBelowMin, true, min), (WarningCode::StrokeAboveMax, false, max)]
+        {
+            let hits: Vec<usize> = (0..rows.len())
+                .filter(|&k| if outside { rows[k][leg] < bound } else { rows[k][leg] > bound })
+                .collect();
+            if let (Some(&first), Some(&last)) = (hits.first(), hits.last()) {
+                out.push(Warning {
+                    code,
+                    message: format!(
+                        "measured length of leg {} is outside the stroke [{min}, {max}] m at {} samples (first sample {first})",
+                        leg + 1,
+                        hits.len()
+                    ),
+                    leg: Some(leg + 1),
+                    count: hits.len(),
+                    first_time: when(first),
+                    last_time: when(last),
+                    items: Vec::new(),
+                });
+            }
+        }
+    }
+    out
+}
