@@ -28,9 +28,8 @@ pub fn fit_trajectory(
     relative_to_home: bool,
 ) -> Result<TrajectoryFitReport, EngineError> {
     let fit = fit_harmonic(t, pose, order, omega)?;
-    let coordinates = |v: &Vec6| -> [f64; 6] { std::array::from_fn(|j| v[j]) };
-    check_finite("residual_rms", &coordinates(&fit.residual_rms), &[])?;
-    check_finite("r_squared", &coordinates(&fit.r_squared), &[])?;
+    check_finite("residual_rms", fit.residual_rms.as_slice(), &[])?;
+    check_finite("r_squared", fit.r_squared.as_slice(), &[])?;
     let mut warnings = Vec::new();
     if relative_to_home {
         warnings.push(Warning::remark(
