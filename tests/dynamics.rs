@@ -376,12 +376,13 @@ const PAPER_FORCE_REL: f64 = 0.01;
 #[test]
 fn paper_example_forces_match_the_model_contract() {
     let d = run_dynamics(&paper_input(), None, &SeriesSpec::ALL).expect("analysable");
-    let lo = d.summary.force_min.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = d.summary.force_max.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let summary = d.summary.expect("the summary");
+    let lo = summary.force_min.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = summary.force_max.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     assert!((lo / PAPER_FORCE_RANGE_N.0 - 1.0).abs() < PAPER_FORCE_REL, "min {lo} N");
     assert!((hi / PAPER_FORCE_RANGE_N.1 - 1.0).abs() < PAPER_FORCE_REL, "max {hi} N");
     let mut by_max: Vec<usize> = (0..LEG_COUNT).collect();
-    by_max.sort_by(|a, b| d.summary.force_max[*b].total_cmp(&d.summary.force_max[*a]));
+    by_max.sort_by(|a, b| summary.force_max[*b].total_cmp(&summary.force_max[*a]));
     let mut top = [by_max[0] + 1, by_max[1] + 1];
     top.sort();
     assert_eq!(top, [3, 6]);
@@ -391,14 +392,18 @@ fn paper_example_forces_match_the_model_contract() {
 fn no_load_energy_is_the_change_of_mechanical_energy() {
     let input = paper_input();
     let d = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
-    let (t0, t1) = (d.kinematics.t[0], *d.kinematics.t.last().unwrap());
+    let (t0, t1) = (d.t[0], *d.t.last().unwrap());
+    let energy = d.energy.expect("the energy");
     let traj = paper_harmonic(&input);
     let delta = full_energy(&input.design, &traj.state(t1), &G) - full_energy(&input.design, &traj.state(t0), &G);
     // Trapezoid error ≈ (Δt²/12)·T·max|P̈| ≈ 8e-6 s²·20 s·ω²·0.06 W ≈ 2e-5 J.
     const TRAPEZOID_TOL_J: f64 = 1e-4;
-    assert!((d.energy.net - delta).abs() < TRAPEZOID_TOL_J, "net {} J vs ΔE {delta} J", d.energy.net);
-    assert!(d.energy.motoring > 100.0 * d.energy.net.abs(), "motoring {} J", d.energy.motoring);
-    assert!((d.energy.net - (d.energy.motoring - d.energy.braking)).abs() < 1e-9 * d.energy.motoring);
+    assert!((energy.no_load_net - delta).abs() < TRAPEZOID_TOL_J, "net {} J vs ΔE {delta} J", energy.no_load_net);
+    assert!(energy.no_load_motoring > 100.0 * energy.no_load_net.abs(), "motoring {} J", energy.no_load_motoring);
+    assert!(
+        (energy.no_load_net - (energy.no_load_motoring - energy.no_load_braking)).abs()
+            < 1e-9 * energy.no_load_motoring
+    );
 }
 
 #[test]
@@ -410,10 +415,11 @@ fn no_load_net_energy_vanishes_over_whole_periods() {
     for model in [LegModel::Full, LegModel::Paper, LegModel::Massless] {
         input.leg_model = model;
         let d = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
+        let energy = d.energy.expect("the energy");
         // The trapezoid rule is spectrally accurate for a smooth periodic integrand over whole
         // periods, and the exact value is 0 (conservative system): only round-off remains.
-        assert!(d.energy.net.abs() < 1e-9 * d.energy.motoring, "{model:?}: net {} J", d.energy.net);
-        assert!(d.energy.motoring > 0.0);
+        assert!(energy.no_load_net.abs() < 1e-9 * energy.no_load_motoring, "{model:?}: net {} J", energy.no_load_net);
+        assert!(energy.no_load_motoring > 0.0);
     }
 }
 

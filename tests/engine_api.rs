@@ -105,31 +105,33 @@ fn work(t: &[f64], legs: &[Vec<f64>; 6]) -> f64 {
 fn the_loaded_cycle_runs_through_the_engine_alone() {
     let (input, crushing) = loaded_example();
     let report = run_cycle(&input, Some(&crushing), &SeriesSpec::ALL).expect("analysable");
-    let crushing_report = report.crushing.as_ref().expect("a crushing report");
-    let chamber = crushing_report.chamber.as_ref().expect("zones from the chamber");
-    let no_load = report.no_load.as_ref().expect("no-load forces beside the loaded ones");
-    let e1 = crushing_report.crushing_energy;
-    // E1 is the chamber's pressure integral, and its zones' energies add up to it.
-    assert_eq!(e1, chamber.load.energy);
-    let zone_sum: f64 = crushing_report.size_reduction.result.zones.iter().map(|z| z.energy).sum();
+    let energy = report.energy.as_ref().expect("the energy");
+    let chamber = report.chamber.as_ref().expect("zones from the chamber");
+    let sr = report.size_reduction.as_ref().expect("a size reduction");
+    let e1 = energy.crushing.expect("E1 with a crushing section");
+    // E1 is the chamber's pressure integral: its zones' energies, and the size reduction's, add up to it.
+    let chamber_sum: f64 = chamber.zones.energy.iter().sum();
+    assert!((chamber_sum - e1).abs() <= 1e-12 * e1, "chamber zones {chamber_sum} J vs E1 {e1} J");
+    let zone_sum: f64 = sr.zones.iter().map(|z| z.energy).sum();
     assert!((zone_sum - e1).abs() <= 1e-9 * e1, "zones {zone_sum} J vs E1 {e1} J");
     // Loaded minus no-load actuator work over the period is E1 (issue 14: within 2 %).
-    let t = &report.forces.kinematics.t;
-    let extra = work(t, &report.forces.leg_power) - work(t, &no_load.leg_power);
+    let loaded: [Vec<f64>; 6] = std::array::from_fn(|i| report.legs[i].power.clone());
+    let no_load: [Vec<f64>; 6] =
+        std::array::from_fn(|i| report.legs[i].power_no_load.clone().expect("no-load forces beside the loaded ones"));
+    let extra = work(&report.t, &loaded) - work(&report.t, &no_load);
     assert!((extra - e1).abs() < 0.02 * e1, "ΔW {extra} J vs E1 {e1} J");
     // Mass is conserved through the zones, and the product is finer than the feed.
-    let sr = &crushing_report.size_reduction;
-    assert!(sr.result.mass_balance_error.abs() < 1e-12);
+    assert!(sr.mass_balance_error.abs() < 1e-12);
     assert!(sr.p80 < sr.f80);
     // The default breakage law runs outside its range here and says so.
     assert!(sr.warnings.iter().any(|w| w.code.as_str() == "outside_calibrated_range"));
-    // A summary-only run gives the same summary and energies, bit for bit.
+    // A summary-only run gives the same summary, energies and reports, bit for bit.
     let summary_only = run_cycle(&input, Some(&crushing), &SeriesSpec::NONE).expect("analysable");
-    assert!(summary_only.forces.kinematics.t.is_empty() && summary_only.forces.power.is_empty());
-    assert_eq!(summary_only.forces.summary, report.forces.summary);
-    assert_eq!(summary_only.forces.kinematics.summary, report.forces.kinematics.summary);
-    assert_eq!(summary_only.forces.energy, report.forces.energy);
-    assert_eq!(summary_only.crushing.unwrap().crushing_energy, e1);
+    assert!(summary_only.t.is_empty() && summary_only.power.is_empty() && summary_only.legs.is_empty());
+    assert_eq!(summary_only.summary, report.summary);
+    assert_eq!(summary_only.energy, report.energy);
+    assert_eq!(summary_only.size_reduction, report.size_reduction);
+    assert_eq!(summary_only.chamber, report.chamber);
 }
 
 /// The trajectory fit through the engine alone gives back the harmonic that made its samples.
@@ -178,7 +180,7 @@ fn forward_kinematics_through_the_engine_gives_back_the_poses() {
     let report = forward_kinematics(&input.design, &lengths, None, &options, Some(&times)).unwrap();
     for (k, state) in states.iter().enumerate() {
         for j in 0..6 {
-            assert!((report.pose[j][k] - state.q[j]).abs() < 1e-9, "sample {k}, coordinate {j}");
+            assert!((report.pose.columns()[j][k] - state.q[j]).abs() < 1e-9, "sample {k}, coordinate {j}");
         }
         assert!(report.residual[k] <= 1e-12);
     }

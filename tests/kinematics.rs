@@ -32,7 +32,7 @@ fn lengths_equal_the_direct_formula_on_the_paper_example() {
     let series = run_kinematics(&input, &SeriesSpec::ALL).unwrap();
     assert_eq!(series.t.len(), 2001);
     for k in (0..series.t.len()).step_by(37) {
-        let q = Vec6::from_fn(|j, _| series.pose[j][k]);
+        let q = Vec6::from_fn(|j, _| series.pose.columns()[j][k]);
         let expected = independent_lengths(&input.design, &q);
         for i in 0..6 {
             assert_relative_eq!(series.legs[i].length[k], expected[i], epsilon = 1e-14);
@@ -44,14 +44,15 @@ fn lengths_equal_the_direct_formula_on_the_paper_example() {
 fn paper_example_stays_inside_the_stroke_and_away_from_singularities() {
     let input = paper_input();
     let series = run_kinematics(&input, &SeriesSpec::ALL).unwrap();
+    let summary = series.summary.expect("the summary");
     let a = &input.design.actuator;
     for i in 0..6 {
-        assert!(series.summary.length_min[i] > a.stroke_min, "leg {i}");
-        assert!(series.summary.length_max[i] < a.stroke_max, "leg {i}");
+        assert!(summary.length_min[i] > a.stroke_min, "leg {i}");
+        assert!(summary.length_max[i] < a.stroke_max, "leg {i}");
     }
-    assert!(series.summary.feasible);
-    assert!(series.summary.warnings.is_empty());
-    assert!(series.summary.jacobian_condition_max < input.max_condition);
+    assert!(summary.feasible);
+    assert!(summary.warnings.is_empty());
+    assert!(summary.jacobian_condition_max < input.max_condition);
 }
 
 /// Central differences of returned columns: error O(h²); with h = 1e-4 s and the slow seed

@@ -72,9 +72,11 @@ async fn an_empty_field_list_is_refused_and_selected_fields_are_optional_in_the_
     // A shaped response leaves fields out, so the response schemas require none of them.
     let doc: serde_json::Value = serde_json::from_str(&crusher_cycle::api::openapi::openapi_json()).unwrap();
     let schemas = &doc["components"]["schemas"];
-    assert!(schemas["KinematicsResponse"]["required"].as_array().is_none_or(|r| r.is_empty()));
-    for name in ["DynamicsResponse", "CycleResponse"] {
-        for part in schemas[name]["allOf"].as_array().unwrap() {
+    for name in ["KinematicsResponse", "DynamicsResponse", "CycleResponse"] {
+        let schema = &schemas[name];
+        assert!(schema["properties"].as_object().is_some_and(|p| p.contains_key("t")), "{name} lists its fields");
+        let parts = schema["allOf"].as_array().map_or(vec![schema], |parts| parts.iter().collect());
+        for part in parts {
             assert!(part["required"].as_array().is_none_or(|r| r.is_empty()), "{name}");
         }
     }

@@ -375,7 +375,7 @@ fn the_example_is_a_valid_request_and_the_cycle_frequency_overrides() {
     let r = analysis::size_reduction(&no_freq).unwrap();
     assert!(r.power.is_none() && r.specific_energy.is_none());
     assert_eq!(r.energy.crushing_per_cycle, alone.energy.crushing_per_cycle);
-    assert_eq!(in_cycle.result.energy_per_cycle, alone.energy.crushing_per_cycle);
+    assert_eq!(in_cycle.energy.crushing_per_cycle, alone.energy.crushing_per_cycle);
 }
 
 /// The example states MODEL.md's default parameters explicitly; leaving them out must not

@@ -7,7 +7,7 @@ use utoipa::{Modify, OpenApi};
 use super::auth::BearerScheme;
 use super::error::Problem;
 use super::routes;
-use crate::engine::Warning;
+use crate::engine::{self, Warning};
 use crate::wire::*;
 
 #[derive(OpenApi)]
@@ -22,9 +22,9 @@ use crate::wire::*;
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
         routes::calibrate, super::sweep::sweep,
         super::metrics::metrics),
-    components(schemas(Problem, CycleRequest, KinematicsResponse, DynamicsResponse, CycleResponse, Warning,
-        WorkspaceResponse, FitRequest, FitResponse, ForwardKinematicsRequest, ForwardKinematicsResponse,
-        SizeReductionRequest, SizeReductionResponse, CalibrateRequest,
+    components(schemas(Problem, CycleRequest, engine::KinematicsSeries, engine::DynamicsSeries, engine::CycleReport,
+        Warning, engine::WorkspaceReport, FitRequest, FitResponse, ForwardKinematicsRequest,
+        engine::ForwardKinematicsReport, SizeReductionRequest, engine::SizeReductionReport, CalibrateRequest,
         crate::engine::calibration::CalibrationReport, SweepRequest, crate::engine::sweep::SweepReport,
         crate::engine::sweep::SweepPoint, crate::engine::sweep::SweepEnd)),
     tags(

@@ -14,6 +14,9 @@ use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
 use crate::engine::calibration::CalibrationReport;
 use crate::engine::progress::{self, CancelFlag};
+use crate::engine::{
+    CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries, SizeReductionReport, WorkspaceReport,
+};
 use crate::engine::{EngineError, IgnoredFields, Warning};
 use crate::wire::analysis;
 use crate::wire::output::{
@@ -21,9 +24,7 @@ use crate::wire::output::{
 };
 use crate::wire::RequestError;
 use crate::wire::{
-    CalibrateRequest, CycleRequest, CycleResponse, DynamicsResponse, FitQuery, FitRequest, FitResponse,
-    ForwardKinematicsRequest, ForwardKinematicsResponse, KinematicsResponse, SizeReductionRequest,
-    SizeReductionResponse, WorkspaceResponse,
+    CalibrateRequest, CycleRequest, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest, SizeReductionRequest,
 };
 
 /// The paper example request, embedded at build time (`data/paper_example.json`).
@@ -74,7 +75,7 @@ pub async fn loaded_example() -> impl IntoResponse {
 /// Inverse kinematics over the cycle: leg lengths, velocities, accelerations, cond(J_x).
 #[utoipa::path(post, path = "/v1/kinematics", tag = "analysis", request_body = CycleRequest,
     responses(
-        (status = 200, description = "Columnar time series and summary", body = KinematicsResponse),
+        (status = 200, description = "Columnar time series and summary", body = KinematicsSeries),
         (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
@@ -86,14 +87,14 @@ pub async fn kinematics(State(state): State<AppState>, body: ApiJson<CycleReques
 /// cond(J_x) and where, and `feasible` with reasons.
 #[utoipa::path(post, path = "/v1/workspace", tag = "analysis", request_body = CycleRequest,
     responses(
-        (status = 200, description = "Leg ranges, worst condition number, feasibility", body = WorkspaceResponse),
+        (status = 200, description = "Leg ranges, worst condition number, feasibility", body = WorkspaceReport),
         (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
 pub async fn workspace(
     State(state): State<AppState>,
     body: ApiJson<CycleRequest>,
-) -> Result<Json<WorkspaceResponse>, ApiError> {
+) -> Result<Json<WorkspaceReport>, ApiError> {
     let limits = state.limits.clone();
     run_blocking(&state, move || Ok(analysis::workspace(&body.value, &body.ignored_fields, &limits)?)).await.map(Json)
 }
@@ -129,14 +130,14 @@ pub async fn trajectory_fit(
 /// Forward kinematics: mantle pose(s) from measured leg lengths (Newton–Raphson on SO(3)).
 #[utoipa::path(post, path = "/v1/forward-kinematics", tag = "analysis", request_body = ForwardKinematicsRequest,
     responses(
-        (status = 200, description = "Poses, iterations and residuals per set of lengths", body = ForwardKinematicsResponse),
+        (status = 200, description = "Poses, iterations and residuals per set of lengths", body = ForwardKinematicsReport),
         (status = 422, description = "Invalid field, lengths not reachable (no convergence) or singular pose", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
 pub async fn forward_kinematics(
     State(state): State<AppState>,
     body: ApiJson<ForwardKinematicsRequest>,
-) -> Result<Json<ForwardKinematicsResponse>, ApiError> {
+) -> Result<Json<ForwardKinematicsReport>, ApiError> {
     let limits = state.limits.clone();
     run_blocking(&state, move || Ok(analysis::forward_kinematics(&body.value, &body.ignored_fields, &limits)?))
         .await
@@ -146,14 +147,14 @@ pub async fn forward_kinematics(
 /// Size reduction over n crushing zones and the crushing energy (MODEL.md §6–7).
 #[utoipa::path(post, path = "/v1/size-reduction", tag = "analysis", request_body = SizeReductionRequest,
     responses(
-        (status = 200, description = "Product and zone distributions, F80/P80, energy", body = SizeReductionResponse),
+        (status = 200, description = "Product and zone distributions, F80/P80, energy", body = SizeReductionReport),
         (status = 422, description = "Invalid field: sieves, fractions, zones or law parameters", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
 pub async fn size_reduction(
     State(state): State<AppState>,
     body: ApiJson<SizeReductionRequest>,
-) -> Result<Json<SizeReductionResponse>, ApiError> {
+) -> Result<Json<SizeReductionReport>, ApiError> {
     run_blocking(&state, move || {
         let mut response = analysis::size_reduction(&body.value)?;
         response.warnings.extend(Warning::unknown_fields(&body.ignored_fields));
@@ -184,7 +185,7 @@ pub async fn calibrate(
 /// total power, no-load energy; includes every column of `/v1/kinematics`.
 #[utoipa::path(post, path = "/v1/dynamics", tag = "analysis", request_body = CycleRequest,
     responses(
-        (status = 200, description = "Columnar time series, energy and summary", body = DynamicsResponse),
+        (status = 200, description = "Columnar time series, energy and summary", body = DynamicsSeries),
         (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
@@ -199,7 +200,7 @@ pub async fn dynamics(State(state): State<AppState>, body: ApiJson<CycleRequest>
 /// prints the same JSON.
 #[utoipa::path(post, path = "/v1/cycle", tag = "analysis", request_body = CycleRequest,
     responses(
-        (status = 200, description = "Columnar time series, energy and summary", body = CycleResponse),
+        (status = 200, description = "Columnar time series, energy and summary", body = CycleReport),
         (status = 422, description = "Invalid field (inside the crushing section: `crushing.<field>`; liners that touch or cross, empty chamber, non-periodic trajectory with crushing), or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]

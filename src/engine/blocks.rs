@@ -150,8 +150,8 @@ impl<R> Drop for Abandon<'_, R> {
 /// Most threads one analysis uses: beyond 4 the blocks' reduction on one thread binds.
 pub const MAX_THREADS: usize = 4;
 
-/// What an analysis returns of its time series: every `every`-th sample (the first, then every
-/// k-th) of the columns selected. Summaries and energies always cover every sample.
+/// What an analysis returns: every `every`-th sample (the first, then every k-th) of the series
+/// selected, and the summaries and reports selected (these always cover every sample).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SeriesSpec {
     /// Keep every `every`-th sample (≥ 1).
@@ -170,6 +170,16 @@ pub struct SeriesSpec {
     pub power: bool,
     /// Total power of the no-load forces (a loaded cycle).
     pub power_no_load: bool,
+    /// The crushing wrench per sample (a cycle with a chamber).
+    pub crushing_wrench: bool,
+    /// The summary (extremes and warnings).
+    pub summary: bool,
+    /// The energy.
+    pub energy: bool,
+    /// The size reduction of a cycle with crushing.
+    pub size_reduction: bool,
+    /// The chamber report of a cycle with a chamber.
+    pub chamber: bool,
 }
 
 impl SeriesSpec {
@@ -183,9 +193,14 @@ impl SeriesSpec {
         force_valid: true,
         power: true,
         power_no_load: true,
+        crushing_wrench: true,
+        summary: true,
+        energy: true,
+        size_reduction: true,
+        chamber: true,
     };
 
-    /// No series at all: summaries and energies only.
+    /// No series at all: the summaries, energies and reports only.
     pub const NONE: Self = Self {
         every: 1,
         t: false,
@@ -195,6 +210,11 @@ impl SeriesSpec {
         force_valid: false,
         power: false,
         power_no_load: false,
+        crushing_wrench: false,
+        summary: true,
+        energy: true,
+        size_reduction: true,
+        chamber: true,
     };
 
     /// Samples kept of a grid of `count` samples.

@@ -3,15 +3,17 @@
 //! forces, the capacity and the energies. Plain model inputs in, typed reports out; the wire
 //! layer only converts requests and formats the answers.
 
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::chamber_report::ChamberReport;
+use super::size_reduction::{size_reduction, SizeReductionReport};
 use super::{
-    period, run_dynamics, run_loaded_dynamics, wrenches, ChamberPeriod, CycleInput, DynamicsSeries, EngineError,
-    LoadError, SeriesSpec, Warning, WarningCode,
+    check_finite, period, run_dynamics, run_loaded_dynamics, wrenches, ChamberPeriod, CycleInput, DynamicsSeries,
+    DynamicsSummary, EngineError, LegSeries, LoadError, NoLoadEnergy, PoseSeries, SeriesSpec, Warning, WarningCode,
 };
 use crate::model::chamber::{Capacity, Chamber, CrushingLoad, PressureLaw};
-use crate::model::comminution::breakage::DEFAULT_EPSILON_RANGE;
-use crate::model::comminution::{
-    Breakage, Distribution, Quantile, Selection, SizeClasses, SizeReduction, SizeReductionResult, Zone,
-};
+use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone};
 use crate::model::validation::ValidationError;
 
 /// The crushing section of a cycle, validated. Field paths of its errors start with `crushing`.
@@ -50,202 +52,332 @@ pub struct ChamberInput {
     pub bulk_density: f64,
 }
 
-/// A size reduction and what follows from it (MODEL.md §6–7), with its warnings.
-#[derive(Debug, Clone)]
-pub struct SizeReductionReport {
-    pub model: SizeReduction,
-    pub result: SizeReductionResult,
-    /// Size through which 80 % (50 %) of the feed and of the product passes (m).
-    pub f80: f64,
-    pub f50: f64,
-    pub p80: f64,
-    pub p50: f64,
-    /// P80 of every zone's output (m).
-    pub zone_p80: Vec<f64>,
-    /// Cycle frequency (Hz) the power uses, when known.
-    pub cycle_frequency: Option<f64>,
-    /// Crushing power E1·f (W), with a cycle frequency.
-    pub power: Option<f64>,
-    /// Specific crushing energy (kWh/t), with a cycle frequency and a throughput.
-    pub specific_energy: Option<f64>,
-    pub warnings: Vec<Warning>,
+/// One leg's columns: the kinematics plus the actuator force and power. With a `crushing`
+/// section `force` and `power` are the loaded ones (crushing wrench applied) and the no-load
+/// ones follow as `force_no_load`, `power_no_load`; without it they are the no-load ones.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct CycleLeg {
+    #[serde(flatten)]
+    pub kinematics: LegSeries,
+    /// Actuator force f_i (N), positive = pushing; loaded when crushing is given; 0 where `force_valid` is false.
+    pub force: Vec<f64>,
+    /// Actuator power P_i = f_i l̇_i (W), positive = the actuator delivers work; loaded when crushing is given.
+    pub power: Vec<f64>,
+    /// Actuator force without the crushing load (N); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub force_no_load: Option<Vec<f64>>,
+    /// Actuator power without the crushing load (W); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub power_no_load: Option<Vec<f64>>,
 }
 
-/// `SizeReduction` run and reported. `requested_frequency` is the request's own cycle frequency
-/// (Hz); `cycle_frequency` (the trajectory's, in a cycle) takes precedence with a warning when
-/// they differ. `default_breakage`: the breakage law is the defaults (their ε range applies).
-pub fn size_reduction(
-    model: SizeReduction,
-    requested_frequency: Option<f64>,
-    cycle_frequency: Option<f64>,
-    default_breakage: bool,
-    throughput: Option<f64>,
-) -> Result<SizeReductionReport, ValidationError> {
-    let result = model.run()?;
-    let mut warnings = Vec::new();
-    let frequency = match cycle_frequency {
-        Some(f) if f.is_finite() && f > 0.0 => {
-            if requested_frequency.is_some_and(|r| r != f) {
-                warnings.push(Warning::remark(
-                    WarningCode::CycleFrequencyOverridden,
-                    format!("the cycle frequency {f} Hz of the trajectory replaces the request's"),
-                ));
-            }
-            Some(f)
-        }
-        _ => requested_frequency,
-    };
-    let classes = &model.classes;
-    let finest = classes.finest();
-    let zone_p80 = (result.zones.iter().enumerate())
-        .map(|(k, z)| quantile_size(z.product.quantile(classes, 0.8), &format!("zone {} P80", k + 1), finest, None))
-        .collect();
-    // MODEL.md §6: the default breakage law holds for ε ≈ 0.1–0.3; say where it extrapolates.
-    // Parameters given in the request carry no range (the request states none).
-    if default_breakage {
-        let (lo, hi) = DEFAULT_EPSILON_RANGE;
-        let outside: Vec<String> = (model.zones.iter().enumerate())
-            .filter(|(_, z)| z.compression_ratio > 0.0 && !(lo..=hi).contains(&z.compression_ratio))
-            .map(|(k, _)| (k + 1).to_string())
-            .collect();
-        if !outside.is_empty() {
-            warnings.push(
-                Warning::remark(
-                    WarningCode::OutsideCalibratedRange,
-                    format!(
-                        "the default breakage parameters hold for ε in [{lo}, {hi}]; {} zone(s) (numbers in `items`) \
-                         run outside it, so their breakage is an extrapolation: calibrate `breakage` for this chamber",
-                        outside.len()
-                    ),
-                )
-                .about(outside),
-            );
+/// The crushing wrench on the mantle per sample: the force of the bed on the mantle and its
+/// moment about O1, base frame (the external wrench of MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct WrenchSeries {
+    /// Force x (N).
+    pub fx: Vec<f64>,
+    /// Force y (N).
+    pub fy: Vec<f64>,
+    /// Force z (N).
+    pub fz: Vec<f64>,
+    /// Moment about O1, x (N·m).
+    pub nx: Vec<f64>,
+    /// Moment about O1, y (N·m).
+    pub ny: Vec<f64>,
+    /// Moment about O1, z (N·m).
+    pub nz: Vec<f64>,
+}
+
+impl WrenchSeries {
+    /// The wrench of `load`, every `every`-th sample.
+    fn new(load: &CrushingLoad, every: usize) -> Self {
+        let c = |f: &dyn Fn(usize) -> f64| (0..load.force.len()).step_by(every.max(1)).map(f).collect::<Vec<f64>>();
+        Self {
+            fx: c(&|k| load.force[k].x),
+            fy: c(&|k| load.force[k].y),
+            fz: c(&|k| load.force[k].z),
+            nx: c(&|k| load.moment[k].x),
+            ny: c(&|k| load.moment[k].y),
+            nz: c(&|k| load.moment[k].z),
         }
     }
-    let w = Some(&mut warnings);
-    let f80 = quantile_size(model.feed.quantile(classes, 0.8), "F80", finest, w);
-    let f50 = quantile_size(model.feed.quantile(classes, 0.5), "F50", finest, Some(&mut warnings));
-    let p80 = quantile_size(result.product.quantile(classes, 0.8), "P80", finest, Some(&mut warnings));
-    let p50 = quantile_size(result.product.quantile(classes, 0.5), "P50", finest, Some(&mut warnings));
-    // MODEL.md §7: power = E1 · f (W); specific energy (J/kg) / 3600 = kWh/t.
-    let power = frequency.map(|f| result.energy_per_cycle * f);
-    let specific_energy = power.zip(throughput).map(|(p, t)| p / t / 3600.0);
-    Ok(SizeReductionReport {
-        model,
-        result,
-        f80,
-        f50,
-        p80,
-        p50,
-        zone_p80,
-        cycle_frequency: frequency,
-        power,
-        specific_energy,
-        warnings,
-    })
 }
 
-/// `Quantile` → size, recording a warning when it lies below the finest sieve.
-fn quantile_size(q: Quantile, name: &str, finest: f64, warnings: Option<&mut Vec<Warning>>) -> f64 {
-    if let Some(warnings) = warnings.filter(|_| q.in_pan) {
-        warnings.push(Warning::remark(
-            WarningCode::QuantileBelowFinestSieve,
-            format!(
-                "{name} = {:.4e} m is below the finest sieve {finest} m: interpolated towards x_min = x_N/2 (zero passing); add finer sieves",
-                q.size
-            ),
-        ).about([name.to_string()]));
-    }
-    q.size
-}
-
-/// A geometry-derived chamber over the cycle: its zones, load and capacity.
-#[derive(Debug, Clone)]
-pub struct ChamberOutcome {
-    pub input: ChamberInput,
-    pub period: ChamberPeriod,
-    pub load: CrushingLoad,
-    pub capacity: Capacity,
-}
-
-/// The crushing section's results.
-#[derive(Debug, Clone)]
-pub struct CrushingReport {
-    pub size_reduction: SizeReductionReport,
-    /// With a chamber: its zones, crushing wrench and capacity.
-    pub chamber: Option<ChamberOutcome>,
-    /// E1 per cycle (J): the chamber's pressure integral, else the size reduction's.
-    pub crushing_energy: f64,
-    pub throughput: Option<f64>,
-}
-
-/// One cycle: the forces (loaded by the chamber's wrench when there is one), the no-load forces
-/// beside loaded ones, and the crushing section's results.
-#[derive(Debug, Clone)]
-pub struct CycleReport {
-    /// Period T = 2π/ω (s) of a periodic trajectory.
+/// Energy of a cycle (MODEL.md §5, §7; seed eq. 53 E = E1 + E0). The `no_load_*` fields are
+/// integrals over the analysed interval of the no-load forces; `no_load_per_cycle`, `crushing`
+/// and `total` are per cycle (one period T = 2π/ω).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct CycleEnergy {
+    #[serde(flatten)]
+    pub no_load: NoLoadEnergy,
+    /// Period T = 2π/ω of the trajectory (s); absent when it is not periodic.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub period: Option<f64>,
-    /// The forces reported as `force`: loaded with a chamber, else the no-load ones.
-    pub forces: DynamicsSeries,
-    /// The no-load forces of a loaded cycle.
-    pub no_load: Option<DynamicsSeries>,
-    pub crushing: Option<CrushingReport>,
+    /// E0 per cycle (J): `no_load × period / integrated_time`; absent when the trajectory is not periodic or nothing was integrated.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub no_load_per_cycle: Option<f64>,
+    /// Crushing energy E1 per cycle (J): from the chamber's pressure integral with a `crushing.chamber`, else `size_reduction.energy.crushing_per_cycle`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crushing: Option<f64>,
+    /// Total energy per cycle (J): what the actuators draw, per `total_basis`. With a `crushing.chamber`
+    /// (`loaded_actuators`): ∫ Σ (P_i⁺ − η P_i⁻) dt per cycle with the loaded forces (MODEL.md §5), which
+    /// exceeds E1 + E0 when η < 1; with zones by hand there are no loaded forces (`crushing_plus_no_load`): E1 + E0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub total: Option<f64>,
+    /// What `total` holds: `loaded_actuators` or `crushing_plus_no_load`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub total_basis: Option<TotalBasis>,
+    /// E1 + E0 per cycle (J) = `crushing + no_load_per_cycle`, the seed's decomposition (eq. 53).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crushing_plus_no_load: Option<f64>,
+    /// Loaded actuator energy per cycle (J): `loaded × period / integrated_time`; with a `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_per_cycle: Option<f64>,
+    /// Crushing power E1/T (W).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crushing_power: Option<f64>,
+    /// Total power `total`/T (W).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub total_power: Option<f64>,
+    /// Specific crushing energy E1/T / `crushing.throughput` (kWh/t); with a throughput.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub specific_energy: Option<f64>,
+    /// Net work of the actuators with the crushing load over the analysed interval, ∫ Σ P_i dt (J); with a crushing section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_net: Option<f64>,
+    /// Loaded work of actuators that cannot regenerate, ∫ Σ max(P_i, 0) dt (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_motoring: Option<f64>,
+    /// Loaded work the actuators absorb, ∫ Σ max(−P_i, 0) dt (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded_braking: Option<f64>,
+    /// Loaded energy ∫ Σ (P_i⁺ − η P_i⁻) dt over the analysed interval (J), η = `regeneration_efficiency`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loaded: Option<f64>,
 }
 
-/// The cycle use case: kinematics and forces over the grid (the series `spec` selects), and with
-/// a crushing section the size reduction and, from a chamber, the crushing load on the forces.
+/// What `energy.total` holds (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TotalBasis {
+    /// ∫ Σ (P_i⁺ − η P_i⁻) dt per cycle with the loaded forces (a `crushing.chamber`).
+    LoadedActuators,
+    /// E1 + E0 (zones by hand: no loaded forces).
+    CrushingPlusNoLoad,
+}
+
+impl CycleEnergy {
+    /// The no-load energy `no_load` and, beside loaded forces, the `loaded` one over the analysed
+    /// interval, with their per-cycle values for a period `period` (s).
+    fn new(no_load: NoLoadEnergy, loaded: Option<NoLoadEnergy>, period: Option<f64>) -> Self {
+        let per_cycle =
+            |e: &NoLoadEnergy| period.filter(|_| e.integrated_time > 0.0).map(|t| e.no_load * t / e.integrated_time);
+        Self {
+            period,
+            no_load_per_cycle: per_cycle(&no_load),
+            crushing: None,
+            total: None,
+            total_basis: None,
+            crushing_plus_no_load: None,
+            loaded_per_cycle: loaded.as_ref().and_then(per_cycle),
+            crushing_power: None,
+            total_power: None,
+            specific_energy: None,
+            loaded_net: loaded.map(|e| e.no_load_net),
+            loaded_motoring: loaded.map(|e| e.no_load_motoring),
+            loaded_braking: loaded.map(|e| e.no_load_braking),
+            loaded: loaded.map(|e| e.no_load),
+            no_load,
+        }
+    }
+
+    /// Add the crushing energy E1 per cycle (J) and what follows from it: total, powers and,
+    /// with a throughput (kg/s), the specific energy.
+    fn with_crushing(mut self, e1: f64, throughput: Option<f64>) -> Self {
+        self.crushing = Some(e1);
+        self.crushing_plus_no_load = self.no_load_per_cycle.map(|e0| e1 + e0);
+        // MODEL.md §5: the total is what the actuators draw under load, where there are loaded forces.
+        (self.total, self.total_basis) = match self.loaded_per_cycle {
+            Some(loaded) => (Some(loaded), Some(TotalBasis::LoadedActuators)),
+            None => (self.crushing_plus_no_load, self.crushing_plus_no_load.map(|_| TotalBasis::CrushingPlusNoLoad)),
+        };
+        if let Some(t) = self.period {
+            self.crushing_power = Some(e1 / t);
+            self.total_power = self.total.map(|total| total / t);
+            // J/kg / 3600 = kWh/t.
+            self.specific_energy = throughput.map(|q| e1 / t / q / 3600.0);
+        }
+        self
+    }
+
+    /// Every number, for the finiteness check.
+    fn numbers(&self) -> impl Iterator<Item = f64> {
+        [
+            self.period,
+            self.no_load_per_cycle,
+            self.crushing,
+            self.total,
+            self.crushing_plus_no_load,
+            self.loaded_per_cycle,
+            self.crushing_power,
+            self.total_power,
+            self.specific_energy,
+            self.loaded_net,
+            self.loaded_motoring,
+            self.loaded_braking,
+            self.loaded,
+        ]
+        .into_iter()
+        .flatten()
+    }
+}
+
+/// Everything about one cycle (the answer of `/v1/cycle`, the dashboard endpoint): what
+/// `/v1/dynamics` returns, with the forces loaded by the crushing section when one is given,
+/// plus the size reduction, the chamber and the energy per cycle. Every array has one value per
+/// returned sample of `t`; a field is absent when `output.fields` leaves it out.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = CycleResponse)]
+pub struct CycleReport {
+    /// Sample times (s).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub t: Vec<f64>,
+    #[serde(skip_serializing_if = "PoseSeries::is_empty")]
+    pub pose: PoseSeries,
+    /// Six legs, leg 1 first.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub legs: Vec<CycleLeg>,
+    /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub jacobian_condition: Vec<f64>,
+    /// True where forces were computed; false where cond(J_x) exceeds `max_jacobian_condition`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub force_valid: Vec<bool>,
+    /// Total actuator power P = Σ P_i (W); loaded when crushing is given.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub power: Vec<f64>,
+    /// Total actuator power without the crushing load (W); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub power_no_load: Vec<f64>,
+    /// Crushing wrench per sample; present with a `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub crushing_wrench: Option<WrenchSeries>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub energy: Option<CycleEnergy>,
+    /// Extremes and warnings of the (loaded, with a crushing section) forces.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub summary: Option<DynamicsSummary>,
+    /// The size reduction of the `crushing` section (zones by hand or from the chamber).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub size_reduction: Option<SizeReductionReport>,
+    /// The chamber report of `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub chamber: Option<ChamberReport>,
+}
+
+impl CycleReport {
+    /// The forces reported as `force` (loaded when `no_load` is given) and, beside loaded ones,
+    /// the no-load run; `period` is T (s) when periodic. `spec` says what is returned. The
+    /// energies are the runs' whatever `spec` returns of them (the runs keep them all).
+    fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>, spec: &SeriesSpec) -> Self {
+        let DynamicsSeries { t, pose, legs, jacobian_condition, force_valid, power, energy, summary } = main;
+        let (legs_no_load, power_no_load, loaded_energy, no_load_energy) = match no_load {
+            // The no-load fields report the no-load run; the loaded ones the main run.
+            Some(n) => (Some(n.legs), n.power, energy, n.energy),
+            None => (None, Vec::new(), None, energy),
+        };
+        let mut extra = legs_no_load.map(Vec::into_iter);
+        let legs = legs
+            .into_iter()
+            .map(|l| {
+                let no_load = extra.as_mut().and_then(|it| it.next());
+                CycleLeg {
+                    kinematics: l.kinematics,
+                    force: l.force,
+                    power: l.power,
+                    force_no_load: no_load.as_ref().map(|n| n.force.clone()),
+                    power_no_load: no_load.map(|n| n.power),
+                }
+            })
+            .collect();
+        Self {
+            t,
+            pose,
+            legs,
+            jacobian_condition,
+            force_valid,
+            power,
+            power_no_load,
+            crushing_wrench: None,
+            energy: no_load_energy.map(|e| CycleEnergy::new(e, loaded_energy, period)).filter(|_| spec.energy),
+            summary,
+            size_reduction: None,
+            chamber: None,
+        }
+    }
+
+    /// Every number of the crushing section (energy, wrench, chamber) finite, via [`check_finite`].
+    fn check_finite(&self) -> Result<(), EngineError> {
+        let mut numbers: Vec<f64> = self.energy.iter().flat_map(CycleEnergy::numbers).collect();
+        if let Some(w) = &self.crushing_wrench {
+            for c in [&w.fx, &w.fy, &w.fz, &w.nx, &w.ny, &w.nz] {
+                numbers.extend_from_slice(c);
+            }
+        }
+        if let Some(c) = &self.chamber {
+            numbers.extend(c.numbers());
+        }
+        check_finite("crushing results", &numbers, &[])
+    }
+}
+
+/// The cycle use case: kinematics and forces over the grid, and with a crushing section the size
+/// reduction and, from a chamber, the crushing load on the forces; what `spec` selects is
+/// returned.
 pub fn run_cycle(
     input: &CycleInput,
     crushing: Option<&CrushingInput>,
     spec: &SeriesSpec,
 ) -> Result<CycleReport, EngineError> {
     let Some(crushing) = crushing else {
-        return Ok(CycleReport {
-            period: period(input),
-            forces: run_dynamics(input, None, spec)?,
-            no_load: None,
-            crushing: None,
-        });
+        return Ok(CycleReport::new(run_dynamics(input, None, spec)?, None, period(input), spec));
     };
     let period = crushing_period(input)?;
     let frequency = Some(1.0 / period);
-    let at_crushing = |e: ValidationError| e.at("crushing");
-    let model = |zones| {
+    // Errors of the zones name them (`at_zones`), the rest the crushing section.
+    let run_size_reduction = |zones, at_zones: fn(ValidationError) -> ValidationError| {
         let c = crushing;
-        SizeReduction::new(c.classes.clone(), c.feed.clone(), zones, c.selection, c.breakage, c.pressure)
+        let invalid = |e: ValidationError| match e.field.starts_with("zones") {
+            true => at_zones(e),
+            false => e.at("crushing"),
+        };
+        let model = SizeReduction::new(c.classes.clone(), c.feed.clone(), zones, c.selection, c.breakage, c.pressure)
+            .map_err(invalid)?;
+        size_reduction(model, None, frequency, c.default_breakage, c.throughput).map_err(|e| match e {
+            EngineError::Invalid(v) => EngineError::Invalid(invalid(v)),
+            other => other,
+        })
     };
-    let run_size_reduction =
-        |model| size_reduction(model, None, frequency, crushing.default_breakage, crushing.throughput);
-    match &crushing.zones {
+    let (mut report, crushing_energy, size_reduction) = match &crushing.zones {
         CrushingZones::ByHand(zones) => {
-            let size_reduction = model(zones.clone()).and_then(run_size_reduction).map_err(at_crushing)?;
-            let forces = run_dynamics(input, None, spec)?;
-            let crushing_energy = size_reduction.result.energy_per_cycle;
-            Ok(CycleReport {
-                period: Some(period),
-                forces,
-                no_load: None,
-                crushing: Some(CrushingReport {
-                    size_reduction,
-                    chamber: None,
-                    crushing_energy,
-                    throughput: crushing.throughput,
-                }),
-            })
+            let size_reduction = run_size_reduction(zones.clone(), |e| e.at("crushing"))?;
+            let report = CycleReport::new(run_dynamics(input, None, spec)?, None, Some(period), spec);
+            (report, size_reduction.energy.crushing_per_cycle, size_reduction)
         }
         CrushingZones::Chamber(chamber_input) => {
-            let at_chamber = |e: ValidationError| e.at("crushing.chamber");
             let chamber = &chamber_input.chamber;
             let law = &crushing.pressure;
             let GeometryZones { period: chamber_period, zones, mut remarks } =
                 geometry_zones(input, chamber_input, period, law)?;
-            let mut size_reduction =
-                model(zones).and_then(run_size_reduction).map_err(|e| match e.field.starts_with("zones") {
-                    true => geometry_zone_error(e),
-                    false => e.at("crushing"),
-                })?;
+            let mut size_reduction = run_size_reduction(zones, geometry_zone_error)?;
             size_reduction.warnings.append(&mut remarks);
-            let spreads: Vec<f64> = size_reduction.result.zones.iter().map(|z| z.feed_spread).collect();
+            let spreads: Vec<f64> = size_reduction.zones.iter().map(|z| z.feed_sigma).collect();
             let load = chamber_period.load(input, chamber, law, &spreads).map_err(|e| match e {
                 LoadError::Chamber(v) => v.at("crushing.chamber"),
                 LoadError::Grid(v) => v.at("time"),
@@ -253,26 +385,19 @@ pub fn run_cycle(
             let (forces, no_load) = run_loaded_dynamics(input, &wrenches(&load), spec)?;
             let capacity =
                 Capacity::new(chamber, &chamber_period.cycle, period, chamber_input.bulk_density, load.energy)
-                    .map_err(at_chamber)?;
-            let crushing_energy = load.energy;
-            Ok(CycleReport {
-                period: Some(period),
-                forces,
-                no_load: Some(no_load),
-                crushing: Some(CrushingReport {
-                    size_reduction,
-                    chamber: Some(ChamberOutcome {
-                        input: chamber_input.clone(),
-                        period: chamber_period,
-                        load,
-                        capacity,
-                    }),
-                    crushing_energy,
-                    throughput: crushing.throughput,
-                }),
-            })
+                    .map_err(|e| e.at("crushing.chamber"))?;
+            let mut report = CycleReport::new(forces, Some(no_load), Some(period), spec);
+            report.crushing_wrench = spec.crushing_wrench.then(|| WrenchSeries::new(&load, spec.every));
+            report.chamber = spec
+                .chamber
+                .then(|| ChamberReport::new(chamber, &chamber_period, &load, &capacity, chamber_input.bulk_density));
+            (report, load.energy, size_reduction)
         }
-    }
+    };
+    report.energy = report.energy.map(|e| e.with_crushing(crushing_energy, crushing.throughput));
+    report.size_reduction = spec.size_reduction.then_some(size_reduction);
+    report.check_finite()?;
+    Ok(report)
 }
 
 /// The period T (s) of a cycle with a crushing section: E1 is per cycle, so the trajectory must

@@ -3,56 +3,122 @@
 
 use std::ops::Range;
 
+use serde::Serialize;
+use utoipa::ToSchema;
+
 use super::blocks::{for_each_block, SeriesSpec};
 use super::columns::{self, ColumnPool, Steps};
 use super::kinematics::{for_each_batch, Batch, KinematicsBlock, KinematicsReducer, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
+use super::{KinematicsSummary, LegSeries, PoseSeries};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics_lanes, LegModel, Wrench};
-use crate::model::energy::{EnergyIntegrator, NoLoadEnergy};
+use crate::model::energy::{ActuatorEnergy, EnergyIntegrator};
 use crate::model::kinematics::Kinematics;
 use crate::model::lane::{with_widest_lanes, F64x4, Lane, Mask4, BATCH};
 use crate::model::math::Vec3;
 use crate::model::pose::PoseState;
 use crate::model::validation::ValidationError;
 
-/// Force and power extremes over the samples that carry forces.
-#[derive(Debug, Clone, PartialEq)]
+/// One leg's columns: the kinematics plus the actuator force and power.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct LegDynamics {
+    #[serde(flatten)]
+    pub kinematics: LegSeries,
+    /// Actuator force f_i (N), positive = pushing (extending); 0 where `force_valid` is false.
+    pub force: Vec<f64>,
+    /// Actuator power P_i = f_i l̇_i (W), positive = the actuator delivers work.
+    pub power: Vec<f64>,
+}
+
+/// No-load energy of the actuators over the analysed interval (MODEL.md §5), trapezoid rule on
+/// the sample grid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct NoLoadEnergy {
+    /// Net work of the actuators ∫ Σ P_i dt (J); ≈ 0 over whole periods (conservative no-load system).
+    pub no_load_net: f64,
+    /// Work of actuators that cannot regenerate, ∫ Σ max(P_i, 0) dt (J).
+    pub no_load_motoring: f64,
+    /// Work the actuators absorb, ∫ Σ max(−P_i, 0) dt (J); no_load_net = no_load_motoring − no_load_braking.
+    pub no_load_braking: f64,
+    /// No-load energy E0 = ∫ Σ (P_i⁺ − η P_i⁻) dt (J) with η = `regeneration_efficiency`.
+    pub no_load: f64,
+    /// Regeneration efficiency η used for `no_load` (dimensionless, 0–1).
+    pub regeneration_efficiency: f64,
+    /// Time integrated (s): the analysed span minus intervals touching a sample without forces.
+    pub integrated_time: f64,
+}
+
+impl From<ActuatorEnergy> for NoLoadEnergy {
+    /// The integrals of the model (which has no serde) under their answer names.
+    fn from(e: ActuatorEnergy) -> Self {
+        Self {
+            no_load_net: e.net,
+            no_load_motoring: e.motoring,
+            no_load_braking: e.braking,
+            no_load: e.no_load,
+            regeneration_efficiency: e.regeneration_efficiency,
+            integrated_time: e.integrated_time,
+        }
+    }
+}
+
+/// Kinematic extremes and warnings plus force and power extremes (arrays of six, leg 1 first),
+/// over the samples that carry forces.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct DynamicsSummary {
-    /// Smallest `f_i` per leg (N).
+    #[serde(flatten)]
+    pub kinematics: KinematicsSummary,
+    /// Smallest actuator force of each leg (N), over the samples with forces.
     pub force_min: [f64; LEG_COUNT],
-    /// Largest `f_i` per leg (N).
+    /// Largest actuator force of each leg (N).
     pub force_max: [f64; LEG_COUNT],
-    /// Largest `|f_i|` over all legs (N), its leg (0-based) and time (s).
-    pub force_peak: f64,
+    /// Largest |f_i| over all legs and samples (N).
+    pub force_peak_abs: f64,
+    /// Leg number 1–6 of `force_peak_abs`.
     pub force_peak_leg: usize,
+    /// Time of `force_peak_abs` (s).
     pub force_peak_time: f64,
-    /// Largest total power `P = Σ P_i` (W) and its time (s).
+    /// Largest total power P (W).
     pub power_peak: f64,
+    /// Time of `power_peak` (s).
     pub power_peak_time: f64,
-    /// Largest `P_i` per leg (W).
+    /// Largest power P_i of each leg (W).
     pub leg_power_max: [f64; LEG_COUNT],
-    /// No force exceeds `design.actuator.max_force` (true when no rating is given).
+    /// True when no |f_i| exceeds `design.actuator.max_force` (always true without a rating).
     pub force_within_rating: bool,
 }
 
-/// Columnar dynamics of a cycle: the kinematics plus forces, power and energy. The columns hold
-/// the samples the [`SeriesSpec`] keeps (empty when not selected); summary and energy cover
-/// every sample.
-#[derive(Debug, Clone, PartialEq)]
+/// Driving forces of a cycle (the answer of `/v1/dynamics`): everything `/v1/kinematics`
+/// returns plus forces, power and energy; every array has one value per returned sample of `t`.
+/// A field is absent when `output.fields` leaves it out; summary and energy cover every sample.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = DynamicsResponse)]
 pub struct DynamicsSeries {
-    /// The kinematic columns; dynamics warnings are appended to `kinematics.summary.warnings`.
-    pub kinematics: KinematicsSeries,
-    /// `f_i` per leg (N), positive = pushing; 0 where `force_valid` is false.
-    pub force: [Vec<f64>; LEG_COUNT],
-    /// `P_i = f_i l̇_i` per leg (W).
-    pub leg_power: [Vec<f64>; LEG_COUNT],
-    /// `P = Σ P_i` (W).
-    pub power: Vec<f64>,
-    /// The sample is below the condition bound and its forces were computed.
+    /// Sample times (s).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub t: Vec<f64>,
+    #[serde(skip_serializing_if = "PoseSeries::is_empty")]
+    pub pose: PoseSeries,
+    /// Six legs, leg 1 first.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub legs: Vec<LegDynamics>,
+    /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub jacobian_condition: Vec<f64>,
+    /// True where forces were computed; false where cond(J_x) exceeds `max_jacobian_condition`
+    /// (force and power are 0 there and the energy integrals skip those intervals).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub force_valid: Vec<bool>,
-    pub energy: NoLoadEnergy,
-    pub summary: DynamicsSummary,
+    /// Total actuator power P = Σ P_i (W).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub power: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub energy: Option<NoLoadEnergy>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub summary: Option<DynamicsSummary>,
 }
 
 /// Accumulates forces and power of one block batch by batch, given each sample's `cond(J_x)`
@@ -246,7 +312,10 @@ impl<'d> ForceReducer<'d> {
 
     /// The dynamics series over `kinematics` (the reduced kinematics of the same samples); the
     /// dynamics warnings are appended to its summary's.
-    fn finish(self, mut kinematics: KinematicsSeries) -> Result<DynamicsSeries, EngineError> {
+    fn finish(
+        self,
+        (kinematics, mut kinematics_summary): (KinematicsSeries, KinematicsSummary),
+    ) -> Result<DynamicsSeries, EngineError> {
         if self.overflowed {
             return Err(EngineError::NonFinite { quantity: "legs.force".to_string(), t: None });
         }
@@ -256,8 +325,9 @@ impl<'d> ForceReducer<'d> {
         if let Some(e) = self.non_finite {
             return Err(e);
         }
-        let energy = self.energy.finish(self.regeneration_efficiency);
-        check_finite("energy", &[energy.net, energy.motoring, energy.braking, energy.no_load], &[self.last_time])?;
+        let energy = NoLoadEnergy::from(self.energy.finish(self.regeneration_efficiency));
+        let integrals = [energy.no_load_net, energy.no_load_motoring, energy.no_load_braking, energy.no_load];
+        check_finite("energy", &integrals, &[self.last_time])?;
         // The largest |f| over all legs, at its earliest sample (on ties there, the lowest leg).
         let force_peak = self.leg_peak.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
         let (force_peak_time, force_peak_leg) = (0..LEG_COUNT)
@@ -269,7 +339,8 @@ impl<'d> ForceReducer<'d> {
             })
             .unwrap_or((0.0, 0));
 
-        let warnings = &mut kinematics.summary.warnings;
+        let KinematicsSeries { t, pose, legs, jacobian_condition, .. } = kinematics;
+        let warnings = &mut kinematics_summary.warnings;
         let rating = self.design.actuator.max_force.unwrap_or(f64::INFINITY);
         for (i, over) in self.above_rating.iter().enumerate().filter(|(_, o)| o.count > 0) {
             warnings.push(over.warning(
@@ -293,24 +364,28 @@ impl<'d> ForceReducer<'d> {
             ));
         }
         let summary = DynamicsSummary {
+            kinematics: kinematics_summary,
             force_min: self.force_min,
             force_max: self.force_max,
-            force_peak,
-            force_peak_leg,
+            force_peak_abs: force_peak,
+            // Legs are numbered 1–6 in answers.
+            force_peak_leg: force_peak_leg + 1,
             force_peak_time,
             power_peak: self.power_peak.0,
             power_peak_time: self.power_peak.1,
             leg_power_max: self.leg_power_max,
             force_within_rating: self.above_rating.iter().all(|o| o.count == 0),
         };
+        let legs = legs.into_iter().zip(self.force.into_iter().zip(self.leg_power));
         Ok(DynamicsSeries {
-            kinematics,
-            force: self.force,
-            leg_power: self.leg_power,
-            power: self.power,
+            t,
+            pose,
+            legs: legs.map(|(kinematics, (force, power))| LegDynamics { kinematics, force, power }).collect(),
+            jacobian_condition,
             force_valid: self.valid,
-            energy,
-            summary,
+            power: self.power,
+            energy: self.spec.energy.then_some(energy),
+            summary: self.spec.summary.then_some(summary),
         })
     }
 }

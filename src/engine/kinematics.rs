@@ -2,6 +2,9 @@
 
 use std::ops::Range;
 
+use serde::Serialize;
+use utoipa::ToSchema;
+
 use super::blocks::{for_each_block, SeriesSpec};
 use super::columns::{self, ColumnPool, Steps};
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
@@ -63,49 +66,103 @@ impl Occurrences {
     }
 }
 
-/// One leg's kinematic time series.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// One leg's kinematic columns.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, ToSchema)]
+#[schema(as = LegKinematics)]
 pub struct LegSeries {
-    /// `l_i` (m).
+    /// Leg length l_i between the joint centres (m).
     pub length: Vec<f64>,
-    /// `l̇_i` (m/s).
+    /// Extension rate l̇_i (m/s), positive = extending.
     pub velocity: Vec<f64>,
-    /// `l̈_i` (m/s²).
+    /// Extension acceleration l̈_i (m/s²).
     pub acceleration: Vec<f64>,
 }
 
-/// Per-leg extremes of the kinematics, over all samples.
-#[derive(Debug, Clone, PartialEq)]
+/// Pose columns, one value per sample.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, ToSchema)]
+pub struct PoseSeries {
+    /// Position x of O1, base frame (m).
+    pub x: Vec<f64>,
+    /// Position y of O1, base frame (m).
+    pub y: Vec<f64>,
+    /// Position z of O1, base frame (m).
+    pub z: Vec<f64>,
+    /// Euler angle α about X (rad), R = Rz(γ) Ry(β) Rx(α).
+    pub alpha: Vec<f64>,
+    /// Euler angle β about Y (rad).
+    pub beta: Vec<f64>,
+    /// Euler angle γ about Z (rad).
+    pub gamma: Vec<f64>,
+}
+
+impl PoseSeries {
+    /// From the columns x, y, z, α, β, γ.
+    pub fn from_columns([x, y, z, alpha, beta, gamma]: [Vec<f64>; 6]) -> Self {
+        Self { x, y, z, alpha, beta, gamma }
+    }
+
+    /// The columns x, y, z, α, β, γ.
+    pub fn columns(&self) -> [&[f64]; 6] {
+        [&self.x, &self.y, &self.z, &self.alpha, &self.beta, &self.gamma]
+    }
+
+    /// Not returned (no samples kept).
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
+/// Per-leg extremes (arrays of six, leg 1 first) and warnings, over all samples.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct KinematicsSummary {
+    /// Shortest length of each leg over the cycle (m).
     pub length_min: [f64; LEG_COUNT],
+    /// Longest length of each leg over the cycle (m).
     pub length_max: [f64; LEG_COUNT],
+    /// Largest |l̇_i| of each leg (m/s).
     pub velocity_max_abs: [f64; LEG_COUNT],
+    /// Largest |l̈_i| of each leg (m/s²).
     pub acceleration_max_abs: [f64; LEG_COUNT],
-    /// `(max l − min l)/(l_max − l_min)`: share of the available stroke the cycle travels.
+    /// Share of the available stroke each leg travels, (max l − min l)/(l_max − l_min) (dimensionless, 1 = all of it).
     pub stroke_used: [f64; LEG_COUNT],
-    /// Smallest distance of the leg to either stroke end (m), negative when exceeded.
+    /// Smallest distance of each leg to either stroke end (m); negative where the stroke is exceeded.
     pub stroke_margin: [f64; LEG_COUNT],
+    /// Worst Jacobian condition number cond(J_x) over the cycle (dimensionless).
     pub jacobian_condition_max: f64,
+    /// Time of the worst condition number (s).
     pub jacobian_condition_max_time: f64,
     /// The pose (x, y, z in m; α, β, γ in rad) at `jacobian_condition_max_time`.
+    #[serde(skip)]
     pub jacobian_condition_max_pose: [f64; 6],
     /// Samples analysed (all of them, whatever the series keep).
+    #[serde(skip)]
     pub samples: usize,
-    /// Whole cycle within stroke and away from singularities.
+    /// True when every sample is inside the stroke and below the condition bound.
     pub feasible: bool,
+    /// Stroke, singularity and request warnings.
     pub warnings: Vec<Warning>,
 }
 
-/// Columnar kinematics of a cycle: one vector per quantity, holding the samples the
-/// [`SeriesSpec`] keeps (empty when not selected); the summary covers every sample.
-#[derive(Debug, Clone, PartialEq)]
+/// Kinematics of a cycle, columnar (the answer of `/v1/kinematics`): every array has one value
+/// per returned sample of `t`. A field is absent when `output.fields` leaves it out (all are
+/// returned by default); the summary covers every sample.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = KinematicsResponse)]
 pub struct KinematicsSeries {
+    /// Sample times (s).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub t: Vec<f64>,
-    /// Pose columns x, y, z (m), α, β, γ (rad).
-    pub pose: [Vec<f64>; 6],
-    pub legs: [LegSeries; LEG_COUNT],
+    #[serde(skip_serializing_if = "PoseSeries::is_empty")]
+    pub pose: PoseSeries,
+    /// Six legs, leg 1 first.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub legs: Vec<LegSeries>,
+    /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub jacobian_condition: Vec<f64>,
-    pub summary: KinematicsSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub summary: Option<KinematicsSummary>,
 }
 
 /// The kinematic columns of one block of the grid, appended batch by batch ([`for_each_batch`])
@@ -301,7 +358,8 @@ impl<'d> KinematicsReducer<'d> {
         spec.keep_column(spec.jacobian_condition, &mut kept.condition, condition, start, pool);
     }
 
-    pub(super) fn finish(self) -> Result<KinematicsSeries, EngineError> {
+    /// The kept series (without their summary) and the summary.
+    pub(super) fn finish(self) -> Result<(KinematicsSeries, KinematicsSummary), EngineError> {
         if self.all_capped {
             return Err(EngineError::Singular { max_condition: CONDITION_CAP });
         }
@@ -352,32 +410,43 @@ impl<'d> KinematicsReducer<'d> {
         }
         let feasible = warnings.is_empty();
         let kept = self.kept;
-        Ok(KinematicsSeries {
-            summary: KinematicsSummary {
-                length_min,
-                length_max,
-                velocity_max_abs: self.velocity_max_abs,
-                acceleration_max_abs: self.acceleration_max_abs,
-                stroke_used,
-                stroke_margin,
-                jacobian_condition_max: self.condition_max,
-                jacobian_condition_max_time: self.condition_max_time,
-                jacobian_condition_max_pose: self.condition_max_pose,
-                samples: self.samples,
-                feasible,
-                warnings,
-            },
+        let summary = KinematicsSummary {
+            length_min,
+            length_max,
+            velocity_max_abs: self.velocity_max_abs,
+            acceleration_max_abs: self.acceleration_max_abs,
+            stroke_used,
+            stroke_margin,
+            jacobian_condition_max: self.condition_max,
+            jacobian_condition_max_time: self.condition_max_time,
+            jacobian_condition_max_pose: self.condition_max_pose,
+            samples: self.samples,
+            feasible,
+            warnings,
+        };
+        let series = KinematicsSeries {
             t: kept.t,
-            pose: kept.pose,
-            legs: kept.legs,
+            pose: PoseSeries::from_columns(kept.pose),
+            legs: if self.spec.legs { kept.legs.into() } else { Vec::new() },
             jacobian_condition: kept.condition,
-        })
+            summary: None,
+        };
+        Ok((series, summary))
     }
 }
 
 /// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid, block by block:
 /// the series `spec` selects, and the summary over every sample.
 pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<KinematicsSeries, EngineError> {
+    let (series, summary) = kinematics_pass(input, spec)?;
+    Ok(KinematicsSeries { summary: spec.summary.then_some(summary), ..series })
+}
+
+/// The series `spec` keeps (without their summary) and the summary, in one pass over the grid.
+fn kinematics_pass(
+    input: &CycleInput,
+    spec: &SeriesSpec,
+) -> Result<(KinematicsSeries, KinematicsSummary), EngineError> {
     let mut reducer = KinematicsReducer::new(input, spec);
     let compute = |samples: Range<usize>, pool: &ColumnPool| {
         let mut collector = KinematicsCollector::for_block(input, samples.clone(), pool);
@@ -398,6 +467,81 @@ pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<Kinematic
     };
     for_each_block(input.time.count, compute, |block, pool| reducer.add(block, pool))?;
     reducer.finish()
+}
+
+/// One leg's length range over the cycle against its stroke.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct WorkspaceLeg {
+    /// Leg number 1–6.
+    pub leg: usize,
+    /// Shortest length over the cycle (m).
+    pub length_min: f64,
+    /// Longest length over the cycle (m).
+    pub length_max: f64,
+    /// Stroke minimum l_min of the actuator (m).
+    pub stroke_min: f64,
+    /// Stroke maximum l_max of the actuator (m).
+    pub stroke_max: f64,
+    /// Smallest distance to either stroke end (m); negative where the stroke is exceeded.
+    pub stroke_margin: f64,
+    /// Share of the stroke travelled, (max − min)/(l_max − l_min) (dimensionless).
+    pub stroke_used: f64,
+    /// True when the leg stays inside [l_min, l_max] over the whole cycle.
+    pub within_stroke: bool,
+}
+
+/// Workspace check of a cycle: leg ranges against the stroke, the worst Jacobian condition.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = WorkspaceResponse)]
+pub struct WorkspaceReport {
+    /// True when every leg stays inside its stroke and cond(J_x) stays below the bound at every sample.
+    pub feasible: bool,
+    /// Why the cycle is not feasible (empty when feasible): one sentence per violation, with times (s) and values (SI).
+    pub reasons: Vec<String>,
+    /// Six legs, leg 1 first.
+    pub legs: Vec<WorkspaceLeg>,
+    /// Worst cond(J_x) over the cycle (dimensionless).
+    pub jacobian_condition_max: f64,
+    /// Time of the worst condition number (s).
+    pub jacobian_condition_max_time: f64,
+    /// Pose [x, y, z, α, β, γ] (m, rad) at the worst condition number.
+    pub jacobian_condition_max_pose: [f64; 6],
+    /// The bound on cond(J_x) used (dimensionless).
+    pub max_jacobian_condition: f64,
+    /// Number of samples checked (count).
+    pub samples: usize,
+    /// Stroke, singularity and request warnings (the structured form of `reasons`).
+    pub warnings: Vec<Warning>,
+}
+
+/// The workspace use case: the leg ranges against the stroke and the worst cond(J_x) over the
+/// cycle, from the kinematics summary (no series kept, no second computation of the extremes).
+pub fn workspace(input: &CycleInput) -> Result<WorkspaceReport, EngineError> {
+    let (_, s) = kinematics_pass(input, &SeriesSpec::NONE)?;
+    let a = &input.design.actuator;
+    let legs = (0..LEG_COUNT)
+        .map(|i| WorkspaceLeg {
+            leg: i + 1,
+            length_min: s.length_min[i],
+            length_max: s.length_max[i],
+            stroke_min: a.stroke_min,
+            stroke_max: a.stroke_max,
+            stroke_margin: s.stroke_margin[i],
+            stroke_used: s.stroke_used[i],
+            within_stroke: s.stroke_margin[i] >= 0.0,
+        })
+        .collect();
+    Ok(WorkspaceReport {
+        feasible: s.feasible,
+        reasons: s.warnings.iter().map(|w| w.message.clone()).collect(),
+        legs,
+        jacobian_condition_max: s.jacobian_condition_max,
+        jacobian_condition_max_time: s.jacobian_condition_max_time,
+        jacobian_condition_max_pose: s.jacobian_condition_max_pose,
+        max_jacobian_condition: input.max_condition,
+        samples: s.samples,
+        warnings: s.warnings,
+    })
 }
 
 /// [`BATCH`] samples of the grid computed in lockstep (one lane each).

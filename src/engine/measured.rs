@@ -1,7 +1,10 @@
 //! The use cases on measured data: a harmonic trajectory fitted to sampled poses (MODEL.md §2)
 //! and poses from measured leg lengths (forward kinematics, warm-started sample to sample).
 
-use super::{check_finite, EngineError, Warning, WarningCode};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::{check_finite, EngineError, PoseSeries, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::forward_kinematics::{forward_kinematics_series, FkError, FkOptions};
 use crate::model::math::Vec6;
@@ -42,18 +45,22 @@ pub fn fit_trajectory(
     Ok(TrajectoryFitReport { fit, samples: t.len(), relative_to_home, warnings })
 }
 
-/// Poses solved from measured leg lengths, columnar.
-#[derive(Debug, Clone, PartialEq)]
+/// Poses found from the leg lengths, columnar (one value per set of lengths): the answer of
+/// `/v1/forward-kinematics`.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = ForwardKinematicsResponse)]
 pub struct ForwardKinematicsReport {
-    /// Pose columns x, y, z (m), α, β, γ (rad).
-    pub pose: [Vec<f64>; 6],
-    /// Newton iterations per sample.
+    /// Sample times (s), when the request gave them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t: Option<Vec<f64>>,
+    pub pose: PoseSeries,
+    /// Newton iterations used per sample (count).
     pub iterations: Vec<usize>,
-    /// Largest |l_i(q) − l_i| per sample (m).
+    /// Largest |l_i(pose) − l_i| per sample at the solution (m).
     pub residual: Vec<f64>,
-    /// cond(J_x) per sample.
+    /// cond(J_x) at each solution (dimensionless).
     pub jacobian_condition: Vec<f64>,
-    /// Measured lengths outside the stroke.
+    /// Legs outside their stroke, and request warnings.
     pub warnings: Vec<Warning>,
 }
 
@@ -91,7 +98,8 @@ pub fn forward_kinematics(
         check_finite(name, column, &times).map_err(ForwardKinematicsError::Engine)?;
     }
     Ok(ForwardKinematicsReport {
-        pose,
+        t: t.map(<[f64]>::to_vec),
+        pose: PoseSeries::from_columns(pose),
         iterations: solutions.iter().map(|s| s.iterations).collect(),
         residual: solutions.iter().map(|s| s.residual).collect(),
         jacobian_condition: solutions.iter().map(|s| s.condition).collect(),

@@ -5,25 +5,34 @@
 
 mod blocks;
 pub mod calibration;
+mod chamber_report;
 mod columns;
 mod crushing;
 mod cycle;
 mod dynamics;
 mod kinematics;
 mod measured;
+mod size_reduction;
 pub mod sweep;
 mod warning;
 
 pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
+pub use chamber_report::{CapacityReport, ChamberReport, ChamberZones, GapProfile};
 pub use crushing::{
-    crushing_period, geometry_zone_error, geometry_zones, run_cycle, size_reduction, ChamberInput, ChamberOutcome,
-    CrushingInput, CrushingReport, CrushingZones, CycleReport, GeometryZones, SizeReductionReport,
+    crushing_period, geometry_zone_error, geometry_zones, run_cycle, ChamberInput, CrushingInput, CrushingZones,
+    CycleEnergy, CycleLeg, CycleReport, GeometryZones, TotalBasis, WrenchSeries,
+};
+pub use size_reduction::{
+    size_reduction, CrushingEnergy, SizeDistribution, SizeReductionReport, SizeSpread, ZoneOutcome,
 };
 
 pub use crate::model::progress;
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
-pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary};
-pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
+pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary, LegDynamics, NoLoadEnergy};
+pub use kinematics::{
+    run_kinematics, workspace, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries, PoseSeries,
+    WorkspaceLeg, WorkspaceReport,
+};
 pub use measured::{
     fit_trajectory, forward_kinematics, ForwardKinematicsError, ForwardKinematicsReport, TrajectoryFitReport,
 };

@@ -20,7 +20,7 @@ pub fn regeneration_efficiency(eta: f64) -> Result<f64, ValidationError> {
 
 /// No-load energy over the analysed interval (J), MODEL.md §5.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NoLoadEnergy {
+pub struct ActuatorEnergy {
     /// `E0_net = ∫ Σ P_i dt` (J): ≈ 0 over whole periods (the no-load system is conservative).
     pub net: f64,
     /// `E0_motoring = ∫ Σ max(P_i, 0) dt` (J): what actuators that cannot regenerate spend.
@@ -38,7 +38,7 @@ pub struct NoLoadEnergy {
 /// No-load energies of the per-leg power columns `P_i(t_k)` (W) with efficiency η: one pass,
 /// the trapezoid rule on every interval whose two end samples carry forces. A leg column
 /// shorter than `t` counts as zero power past its end.
-pub fn no_load_energy(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], eta: f64) -> NoLoadEnergy {
+pub fn no_load_energy(t: &[f64], valid: &[bool], leg_power: &[Vec<f64>; LEG_COUNT], eta: f64) -> ActuatorEnergy {
     let mut integrator = EnergyIntegrator::default();
     integrator.add(t, valid, leg_power);
     integrator.finish(eta)
@@ -83,9 +83,9 @@ impl EnergyIntegrator {
     }
 
     /// The energies with regeneration efficiency η.
-    pub fn finish(&self, eta: f64) -> NoLoadEnergy {
+    pub fn finish(&self, eta: f64) -> ActuatorEnergy {
         let [net, motoring, braking, integrated_time] = self.integrals;
-        NoLoadEnergy {
+        ActuatorEnergy {
             net,
             motoring,
             braking,

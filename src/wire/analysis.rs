@@ -3,14 +3,12 @@
 
 use super::output::{Shape, CYCLE_FIELDS, DYNAMICS_FIELDS, KINEMATICS_FIELDS};
 use super::problem::RequestError;
-use super::{
-    CycleRequest, CycleResponse, DynamicsResponse, FitRequest, FitResponse, ForwardKinematicsRequest,
-    ForwardKinematicsResponse, KinematicsResponse, LegLengthsDto, PoseSeriesDto, SizeReductionRequest,
-    SizeReductionResponse, WorkspaceResponse,
-};
+use super::{CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, LegLengthsDto, SizeReductionRequest};
 use crate::config::Limits;
-use crate::engine::{self, check_finite, fit_trajectory, run_cycle, run_dynamics, run_kinematics, SeriesSpec};
+use crate::engine::{self, fit_trajectory, run_cycle, run_dynamics, run_kinematics};
+use crate::engine::{CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries};
 use crate::engine::{EngineError, ForwardKinematicsError, IgnoredFields, Warning};
+use crate::engine::{SizeReductionReport, WorkspaceReport};
 use crate::model::math::Vec3;
 use crate::model::trajectory::OmegaChoice;
 use crate::model::validation::{finite_slice, ValidationError};
@@ -20,12 +18,14 @@ pub fn kinematics(
     request: &CycleRequest,
     ignored_fields: &IgnoredFields,
     limits: &Limits,
-) -> Result<KinematicsResponse, RequestError> {
+) -> Result<KinematicsSeries, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let shape = Shape::new(request.output.as_ref(), KINEMATICS_FIELDS)?;
     let mut series = run_kinematics(&input, &shape.series())?;
-    series.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
-    Ok(KinematicsResponse::new(series, &shape))
+    if let Some(summary) = series.summary.as_mut() {
+        summary.warnings.extend(Warning::unknown_fields(ignored_fields));
+    }
+    Ok(series)
 }
 
 /// `POST /v1/workspace`: leg ranges against the stroke and the worst cond(J_x), from the
@@ -34,12 +34,10 @@ pub fn workspace(
     request: &CycleRequest,
     ignored_fields: &IgnoredFields,
     limits: &Limits,
-) -> Result<WorkspaceResponse, RequestError> {
-    let input = request.to_model(limits.max_samples)?;
-    let series = run_kinematics(&input, &SeriesSpec::NONE)?;
-    let mut response = WorkspaceResponse::new(&series, &input.design, input.max_condition);
-    response.warnings.extend(Warning::unknown_fields(ignored_fields));
-    Ok(response)
+) -> Result<WorkspaceReport, RequestError> {
+    let mut report = engine::workspace(&request.to_model(limits.max_samples)?)?;
+    report.warnings.extend(Warning::unknown_fields(ignored_fields));
+    Ok(report)
 }
 
 /// `POST /v1/trajectory/fit`: harmonic least-squares fit of sampled poses (MODEL.md §2).
@@ -80,7 +78,7 @@ pub fn forward_kinematics(
     request: &ForwardKinematicsRequest,
     ignored_fields: &IgnoredFields,
     limits: &Limits,
-) -> Result<ForwardKinematicsResponse, RequestError> {
+) -> Result<ForwardKinematicsReport, RequestError> {
     let (design, rows, start, options) = request.to_model(limits.max_samples)?;
     let report =
         engine::forward_kinematics(&design, &rows, start, &options, request.t.as_deref()).map_err(|e| match e {
@@ -93,17 +91,9 @@ pub fn forward_kinematics(
             }
             ForwardKinematicsError::Engine(e) => e.into(),
         })?;
-    let [x, y, z, alpha, beta, gamma] = report.pose;
-    let mut warnings = report.warnings;
-    warnings.extend(Warning::unknown_fields(ignored_fields));
-    Ok(ForwardKinematicsResponse {
-        t: request.t.clone(),
-        pose: PoseSeriesDto { x, y, z, alpha, beta, gamma },
-        iterations: report.iterations,
-        residual: report.residual,
-        jacobian_condition: report.jacobian_condition,
-        warnings,
-    })
+    let mut report = report;
+    report.warnings.extend(Warning::unknown_fields(ignored_fields));
+    Ok(report)
 }
 
 /// `POST /v1/dynamics`: the kinematics plus driving forces, power and no-load energy.
@@ -111,12 +101,14 @@ pub fn dynamics(
     request: &CycleRequest,
     ignored_fields: &IgnoredFields,
     limits: &Limits,
-) -> Result<DynamicsResponse, RequestError> {
+) -> Result<DynamicsSeries, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let shape = Shape::new(request.output.as_ref(), DYNAMICS_FIELDS)?;
     let mut series = run_dynamics(&input, None, &shape.series())?;
-    series.kinematics.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
-    Ok(DynamicsResponse::new(series, &shape))
+    if let Some(summary) = series.summary.as_mut() {
+        summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
+    }
+    Ok(series)
 }
 
 /// `POST /v1/cycle` (and `crusher-cycle run`): everything about one cycle
@@ -127,15 +119,15 @@ pub fn cycle(
     request: &CycleRequest,
     ignored_fields: &IgnoredFields,
     limits: &Limits,
-) -> Result<CycleResponse, RequestError> {
+) -> Result<CycleReport, RequestError> {
     let input = request.to_model(limits.max_samples)?;
     let shape = Shape::new(request.output.as_ref(), CYCLE_FIELDS)?;
     let crushing = request.crushing.as_ref().map(|c| c.to_model().map_err(|e| e.at("crushing"))).transpose()?;
     let mut report = run_cycle(&input, crushing.as_ref(), &shape.series())?;
-    report.forces.kinematics.summary.warnings.extend(Warning::unknown_fields(ignored_fields));
-    let response = CycleResponse::from_report(report, &shape)?;
-    check_finite("crushing results", &response.added_numbers(), &[])?;
-    Ok(response)
+    if let Some(summary) = report.summary.as_mut() {
+        summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
+    }
+    Ok(report)
 }
 
 /// `POST /v1/calibrate` (and `crusher-cycle calibrate`): fit the crushing parameters to the
@@ -152,36 +144,13 @@ pub fn calibrate(
 
 /// `POST /v1/size-reduction`: the feed through the zones (MODEL.md §6–7,
 /// `engine::size_reduction`). Validation errors name fields relative to the request.
-pub fn size_reduction(request: &SizeReductionRequest) -> Result<SizeReductionResponse, RequestError> {
-    let report = crate::engine::size_reduction(
+pub fn size_reduction(request: &SizeReductionRequest) -> Result<SizeReductionReport, RequestError> {
+    let report = engine::size_reduction(
         request.to_model()?,
         request.request_frequency()?,
         None,
         request.breakage.is_none(),
         request.throughput,
     )?;
-    SizeReductionResponse::checked(&report)
-}
-
-/// Every number of the response finite (JSON never carries null), via `engine::check_finite`.
-pub(super) fn check_size_reduction_finite(r: &SizeReductionResponse) -> Result<(), RequestError> {
-    let scalars = [
-        r.f80,
-        r.f50,
-        r.p80,
-        r.p50,
-        r.reduction_ratio,
-        r.sigma.feed,
-        r.sigma.product,
-        r.mass_balance_error,
-        r.energy.crushing_per_cycle,
-    ];
-    let optional: Vec<f64> = [r.power, r.specific_energy].into_iter().flatten().collect();
-    check_finite("size-reduction summary", &scalars, &[])?;
-    check_finite("crushing power", &optional, &[])?;
-    check_finite("product distribution", &r.product.retained, &[])?;
-    for z in &r.zones {
-        check_finite("zone distribution", &z.retained, &[])?;
-    }
-    Ok(())
+    Ok(report)
 }

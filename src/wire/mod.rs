@@ -9,8 +9,6 @@
 pub mod analysis;
 mod calibrate;
 mod cycle;
-mod dynamics;
-mod kinematics;
 pub mod output;
 mod parse;
 mod problem;
@@ -21,8 +19,6 @@ mod trajectory;
 
 pub use calibrate::*;
 pub use cycle::*;
-pub use dynamics::*;
-pub use kinematics::*;
 pub use parse::{parse_json, Parsed};
 pub use problem::{clip, clip_message, Problem, RequestError, MAX_MESSAGE_CHARS, MAX_QUOTE_CHARS};
 pub use request::*;

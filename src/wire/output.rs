@@ -97,6 +97,11 @@ impl Shape {
             force_valid: self.wants("force_valid"),
             power: self.wants("power"),
             power_no_load: self.wants("power_no_load"),
+            crushing_wrench: self.wants("crushing_wrench"),
+            summary: self.wants("summary"),
+            energy: self.wants("energy"),
+            size_reduction: self.wants("size_reduction"),
+            chamber: self.wants("chamber"),
         }
     }
 }

@@ -1,13 +1,12 @@
 //! Trajectory sources beyond the harmonic (sampled, gyration) and the endpoints built on them:
-//! `POST /v1/trajectory/fit`, `POST /v1/forward-kinematics`, `POST /v1/workspace`.
+//! `POST /v1/trajectory/fit` and `POST /v1/forward-kinematics`.
 
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use super::kinematics::PoseSeriesDto;
 use super::request::{DesignDto, HarmonicDto};
 use crate::engine::Warning;
-use crate::engine::{KinematicsSeries, TrajectoryFitReport, DEFAULT_MAX_CONDITION};
+use crate::engine::{TrajectoryFitReport, DEFAULT_MAX_CONDITION};
 use crate::model::csv::parse_sample_table;
 use crate::model::design::Design;
 use crate::model::forward_kinematics::{FkOptions, DEFAULT_FK_ITERATIONS, DEFAULT_FK_TOLERANCE};
@@ -418,100 +417,5 @@ impl ForwardKinematicsRequest {
             max_condition,
         )?;
         Ok((design, rows, start, options))
-    }
-}
-
-/// Poses found from the leg lengths, columnar (one value per set of lengths).
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct ForwardKinematicsResponse {
-    /// Sample times (s), when the request gave them.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub t: Option<Vec<f64>>,
-    pub pose: PoseSeriesDto,
-    /// Newton iterations used per sample (count).
-    pub iterations: Vec<usize>,
-    /// Largest |l_i(pose) − l_i| per sample at the solution (m).
-    pub residual: Vec<f64>,
-    /// cond(J_x) at each solution (dimensionless).
-    pub jacobian_condition: Vec<f64>,
-    /// Legs outside their stroke, and request warnings.
-    pub warnings: Vec<Warning>,
-}
-
-// ---------------------------------------------------------------- POST /v1/workspace
-
-/// One leg's length range over the cycle against its stroke.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-#[schema(as = WorkspaceLeg)]
-pub struct WorkspaceLegDto {
-    /// Leg number 1–6.
-    pub leg: usize,
-    /// Shortest length over the cycle (m).
-    pub length_min: f64,
-    /// Longest length over the cycle (m).
-    pub length_max: f64,
-    /// Stroke minimum l_min of the actuator (m).
-    pub stroke_min: f64,
-    /// Stroke maximum l_max of the actuator (m).
-    pub stroke_max: f64,
-    /// Smallest distance to either stroke end (m); negative where the stroke is exceeded.
-    pub stroke_margin: f64,
-    /// Share of the stroke travelled, (max − min)/(l_max − l_min) (dimensionless).
-    pub stroke_used: f64,
-    /// True when the leg stays inside [l_min, l_max] over the whole cycle.
-    pub within_stroke: bool,
-}
-
-/// Workspace check of a cycle: leg ranges against the stroke, the worst Jacobian condition.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct WorkspaceResponse {
-    /// True when every leg stays inside its stroke and cond(J_x) stays below the bound at every sample.
-    pub feasible: bool,
-    /// Why the cycle is not feasible (empty when feasible): one sentence per violation, with times (s) and values (SI).
-    pub reasons: Vec<String>,
-    /// Six legs, leg 1 first.
-    pub legs: Vec<WorkspaceLegDto>,
-    /// Worst cond(J_x) over the cycle (dimensionless).
-    pub jacobian_condition_max: f64,
-    /// Time of the worst condition number (s).
-    pub jacobian_condition_max_time: f64,
-    /// Pose [x, y, z, α, β, γ] (m, rad) at the worst condition number.
-    pub jacobian_condition_max_pose: [f64; 6],
-    /// The bound on cond(J_x) used (dimensionless).
-    pub max_jacobian_condition: f64,
-    /// Number of samples checked (count).
-    pub samples: usize,
-    /// Stroke, singularity and request warnings (the structured form of `reasons`).
-    pub warnings: Vec<Warning>,
-}
-
-impl WorkspaceResponse {
-    /// Built from the kinematics summary (no second computation of the extremes).
-    pub fn new(series: &KinematicsSeries, design: &Design, max_condition: f64) -> Self {
-        let s = &series.summary;
-        let a = &design.actuator;
-        let legs = (0..6)
-            .map(|i| WorkspaceLegDto {
-                leg: i + 1,
-                length_min: s.length_min[i],
-                length_max: s.length_max[i],
-                stroke_min: a.stroke_min,
-                stroke_max: a.stroke_max,
-                stroke_margin: s.stroke_margin[i],
-                stroke_used: s.stroke_used[i],
-                within_stroke: s.stroke_margin[i] >= 0.0,
-            })
-            .collect();
-        Self {
-            feasible: s.feasible,
-            reasons: s.warnings.iter().map(|w| w.message.clone()).collect(),
-            legs,
-            jacobian_condition_max: s.jacobian_condition_max,
-            jacobian_condition_max_time: s.jacobian_condition_max_time,
-            jacobian_condition_max_pose: s.jacobian_condition_max_pose,
-            max_jacobian_condition: max_condition,
-            samples: s.samples,
-            warnings: s.warnings.clone(),
-        }
     }
 }

@@ -1,0 +1,187 @@
+//! The chamber report of a cycle with `crushing.chamber` (MODEL.md §7): the zones, the gap
+//! profile and the capacity over one declared period, columnar.
+
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::{ChamberPeriod, Warning, WarningCode};
+use crate::model::chamber::{Capacity, Chamber, ChamberWarning, CrushingLoad, Zone};
+
+/// Geometry-derived zones, columnar (one value per zone, feed end first); docs/MODEL.md §7 gives
+/// the definitions: `energy = strokes · open_volume · ∫_0^epsilon p dε` at the zone's feed spread,
+/// `open_volume = area · open_volume_per_area`.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ChamberZones {
+    /// Upper edge of the zone, base frame (m).
+    pub top: Vec<f64>,
+    /// Lower edge, the compression height (m); the last zone ends at the discharge level.
+    pub bottom: Vec<f64>,
+    /// Mean opening time per stroke at the upper edge, the free fall that set the zone's height (s).
+    pub fall_time: Vec<f64>,
+    /// Share of the stream the zone compresses (dimensionless, 0..=1): 1 except for the last zone, `(top − discharge) / fall`.
+    pub share: Vec<f64>,
+    /// Compression strokes per declared period (dimensionless), mean over the sectors.
+    pub strokes: Vec<f64>,
+    /// Energy-equivalent volumetric bed compression ε_k (dimensionless): the ε of the breakage law; ∫_0^ε_k p dε is the open-volume-weighted mean of the sector beds' strokes.
+    pub epsilon: Vec<f64>,
+    /// Normal closed gap at the compression height, mean over sectors and strokes (m): the selection scale.
+    pub closed_gap: Vec<f64>,
+    /// Normal open gap at the compression height, mean over sectors and strokes (m).
+    pub open_gap: Vec<f64>,
+    /// Open bed volume of the zone per stroke, all sectors (m³).
+    pub open_volume: Vec<f64>,
+    /// Closed bed volume of the zone per stroke, all sectors (m³).
+    pub closed_volume: Vec<f64>,
+    /// Mantle liner area in the zone A_k (m²), mean over the period.
+    pub area: Vec<f64>,
+    /// Open bed volume per mantle area, open_volume / area (m): the b_k of E1_k = A_k b_k ∫p dε (was `bed_height`).
+    pub open_volume_per_area: Vec<f64>,
+    /// E1_k per declared period from the sector beds' pressure integral (J).
+    pub energy: Vec<f64>,
+}
+
+/// Sector-mean normal gaps over the chamber height (discharge first).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct GapProfile {
+    /// Heights, base frame (m).
+    pub z: Vec<f64>,
+    /// Sector mean of the largest normal gap over the period (m).
+    pub open_gap: Vec<f64>,
+    /// Sector mean of the smallest normal gap over the period (m).
+    pub closed_gap: Vec<f64>,
+}
+
+/// Free-fall capacity estimate: per sector, once per cycle the bed above the discharge falls
+/// ½ g t_open² (at most the chamber height) through the open annulus; Q = ρ_bulk Σ V / T. An
+/// upper bound set by the discharge opening; calibrate with plant data.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = ChamberCapacity)]
+pub struct CapacityReport {
+    /// Bulk density used (kg/m³).
+    pub bulk_density: f64,
+    /// Bulk volume discharged per cycle (m³).
+    pub volume_per_cycle: f64,
+    /// Mass throughput (kg/s).
+    pub mass_flow: f64,
+    /// Mass throughput (t/h).
+    pub throughput_t_per_h: f64,
+    /// Crushing energy per mass discharged, E1 / (ρ_bulk V per cycle) (kWh/t).
+    pub specific_energy_kwh_per_t: f64,
+}
+
+/// The chamber over one declared period of the trajectory. Gaps are normal to the liners: the
+/// shortest distance from a concave point to the mantle surface (what a lead plug measures).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ChamberReport {
+    /// Discharge level: where both liners exist at every pose (m, base frame).
+    pub discharge_level: f64,
+    /// Top of the liners over the cycle (m).
+    pub top_level: f64,
+    /// Feed level (m).
+    pub feed_level: f64,
+    /// Closed side setting: smallest normal gap at the discharge level over the period (m).
+    pub css: f64,
+    /// Open side setting: largest normal gap at the discharge level over the period (m).
+    pub oss: f64,
+    /// Samples of the one-period grid the zones were built on.
+    pub period_samples: usize,
+    /// Azimuth sectors used.
+    pub sectors: usize,
+    pub zones: ChamberZones,
+    pub profile: GapProfile,
+    pub capacity: CapacityReport,
+    /// E.g. `chamber_falls_through`: the first free fall passes the discharge (one zone).
+    pub warnings: Vec<Warning>,
+}
+
+impl ChamberReport {
+    pub fn new(
+        chamber: &Chamber,
+        period: &ChamberPeriod,
+        load: &CrushingLoad,
+        capacity: &Capacity,
+        bulk_density: f64,
+    ) -> Self {
+        let c = &period.cycle;
+        let col = |f: &dyn Fn(&Zone) -> f64| c.zones.iter().map(f).collect::<Vec<f64>>();
+        let warnings = c
+            .warnings
+            .iter()
+            .map(|w| match w {
+                ChamberWarning::FallsThrough { fall, chamber_height } => Warning::remark(
+                    WarningCode::ChamberFallsThrough,
+                    format!(
+                        "the material falls {fall:.3e} m while the gap opens, more than the chamber height {chamber_height:.3} m: \
+                         it passes the chamber in one opening and the whole chamber is one zone (gyration too slow for a crusher)"
+                    ),
+                ),
+            })
+            .collect();
+        Self {
+            discharge_level: c.range.discharge,
+            top_level: c.range.top,
+            feed_level: chamber.feed_level,
+            css: c.profile.css,
+            oss: c.profile.oss,
+            period_samples: period.motion.len(),
+            sectors: chamber.sectors,
+            zones: ChamberZones {
+                top: col(&|z| z.top),
+                bottom: col(&|z| z.bottom),
+                fall_time: col(&|z| z.fall_time),
+                share: col(&|z| z.share),
+                strokes: col(&|z| z.strokes),
+                epsilon: col(&|z| z.epsilon),
+                closed_gap: col(&|z| z.closed_gap),
+                open_gap: col(&|z| z.open_gap),
+                open_volume: col(&|z| z.open_volume),
+                closed_volume: col(&|z| z.closed_volume),
+                area: col(&|z| z.area),
+                open_volume_per_area: col(&|z| z.open_volume_per_area()),
+                energy: load.zone_energy.clone(),
+            },
+            profile: GapProfile {
+                z: c.profile.levels.iter().map(|l| l.z).collect(),
+                open_gap: c.profile.levels.iter().map(|l| l.mean_open()).collect(),
+                closed_gap: c.profile.levels.iter().map(|l| l.mean_closed()).collect(),
+            },
+            capacity: CapacityReport {
+                bulk_density,
+                volume_per_cycle: capacity.volume_per_cycle,
+                mass_flow: capacity.mass_flow,
+                throughput_t_per_h: capacity.mass_flow * 3.6,
+                specific_energy_kwh_per_t: capacity.specific_energy_kwh_per_t(),
+            },
+            warnings,
+        }
+    }
+
+    /// Every number, for the finiteness check.
+    pub fn numbers(&self) -> Vec<f64> {
+        let z = &self.zones;
+        let p = &self.profile;
+        let k = &self.capacity;
+        let mut out = vec![self.discharge_level, self.top_level, self.css, self.oss];
+        out.extend([k.volume_per_cycle, k.mass_flow, k.specific_energy_kwh_per_t]);
+        for c in [
+            &z.top,
+            &z.bottom,
+            &z.fall_time,
+            &z.share,
+            &z.strokes,
+            &z.epsilon,
+            &z.closed_gap,
+            &z.open_gap,
+            &z.open_volume,
+            &z.closed_volume,
+            &z.area,
+            &z.open_volume_per_area,
+            &z.energy,
+            &p.open_gap,
+            &p.closed_gap,
+        ] {
+            out.extend_from_slice(c);
+        }
+        out
+    }
+}
