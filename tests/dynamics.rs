@@ -5,7 +5,7 @@ mod common;
 
 use std::f64::consts::PI;
 
-use crusher_cycle::engine::{run_dynamics, CycleInput, SeriesSpec};
+use crusher_cycle::engine::{run_dynamics, CycleInput, OutputSpec};
 use crusher_cycle::model::design::{Actuator, Design, Mantle, LEG_COUNT};
 use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crusher_cycle::model::kinematics::inverse_kinematics;
@@ -375,7 +375,7 @@ const PAPER_FORCE_REL: f64 = 0.01;
 
 #[test]
 fn paper_example_forces_match_the_model_contract() {
-    let d = run_dynamics(&paper_input(), None, &SeriesSpec::ALL).expect("analysable");
+    let d = run_dynamics(&paper_input(), None, &OutputSpec::ALL).expect("analysable");
     let summary = d.summary.expect("the summary");
     let lo = summary.force_min.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = summary.force_max.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -391,7 +391,7 @@ fn paper_example_forces_match_the_model_contract() {
 #[test]
 fn no_load_energy_is_the_change_of_mechanical_energy() {
     let input = paper_input();
-    let d = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
+    let d = run_dynamics(&input, None, &OutputSpec::ALL).expect("analysable");
     let (t0, t1) = (d.t[0], *d.t.last().unwrap());
     let energy = d.energy.expect("the energy");
     let traj = paper_harmonic(&input);
@@ -414,7 +414,7 @@ fn no_load_net_energy_vanishes_over_whole_periods() {
     assert_eq!(input.time.count, 2001);
     for model in [LegModel::Full, LegModel::Paper, LegModel::Massless] {
         input.leg_model = model;
-        let d = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
+        let d = run_dynamics(&input, None, &OutputSpec::ALL).expect("analysable");
         let energy = d.energy.expect("the energy");
         // The trapezoid rule is spectrally accurate for a smooth periodic integrand over whole
         // periods, and the exact value is 0 (conservative system): only round-off remains.

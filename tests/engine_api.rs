@@ -3,7 +3,7 @@
 //! `data/loaded_example.json` with the model's own constructors.
 
 use crusher_cycle::engine::{
-    run_cycle, ChamberInput, CrushingInput, CrushingZones, CycleInput, SeriesSpec, DEFAULT_MAX_CONDITION,
+    run_cycle, ChamberInput, CrushingInput, CrushingZones, CycleInput, OutputSpec, DEFAULT_MAX_CONDITION,
 };
 use crusher_cycle::model::chamber::gap::DEFAULT_PROFILE_LEVELS;
 use crusher_cycle::model::chamber::{Chamber, LinerProfile, PressureLaw, STANDARD_GRAVITY};
@@ -104,7 +104,7 @@ fn work(t: &[f64], legs: &[Vec<f64>; 6]) -> f64 {
 #[test]
 fn the_loaded_cycle_runs_through_the_engine_alone() {
     let (input, crushing) = loaded_example();
-    let report = run_cycle(&input, Some(&crushing), &SeriesSpec::ALL).expect("analysable");
+    let report = run_cycle(&input, Some(&crushing), &OutputSpec::ALL).expect("analysable");
     let energy = report.energy.as_ref().expect("the energy");
     let chamber = report.chamber.as_ref().expect("zones from the chamber");
     let sr = report.size_reduction.as_ref().expect("a size reduction");
@@ -126,7 +126,7 @@ fn the_loaded_cycle_runs_through_the_engine_alone() {
     // The default breakage law runs outside its range here and says so.
     assert!(sr.warnings.iter().any(|w| w.code.as_str() == "outside_calibrated_range"));
     // A summary-only run gives the same summary, energies and reports, bit for bit.
-    let summary_only = run_cycle(&input, Some(&crushing), &SeriesSpec::NONE).expect("analysable");
+    let summary_only = run_cycle(&input, Some(&crushing), &OutputSpec::NONE).expect("analysable");
     assert!(summary_only.t.is_empty() && summary_only.power.is_empty() && summary_only.legs.is_empty());
     assert_eq!(summary_only.summary, report.summary);
     assert_eq!(summary_only.energy, report.energy);

@@ -4,7 +4,7 @@ mod common;
 
 use approx::assert_relative_eq;
 use crusher_cycle::config::Limits;
-use crusher_cycle::engine::{run_kinematics, CycleInput, SeriesSpec};
+use crusher_cycle::engine::{run_kinematics, CycleInput, OutputSpec};
 use crusher_cycle::model::design::Design;
 use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::math::{Vec3, Vec6};
@@ -29,7 +29,7 @@ fn independent_lengths(design: &Design, q: &Vec6) -> [f64; 6] {
 #[test]
 fn lengths_equal_the_direct_formula_on_the_paper_example() {
     let input = paper_input();
-    let series = run_kinematics(&input, &SeriesSpec::ALL).unwrap();
+    let series = run_kinematics(&input, &OutputSpec::ALL).unwrap();
     assert_eq!(series.t.len(), 2001);
     for k in (0..series.t.len()).step_by(37) {
         let q = Vec6::from_fn(|j, _| series.pose.columns()[j][k]);
@@ -43,7 +43,7 @@ fn lengths_equal_the_direct_formula_on_the_paper_example() {
 #[test]
 fn paper_example_stays_inside_the_stroke_and_away_from_singularities() {
     let input = paper_input();
-    let series = run_kinematics(&input, &SeriesSpec::ALL).unwrap();
+    let series = run_kinematics(&input, &OutputSpec::ALL).unwrap();
     let summary = series.summary.expect("the summary");
     let a = &input.design.actuator;
     for i in 0..6 {
@@ -64,7 +64,7 @@ const FD_TOLERANCE: f64 = 1e-7;
 fn velocities_and_accelerations_are_derivatives_of_the_returned_series() {
     let mut input = paper_input();
     input.time = TimeGrid::new(3.0, 3.0 + 200.0 * FD_STEP, FD_STEP, 1000).unwrap();
-    let series = run_kinematics(&input, &SeriesSpec::ALL).unwrap();
+    let series = run_kinematics(&input, &OutputSpec::ALL).unwrap();
     for leg in &series.legs {
         for k in 1..series.t.len() - 1 {
             let dl = (leg.length[k + 1] - leg.length[k - 1]) / (2.0 * FD_STEP);

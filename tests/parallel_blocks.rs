@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use crusher_cycle::api::routes::{LOADED_EXAMPLE, PAPER_EXAMPLE};
 use crusher_cycle::config::Limits;
-use crusher_cycle::engine::{run_kinematics, EngineError, SeriesSpec, BLOCK_SAMPLES};
+use crusher_cycle::engine::{run_kinematics, EngineError, OutputSpec, BLOCK_SAMPLES};
 use crusher_cycle::model::progress::{self, CancelFlag, ThreadBudget};
 use crusher_cycle::wire::analysis;
 use crusher_cycle::wire::output::to_json;
@@ -99,13 +99,13 @@ fn cancellation_stops_the_worker_threads() {
     raised.cancel();
     let asked = Arc::new(AtomicUsize::new(0));
     let (result, counts) =
-        progress::track_with_budget(raised, budget(3, asked.clone()), || run_kinematics(&input, &SeriesSpec::NONE));
+        progress::track_with_budget(raised, budget(3, asked.clone()), || run_kinematics(&input, &OutputSpec::NONE));
     assert!(matches!(result, Err(EngineError::Cancelled { .. })), "{result:?}");
     if cores() > 1 {
         assert!(asked.load(Ordering::Relaxed) >= 1, "the run did not ask for threads");
     }
     // This thread stopped at its first check (the workers' own flag checks: engine/blocks.rs).
     assert!(counts.samples <= 2 * progress::CHECK_EVERY, "{counts:?}");
-    let whole = progress::track(CancelFlag::new(), || run_kinematics(&input, &SeriesSpec::NONE)).1;
+    let whole = progress::track(CancelFlag::new(), || run_kinematics(&input, &OutputSpec::NONE)).1;
     assert!(whole.samples >= 6 * BLOCK_SAMPLES as u64 - 1, "{whole:?}");
 }

@@ -4,7 +4,7 @@
 use crusher_cycle::api::routes::{LOADED_EXAMPLE, PAPER_EXAMPLE};
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::BLOCK_SAMPLES;
-use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics, SeriesSpec};
+use crusher_cycle::engine::{run_dynamics, run_kinematics, run_loaded_dynamics, OutputSpec};
 use crusher_cycle::model::dynamics::{inverse_dynamics, LegModel, Wrench};
 use crusher_cycle::model::kinematics::inverse_kinematics;
 use crusher_cycle::model::lane::BATCH;
@@ -26,7 +26,7 @@ fn paper_request() -> CycleRequest {
 #[test]
 fn collector_condition_equals_the_svd_over_the_paper_cycle() {
     let input = paper_request().to_model(1_000_000).expect("example is valid");
-    let series = run_kinematics(&input, &SeriesSpec::ALL).expect("analysable");
+    let series = run_kinematics(&input, &OutputSpec::ALL).expect("analysable");
     // The engine walks the grid in BATCH contiguous runs, one lockstep lane each: every lane
     // must equal a scalar tracker walking the same run, bit for bit.
     let run = input.time.count.div_ceil(BATCH);
@@ -56,7 +56,7 @@ fn lockstep_cycle_equals_the_one_sample_kernels_bit_for_bit() {
     for model in [LegModel::Full, LegModel::Paper, LegModel::Massless] {
         let mut input = paper_request().to_model(1_000_000).expect("example is valid");
         input.leg_model = model;
-        let series = run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable");
+        let series = run_dynamics(&input, None, &OutputSpec::ALL).expect("analysable");
         for (k, t) in input.time.times().enumerate() {
             let state = input.trajectory.state(t);
             let kin = inverse_kinematics(&input.design, &state).expect("regular");
@@ -88,15 +88,15 @@ fn one_pass_loaded_dynamics_equals_two_independent_runs() {
             moment: Vec3::new(60.0 * t.cos(), 45.0 * (5.0 * t).sin(), -20.0),
         })
         .collect();
-    let (loaded, no_load) = run_loaded_dynamics(&input, &load, &SeriesSpec::ALL).expect("analysable");
-    assert_eq!(loaded, run_dynamics(&input, Some(&load), &SeriesSpec::ALL).expect("analysable"));
-    assert_eq!(no_load, run_dynamics(&input, None, &SeriesSpec::ALL).expect("analysable"));
+    let (loaded, no_load) = run_loaded_dynamics(&input, &load, &OutputSpec::ALL).expect("analysable");
+    assert_eq!(loaded, run_dynamics(&input, Some(&load), &OutputSpec::ALL).expect("analysable"));
+    assert_eq!(no_load, run_dynamics(&input, None, &OutputSpec::ALL).expect("analysable"));
     assert_ne!(loaded.legs, no_load.legs, "the load changes the forces");
     // A wrench series of the wrong length names the field, as for one run.
-    let short = run_loaded_dynamics(&input, &load[1..], &SeriesSpec::ALL).expect_err("one wrench short");
+    let short = run_loaded_dynamics(&input, &load[1..], &OutputSpec::ALL).expect_err("one wrench short");
     assert_eq!(
         short.to_string(),
-        run_dynamics(&input, Some(&load[1..]), &SeriesSpec::ALL).expect_err("one wrench short").to_string()
+        run_dynamics(&input, Some(&load[1..]), &OutputSpec::ALL).expect_err("one wrench short").to_string()
     );
 }
 

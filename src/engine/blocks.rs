@@ -153,7 +153,7 @@ pub const MAX_THREADS: usize = 4;
 /// What an analysis returns: every `every`-th sample (the first, then every k-th) of the series
 /// selected, and the summaries and reports selected (these always cover every sample).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SeriesSpec {
+pub struct OutputSpec {
     /// Keep every `every`-th sample (≥ 1).
     pub every: usize,
     /// Sample times `t`.
@@ -182,7 +182,7 @@ pub struct SeriesSpec {
     pub chamber: bool,
 }
 
-impl SeriesSpec {
+impl OutputSpec {
     /// Every column, every sample.
     pub const ALL: Self = Self {
         every: 1,
@@ -344,7 +344,7 @@ mod tests {
     fn keeping_block_by_block_equals_decimating_the_whole() {
         let count = 2 * BLOCK_SAMPLES + 123;
         for every in [1, 2, 3, 7, 1000, count + 5] {
-            let spec = SeriesSpec { every, ..SeriesSpec::ALL };
+            let spec = OutputSpec { every, ..OutputSpec::ALL };
             let mut kept = Vec::new();
             for range in blocks(count) {
                 let start = range.start;

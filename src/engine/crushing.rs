@@ -10,7 +10,7 @@ use super::chamber_report::ChamberReport;
 use super::size_reduction::{size_reduction, SizeReductionReport};
 use super::{
     check_finite, period, run_dynamics, run_loaded_dynamics, wrenches, ChamberPeriod, CycleInput, DynamicsSeries,
-    DynamicsSummary, EngineError, LegSeries, LoadError, NoLoadEnergy, PoseSeries, SeriesSpec, Warning, WarningCode,
+    DynamicsSummary, EngineError, LegSeries, LoadError, NoLoadEnergy, OutputSpec, PoseSeries, Warning, WarningCode,
 };
 use crate::model::chamber::{Capacity, Chamber, CrushingLoad, PressureLaw};
 use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone};
@@ -285,7 +285,7 @@ impl CycleReport {
     /// The forces reported as `force` (loaded when `no_load` is given) and, beside loaded ones,
     /// the no-load run; `period` is T (s) when periodic. `spec` says what is returned. The
     /// energies are the runs' whatever `spec` returns of them (the runs keep them all).
-    fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>, spec: &SeriesSpec) -> Self {
+    fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>, spec: &OutputSpec) -> Self {
         let DynamicsSeries { t, pose, legs, jacobian_condition, force_valid, power, energy, summary } = main;
         let (legs_no_load, power_no_load, loaded_energy, no_load_energy) = match no_load {
             // The no-load fields report the no-load run; the loaded ones the main run.
@@ -343,7 +343,7 @@ impl CycleReport {
 pub fn run_cycle(
     input: &CycleInput,
     crushing: Option<&CrushingInput>,
-    spec: &SeriesSpec,
+    spec: &OutputSpec,
 ) -> Result<CycleReport, EngineError> {
     let Some(crushing) = crushing else {
         return Ok(CycleReport::new(run_dynamics(input, None, spec)?, None, period(input), spec));

@@ -6,7 +6,7 @@ use std::ops::Range;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use super::blocks::{for_each_block, SeriesSpec};
+use super::blocks::{for_each_block, OutputSpec};
 use super::columns::{self, ColumnPool, Steps};
 use super::kinematics::{for_each_batch, Batch, KinematicsBlock, KinematicsReducer, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
@@ -204,7 +204,7 @@ struct ForceReducer<'d> {
     design: &'d Design,
     max_condition: f64,
     regeneration_efficiency: f64,
-    spec: SeriesSpec,
+    spec: OutputSpec,
     /// Keep the total power column (`power` or `power_no_load` of the spec).
     keep_power: bool,
     any_valid: bool,
@@ -229,7 +229,7 @@ struct ForceReducer<'d> {
 }
 
 impl<'d> ForceReducer<'d> {
-    fn new(input: &'d CycleInput, spec: &SeriesSpec, keep_power: bool) -> Self {
+    fn new(input: &'d CycleInput, spec: &OutputSpec, keep_power: bool) -> Self {
         let start = input.time.start;
         Self {
             design: &input.design,
@@ -396,7 +396,7 @@ impl<'d> ForceReducer<'d> {
 pub fn run_dynamics(
     input: &CycleInput,
     external: Option<&[Wrench]>,
-    spec: &SeriesSpec,
+    spec: &OutputSpec,
 ) -> Result<DynamicsSeries, EngineError> {
     if let Some(w) = external {
         check_wrench_count(input, w)?;
@@ -412,7 +412,7 @@ pub fn run_dynamics(
 pub fn run_loaded_dynamics(
     input: &CycleInput,
     load: &[Wrench],
-    spec: &SeriesSpec,
+    spec: &OutputSpec,
 ) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
     check_wrench_count(input, load)?;
     let [loaded, no_load] = run_force_passes(input, [Some(load), None], [spec.power, spec.power_no_load], spec)?;
@@ -426,7 +426,7 @@ fn run_force_passes<const N: usize>(
     input: &CycleInput,
     external: [Option<&[Wrench]>; N],
     keep_power: [bool; N],
-    spec: &SeriesSpec,
+    spec: &OutputSpec,
 ) -> Result<[DynamicsSeries; N], EngineError> {
     let mut kinematics = KinematicsReducer::new(input, spec);
     let mut forces = keep_power.map(|keep| ForceReducer::new(input, spec, keep));

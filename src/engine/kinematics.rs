@@ -5,7 +5,7 @@ use std::ops::Range;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use super::blocks::{for_each_block, SeriesSpec};
+use super::blocks::{for_each_block, OutputSpec};
 use super::columns::{self, ColumnPool, Steps};
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
@@ -244,7 +244,7 @@ impl KinematicsCollector {
 pub(super) struct KinematicsReducer<'d> {
     design: &'d Design,
     max_condition: f64,
-    spec: SeriesSpec,
+    spec: OutputSpec,
     samples: usize,
     length_min: [f64; LEG_COUNT],
     length_max: [f64; LEG_COUNT],
@@ -273,7 +273,7 @@ struct KinematicsSeriesColumns {
 }
 
 impl<'d> KinematicsReducer<'d> {
-    pub(super) fn new(input: &'d CycleInput, spec: &SeriesSpec) -> Self {
+    pub(super) fn new(input: &'d CycleInput, spec: &OutputSpec) -> Self {
         Self {
             design: &input.design,
             max_condition: input.max_condition,
@@ -437,7 +437,7 @@ impl<'d> KinematicsReducer<'d> {
 
 /// Kinematics of the whole cycle (MODEL.md §3) on the request's time grid, block by block:
 /// the series `spec` selects, and the summary over every sample.
-pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<KinematicsSeries, EngineError> {
+pub fn run_kinematics(input: &CycleInput, spec: &OutputSpec) -> Result<KinematicsSeries, EngineError> {
     let (series, summary) = kinematics_pass(input, spec)?;
     Ok(KinematicsSeries { summary: spec.summary.then_some(summary), ..series })
 }
@@ -445,7 +445,7 @@ pub fn run_kinematics(input: &CycleInput, spec: &SeriesSpec) -> Result<Kinematic
 /// The series `spec` keeps (without their summary) and the summary, in one pass over the grid.
 fn kinematics_pass(
     input: &CycleInput,
-    spec: &SeriesSpec,
+    spec: &OutputSpec,
 ) -> Result<(KinematicsSeries, KinematicsSummary), EngineError> {
     let mut reducer = KinematicsReducer::new(input, spec);
     let compute = |samples: Range<usize>, pool: &ColumnPool| {
@@ -517,7 +517,7 @@ pub struct WorkspaceReport {
 /// The workspace use case: the leg ranges against the stroke and the worst cond(J_x) over the
 /// cycle, from the kinematics summary (no series kept, no second computation of the extremes).
 pub fn workspace(input: &CycleInput) -> Result<WorkspaceReport, EngineError> {
-    let (_, s) = kinematics_pass(input, &SeriesSpec::NONE)?;
+    let (_, s) = kinematics_pass(input, &OutputSpec::NONE)?;
     let a = &input.design.actuator;
     let legs = (0..LEG_COUNT)
         .map(|i| WorkspaceLeg {

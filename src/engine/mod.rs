@@ -16,7 +16,7 @@ mod size_reduction;
 pub mod sweep;
 mod warning;
 
-pub use blocks::{SeriesSpec, BLOCK_SAMPLES};
+pub use blocks::{OutputSpec, BLOCK_SAMPLES};
 pub use chamber_report::{CapacityReport, ChamberReport, ChamberZones, GapProfile};
 pub use crushing::{
     crushing_period, geometry_zone_error, geometry_zones, run_cycle, ChamberInput, CrushingInput, CrushingZones,

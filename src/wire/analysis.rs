@@ -1,7 +1,7 @@
 //! Request → engine → response, synchronously. The HTTP handlers run these on a blocking
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
-use super::output::{Shape, CYCLE_FIELDS, DYNAMICS_FIELDS, KINEMATICS_FIELDS};
+use super::output::{output_spec, CYCLE_FIELDS, DYNAMICS_FIELDS, KINEMATICS_FIELDS};
 use super::problem::RequestError;
 use super::{CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, LegLengthsDto, SizeReductionRequest};
 use crate::config::Limits;
@@ -20,8 +20,8 @@ pub fn kinematics(
     limits: &Limits,
 ) -> Result<KinematicsSeries, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let shape = Shape::new(request.output.as_ref(), KINEMATICS_FIELDS)?;
-    let mut series = run_kinematics(&input, &shape.series())?;
+    let spec = output_spec(request.output.as_ref(), KINEMATICS_FIELDS)?;
+    let mut series = run_kinematics(&input, &spec)?;
     if let Some(summary) = series.summary.as_mut() {
         summary.warnings.extend(Warning::unknown_fields(ignored_fields));
     }
@@ -103,8 +103,8 @@ pub fn dynamics(
     limits: &Limits,
 ) -> Result<DynamicsSeries, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let shape = Shape::new(request.output.as_ref(), DYNAMICS_FIELDS)?;
-    let mut series = run_dynamics(&input, None, &shape.series())?;
+    let spec = output_spec(request.output.as_ref(), DYNAMICS_FIELDS)?;
+    let mut series = run_dynamics(&input, None, &spec)?;
     if let Some(summary) = series.summary.as_mut() {
         summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
     }
@@ -121,9 +121,9 @@ pub fn cycle(
     limits: &Limits,
 ) -> Result<CycleReport, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let shape = Shape::new(request.output.as_ref(), CYCLE_FIELDS)?;
+    let spec = output_spec(request.output.as_ref(), CYCLE_FIELDS)?;
     let crushing = request.crushing.as_ref().map(|c| c.to_model().map_err(|e| e.at("crushing"))).transpose()?;
-    let mut report = run_cycle(&input, crushing.as_ref(), &shape.series())?;
+    let mut report = run_cycle(&input, crushing.as_ref(), &spec)?;
     if let Some(summary) = report.summary.as_mut() {
         summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
     }

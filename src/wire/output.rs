@@ -1,7 +1,7 @@
 //! Response shaping (`output` of a cycle request), decided before anything is computed: the
-//! engine keeps only the series a response returns ([`SeriesSpec`]: every k-th sample of the
-//! selected columns) and the response leaves out the fields `output.fields` does not name.
-//! Summaries and energies always cover every sample.
+//! engine keeps only what an answer returns ([`OutputSpec`]: every k-th sample of the selected
+//! series, the selected summaries and reports) and its report leaves out the rest. Summaries and
+//! energies always cover every sample.
 
 use std::sync::{Mutex, PoisonError};
 
@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::problem::RequestError;
 use super::OutputDto;
-use crate::engine::SeriesSpec;
+use crate::engine::OutputSpec;
 use crate::model::validation::ValidationError;
 
 /// Top-level fields of a `/v1/kinematics` answer, in order.
@@ -44,66 +44,36 @@ pub const CYCLE_BYTES_PER_SAMPLE: usize = 1400;
 pub const CYCLE_SERIES_FIELDS: &[&str] =
     &["t", "pose", "legs", "jacobian_condition", "force_valid", "power", "power_no_load", "crushing_wrench"];
 
-/// What a response returns: the fields named by `output.fields` (all by default), the series
-/// decimated to every `output.every`-th sample.
-#[derive(Debug, Clone)]
-pub struct Shape {
-    fields: Option<Vec<String>>,
-    every: usize,
-}
-
-impl Shape {
-    /// Everything, every sample.
-    pub const FULL: Shape = Shape { fields: None, every: 1 };
-
-    /// The shape `output` asks of a response with the top-level fields `known`; a name that is
-    /// not one of them is a 422 naming `output.fields[i]` and listing the valid ones.
-    pub fn new(output: Option<&OutputDto>, known: &[&str]) -> Result<Self, RequestError> {
-        let Some(output) = output else { return Ok(Self::FULL) };
-        let fields = output.fields.clone();
-        if let Some((i, unknown)) = fields.iter().flatten().enumerate().find(|(_, f)| !known.contains(&f.as_str())) {
-            return Err(ValidationError::new(
-                format!("output.fields[{i}]"),
-                format!("`{unknown}` is not a field of this response; choose from {}", known.join(", ")),
-            )
-            .into());
-        }
-        Ok(Self { fields, every: output.every.max(1) })
+/// What `output` asks of an answer with the top-level fields `known`: the fields named by
+/// `output.fields` (all by default), the series decimated to every `output.every`-th sample. A
+/// name that is not one of `known` is a 422 naming `output.fields[i]` and listing the valid ones.
+pub fn output_spec(output: Option<&OutputDto>, known: &[&str]) -> Result<OutputSpec, RequestError> {
+    let Some(output) = output else { return Ok(OutputSpec::ALL) };
+    let fields = output.fields.as_deref();
+    if let Some((i, unknown)) = fields.iter().copied().flatten().enumerate().find(|(_, f)| !known.contains(&f.as_str()))
+    {
+        return Err(ValidationError::new(
+            format!("output.fields[{i}]"),
+            format!("`{unknown}` is not a field of this response; choose from {}", known.join(", ")),
+        )
+        .into());
     }
-
-    /// The field `key` is returned.
-    pub fn wants(&self, key: &str) -> bool {
-        self.fields.as_ref().is_none_or(|f| f.iter().any(|name| name == key))
-    }
-
-    /// `value` when the field `key` is returned.
-    pub fn keep<T>(&self, key: &str, value: impl FnOnce() -> T) -> Option<T> {
-        self.wants(key).then(value)
-    }
-
-    /// Keep every `every`-th sample (≥ 1).
-    pub fn every(&self) -> usize {
-        self.every
-    }
-
-    /// The series the engine keeps for this shape.
-    pub fn series(&self) -> SeriesSpec {
-        SeriesSpec {
-            every: self.every,
-            t: self.wants("t"),
-            pose: self.wants("pose"),
-            legs: self.wants("legs"),
-            jacobian_condition: self.wants("jacobian_condition"),
-            force_valid: self.wants("force_valid"),
-            power: self.wants("power"),
-            power_no_load: self.wants("power_no_load"),
-            crushing_wrench: self.wants("crushing_wrench"),
-            summary: self.wants("summary"),
-            energy: self.wants("energy"),
-            size_reduction: self.wants("size_reduction"),
-            chamber: self.wants("chamber"),
-        }
-    }
+    let wants = |key: &str| fields.is_none_or(|f| f.iter().any(|name| name == key));
+    Ok(OutputSpec {
+        every: output.every.max(1),
+        t: wants("t"),
+        pose: wants("pose"),
+        legs: wants("legs"),
+        jacobian_condition: wants("jacobian_condition"),
+        force_valid: wants("force_valid"),
+        power: wants("power"),
+        power_no_load: wants("power_no_load"),
+        crushing_wrench: wants("crushing_wrench"),
+        summary: wants("summary"),
+        energy: wants("energy"),
+        size_reduction: wants("size_reduction"),
+        chamber: wants("chamber"),
+    })
 }
 
 /// A response as JSON bytes (compact, or indented for people), in a buffer kept from an earlier
