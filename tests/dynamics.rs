@@ -392,7 +392,7 @@ fn paper_example_forces_match_the_model_contract() {
 fn no_load_energy_is_the_change_of_mechanical_energy() {
     let input = paper_input();
     let d = run_dynamics(&input, None, &OutputSpec::ALL).expect("analysable");
-    let (t0, t1) = (d.t[0], *d.t.last().unwrap());
+    let (t0, t1) = (d.columns.t[0], *d.columns.t.last().unwrap());
     let energy = d.energy.expect("the energy");
     let traj = paper_harmonic(&input);
     let delta = full_energy(&input.design, &traj.state(t1), &G) - full_energy(&input.design, &traj.state(t0), &G);

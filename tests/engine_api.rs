@@ -115,10 +115,11 @@ fn the_loaded_cycle_runs_through_the_engine_alone() {
     let zone_sum: f64 = sr.zones.iter().map(|z| z.energy).sum();
     assert!((zone_sum - e1).abs() <= 1e-9 * e1, "zones {zone_sum} J vs E1 {e1} J");
     // Loaded minus no-load actuator work over the period is E1 (issue 14: within 2 %).
-    let loaded: [Vec<f64>; 6] = std::array::from_fn(|i| report.legs[i].power.clone());
-    let no_load: [Vec<f64>; 6] =
-        std::array::from_fn(|i| report.legs[i].power_no_load.clone().expect("no-load forces beside the loaded ones"));
-    let extra = work(&report.t, &loaded) - work(&report.t, &no_load);
+    let loaded: [Vec<f64>; 6] = std::array::from_fn(|i| report.columns.legs[i].power.clone());
+    let no_load: [Vec<f64>; 6] = std::array::from_fn(|i| {
+        report.columns.legs[i].power_no_load.clone().expect("no-load forces beside the loaded ones")
+    });
+    let extra = work(&report.columns.t, &loaded) - work(&report.columns.t, &no_load);
     assert!((extra - e1).abs() < 0.02 * e1, "ΔW {extra} J vs E1 {e1} J");
     // Mass is conserved through the zones, and the product is finer than the feed.
     assert!(sr.mass_balance_error.abs() < 1e-12);
@@ -127,7 +128,8 @@ fn the_loaded_cycle_runs_through_the_engine_alone() {
     assert!(sr.warnings.iter().any(|w| w.code.as_str() == "outside_calibrated_range"));
     // A summary-only run gives the same summary, energies and reports, bit for bit.
     let summary_only = run_cycle(&input, Some(&crushing), &OutputSpec::NONE).expect("analysable");
-    assert!(summary_only.t.is_empty() && summary_only.power.is_empty() && summary_only.legs.is_empty());
+    let columns = &summary_only.columns;
+    assert!(columns.t.is_empty() && columns.power.is_empty() && columns.legs.is_empty());
     assert_eq!(summary_only.summary, report.summary);
     assert_eq!(summary_only.energy, report.energy);
     assert_eq!(summary_only.size_reduction, report.size_reduction);

@@ -73,9 +73,16 @@ async fn an_empty_field_list_is_refused_and_selected_fields_are_optional_in_the_
     let doc: serde_json::Value = serde_json::from_str(&crusher_cycle::api::openapi::openapi_json()).unwrap();
     let schemas = &doc["components"]["schemas"];
     for name in ["KinematicsResponse", "DynamicsResponse", "CycleResponse"] {
+        // The schema itself, or the parts of its `allOf` (a `$ref` resolved).
         let schema = &schemas[name];
-        assert!(schema["properties"].as_object().is_some_and(|p| p.contains_key("t")), "{name} lists its fields");
-        let parts = schema["allOf"].as_array().map_or(vec![schema], |parts| parts.iter().collect());
+        let resolve = |part: &serde_json::Value| match part["$ref"].as_str() {
+            Some(r) => schemas[r.trim_start_matches("#/components/schemas/")].clone(),
+            None => part.clone(),
+        };
+        let parts: Vec<serde_json::Value> = schema["allOf"]
+            .as_array()
+            .map_or_else(|| vec![schema.clone()], |parts| parts.iter().map(resolve).collect());
+        assert!(parts.iter().any(|p| p["properties"].get("t").is_some()), "{name} lists its fields");
         for part in parts {
             assert!(part["required"].as_array().is_none_or(|r| r.is_empty()), "{name}");
         }

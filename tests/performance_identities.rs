@@ -63,12 +63,12 @@ fn lockstep_cycle_equals_the_one_sample_kernels_bit_for_bit() {
             let forces =
                 inverse_dynamics(model, &input.design, &state, &kin, &input.gravity, &Wrench::ZERO).expect("regular");
             for i in 0..6 {
-                let leg = &series.legs[i].kinematics;
+                let leg = &series.columns.legs[i].kinematics;
                 let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
                 assert!(same(leg.length[k], kin.legs[i].length), "{model:?} t = {t} leg {i} length");
                 assert!(same(leg.velocity[k], kin.legs[i].velocity), "{model:?} t = {t} leg {i} velocity");
                 assert!(same(leg.acceleration[k], kin.legs[i].acceleration), "{model:?} t = {t} leg {i} acceleration");
-                assert!(same(series.legs[i].force[k], forces.force[i]), "{model:?} t = {t} leg {i} force");
+                assert!(same(series.columns.legs[i].force[k], forces.force[i]), "{model:?} t = {t} leg {i} force");
             }
         }
     }
@@ -91,7 +91,7 @@ fn one_pass_loaded_dynamics_equals_two_independent_runs() {
     let (loaded, no_load) = run_loaded_dynamics(&input, &load, &OutputSpec::ALL).expect("analysable");
     assert_eq!(loaded, run_dynamics(&input, Some(&load), &OutputSpec::ALL).expect("analysable"));
     assert_eq!(no_load, run_dynamics(&input, None, &OutputSpec::ALL).expect("analysable"));
-    assert_ne!(loaded.legs, no_load.legs, "the load changes the forces");
+    assert_ne!(loaded.columns.legs, no_load.columns.legs, "the load changes the forces");
     // A wrench series of the wrong length names the field, as for one run.
     let short = run_loaded_dynamics(&input, &load[1..], &OutputSpec::ALL).expect_err("one wrench short");
     assert_eq!(

@@ -10,7 +10,7 @@ use super::chamber_report::ChamberReport;
 use super::size_reduction::{size_reduction, SizeReductionReport};
 use super::{
     check_finite, period, run_dynamics, run_loaded_dynamics, wrenches, ChamberPeriod, CycleInput, DynamicsSeries,
-    DynamicsSummary, EngineError, LegSeries, LoadError, NoLoadEnergy, OutputSpec, PoseSeries, Warning, WarningCode,
+    DynamicsSummary, EngineError, ForceColumns, LegSeries, LoadError, NoLoadEnergy, OutputSpec, Warning, WarningCode,
 };
 use crate::model::chamber::{Capacity, Chamber, CrushingLoad, PressureLaw};
 use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone};
@@ -65,9 +65,11 @@ pub struct CycleLeg {
     pub power: Vec<f64>,
     /// Actuator force without the crushing load (N); present with a `crushing` section.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub force_no_load: Option<Vec<f64>>,
     /// Actuator power without the crushing load (W); present with a `crushing` section.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub power_no_load: Option<Vec<f64>>,
 }
 
@@ -113,47 +115,61 @@ pub struct CycleEnergy {
     pub no_load: NoLoadEnergy,
     /// Period T = 2π/ω of the trajectory (s); absent when it is not periodic.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub period: Option<f64>,
     /// E0 per cycle (J): `no_load × period / integrated_time`; absent when the trajectory is not periodic or nothing was integrated.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub no_load_per_cycle: Option<f64>,
     /// Crushing energy E1 per cycle (J): from the chamber's pressure integral with a `crushing.chamber`, else `size_reduction.energy.crushing_per_cycle`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub crushing: Option<f64>,
     /// Total energy per cycle (J): what the actuators draw, per `total_basis`. With a `crushing.chamber`
     /// (`loaded_actuators`): ∫ Σ (P_i⁺ − η P_i⁻) dt per cycle with the loaded forces (MODEL.md §5), which
     /// exceeds E1 + E0 when η < 1; with zones by hand there are no loaded forces (`crushing_plus_no_load`): E1 + E0.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub total: Option<f64>,
     /// What `total` holds: `loaded_actuators` or `crushing_plus_no_load`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub total_basis: Option<TotalBasis>,
     /// E1 + E0 per cycle (J) = `crushing + no_load_per_cycle`, the seed's decomposition (eq. 53).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub crushing_plus_no_load: Option<f64>,
     /// Loaded actuator energy per cycle (J): `loaded × period / integrated_time`; with a `crushing.chamber`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub loaded_per_cycle: Option<f64>,
     /// Crushing power E1/T (W).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub crushing_power: Option<f64>,
     /// Total power `total`/T (W).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub total_power: Option<f64>,
     /// Specific crushing energy E1/T / `crushing.throughput` (kWh/t); with a throughput.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub specific_energy: Option<f64>,
     /// Net work of the actuators with the crushing load over the analysed interval, ∫ Σ P_i dt (J); with a crushing section.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub loaded_net: Option<f64>,
     /// Loaded work of actuators that cannot regenerate, ∫ Σ max(P_i, 0) dt (J).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub loaded_motoring: Option<f64>,
     /// Loaded work the actuators absorb, ∫ Σ max(−P_i, 0) dt (J).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub loaded_braking: Option<f64>,
     /// Loaded energy ∫ Σ (P_i⁺ − η P_i⁻) dt over the analysed interval (J), η = `regeneration_efficiency`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub loaded: Option<f64>,
 }
 
@@ -240,23 +256,8 @@ impl CycleEnergy {
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 #[schema(as = CycleResponse)]
 pub struct CycleReport {
-    /// Sample times (s).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub t: Vec<f64>,
-    #[serde(skip_serializing_if = "PoseSeries::is_empty")]
-    pub pose: PoseSeries,
-    /// Six legs, leg 1 first.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub legs: Vec<CycleLeg>,
-    /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub jacobian_condition: Vec<f64>,
-    /// True where forces were computed; false where cond(J_x) exceeds `max_jacobian_condition`.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub force_valid: Vec<bool>,
-    /// Total actuator power P = Σ P_i (W); loaded when crushing is given.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub power: Vec<f64>,
+    #[serde(flatten)]
+    pub columns: ForceColumns<CycleLeg>,
     /// Total actuator power without the crushing load (W); present with a `crushing` section.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub power_no_load: Vec<f64>,
@@ -286,33 +287,25 @@ impl CycleReport {
     /// the no-load run; `period` is T (s) when periodic. `spec` says what is returned. The
     /// energies are the runs' whatever `spec` returns of them (the runs keep them all).
     fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>, spec: &OutputSpec) -> Self {
-        let DynamicsSeries { t, pose, legs, jacobian_condition, force_valid, power, energy, summary } = main;
+        let DynamicsSeries { columns, energy, summary } = main;
         let (legs_no_load, power_no_load, loaded_energy, no_load_energy) = match no_load {
             // The no-load fields report the no-load run; the loaded ones the main run.
-            Some(n) => (Some(n.legs), n.power, energy, n.energy),
+            Some(n) => (Some(n.columns.legs), n.columns.power, energy, n.energy),
             None => (None, Vec::new(), None, energy),
         };
         let mut extra = legs_no_load.map(Vec::into_iter);
-        let legs = legs
-            .into_iter()
+        let legs = (columns.legs.into_iter())
             .map(|l| {
-                let no_load = extra.as_mut().and_then(|it| it.next());
-                CycleLeg {
-                    kinematics: l.kinematics,
-                    force: l.force,
-                    power: l.power,
-                    force_no_load: no_load.as_ref().map(|n| n.force.clone()),
-                    power_no_load: no_load.map(|n| n.power),
-                }
+                let (force_no_load, power_no_load) = match extra.as_mut().and_then(Iterator::next) {
+                    Some(n) => (Some(n.force), Some(n.power)),
+                    None => (None, None),
+                };
+                CycleLeg { kinematics: l.kinematics, force: l.force, power: l.power, force_no_load, power_no_load }
             })
             .collect();
+        let ForceColumns { t, pose, jacobian_condition, force_valid, power, .. } = columns;
         Self {
-            t,
-            pose,
-            legs,
-            jacobian_condition,
-            force_valid,
-            power,
+            columns: ForceColumns { t, pose, legs, jacobian_condition, force_valid, power },
             power_no_load,
             crushing_wrench: None,
             energy: no_load_energy.map(|e| CycleEnergy::new(e, loaded_energy, period)).filter(|_| spec.energy),

@@ -89,12 +89,10 @@ pub struct DynamicsSummary {
     pub force_within_rating: bool,
 }
 
-/// Driving forces of a cycle (the answer of `/v1/dynamics`): everything `/v1/kinematics`
-/// returns plus forces, power and energy; every array has one value per returned sample of `t`.
-/// A field is absent when `output.fields` leaves it out; summary and energy cover every sample.
+/// The columns of a force analysis: every array has one value per returned sample of `t`, and
+/// is absent (empty) when `output.fields` leaves it out. The legs' columns depend on the analysis.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
-#[schema(as = DynamicsResponse)]
-pub struct DynamicsSeries {
+pub struct ForceColumns<L> {
     /// Sample times (s).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub t: Vec<f64>,
@@ -102,7 +100,7 @@ pub struct DynamicsSeries {
     pub pose: PoseSeries,
     /// Six legs, leg 1 first.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub legs: Vec<LegDynamics>,
+    pub legs: Vec<L>,
     /// Condition number of the twist Jacobian J_x per sample (dimensionless; clamped at 1/ε ≈ 4.5e15 when singular).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub jacobian_condition: Vec<f64>,
@@ -110,9 +108,19 @@ pub struct DynamicsSeries {
     /// (force and power are 0 there and the energy integrals skip those intervals).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub force_valid: Vec<bool>,
-    /// Total actuator power P = Σ P_i (W).
+    /// Total actuator power P = Σ P_i (W); loaded when a cycle has a crushing section.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub power: Vec<f64>,
+}
+
+/// Driving forces of a cycle (the answer of `/v1/dynamics`): everything `/v1/kinematics`
+/// returns plus forces, power and energy. A field is absent when `output.fields` leaves it out;
+/// summary and energy cover every sample.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = DynamicsResponse)]
+pub struct DynamicsSeries {
+    #[serde(flatten)]
+    pub columns: ForceColumns<LegDynamics>,
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub energy: Option<NoLoadEnergy>,
@@ -378,12 +386,14 @@ impl<'d> ForceReducer<'d> {
         };
         let legs = legs.into_iter().zip(self.force.into_iter().zip(self.leg_power));
         Ok(DynamicsSeries {
-            t,
-            pose,
-            legs: legs.map(|(kinematics, (force, power))| LegDynamics { kinematics, force, power }).collect(),
-            jacobian_condition,
-            force_valid: self.valid,
-            power: self.power,
+            columns: ForceColumns {
+                t,
+                pose,
+                legs: legs.map(|(kinematics, (force, power))| LegDynamics { kinematics, force, power }).collect(),
+                jacobian_condition,
+                force_valid: self.valid,
+                power: self.power,
+            },
             energy: self.spec.energy.then_some(energy),
             summary: self.spec.summary.then_some(summary),
         })

@@ -52,6 +52,7 @@ pub fn fit_trajectory(
 pub struct ForwardKinematicsReport {
     /// Sample times (s), when the request gave them.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub t: Option<Vec<f64>>,
     pub pose: PoseSeries,
     /// Newton iterations used per sample (count).

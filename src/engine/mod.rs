@@ -28,7 +28,9 @@ pub use size_reduction::{
 
 pub use crate::model::progress;
 pub use cycle::{period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS};
-pub use dynamics::{run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary, LegDynamics, NoLoadEnergy};
+pub use dynamics::{
+    run_dynamics, run_loaded_dynamics, DynamicsSeries, DynamicsSummary, ForceColumns, LegDynamics, NoLoadEnergy,
+};
 pub use kinematics::{
     run_kinematics, workspace, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries, PoseSeries,
     WorkspaceLeg, WorkspaceReport,

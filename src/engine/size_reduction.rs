@@ -87,12 +87,15 @@ pub struct SizeReductionReport {
     pub energy: CrushingEnergy,
     /// Cycle frequency used for the power (Hz), when known.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub cycle_frequency: Option<f64>,
     /// Crushing power E1 · f (W), when a cycle frequency is known.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub power: Option<f64>,
     /// Specific crushing energy E1 · f / throughput (kWh/t), when throughput and frequency are known.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub specific_energy: Option<f64>,
     /// Quantiles extrapolated into the pan, ignored fields, and other remarks.
     pub warnings: Vec<Warning>,
