@@ -284,9 +284,8 @@ pub struct CycleReport {
 
 impl CycleReport {
     /// The forces reported as `force` (loaded when `no_load` is given) and, beside loaded ones,
-    /// the no-load run; `period` is T (s) when periodic. `spec` says what is returned. The
-    /// energies are the runs' whatever `spec` returns of them (the runs keep them all).
-    fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>, spec: &OutputSpec) -> Self {
+    /// the no-load run; `period` is T (s) when periodic. Both runs kept what the spec returns.
+    fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>) -> Self {
         let DynamicsSeries { columns, energy, summary } = main;
         let (legs_no_load, power_no_load, loaded_energy, no_load_energy) = match no_load {
             // The no-load fields report the no-load run; the loaded ones the main run.
@@ -308,7 +307,7 @@ impl CycleReport {
             columns: ForceColumns { t, pose, legs, jacobian_condition, force_valid, power },
             power_no_load,
             crushing_wrench: None,
-            energy: no_load_energy.map(|e| CycleEnergy::new(e, loaded_energy, period)).filter(|_| spec.energy),
+            energy: no_load_energy.map(|e| CycleEnergy::new(e, loaded_energy, period)),
             summary,
             size_reduction: None,
             chamber: None,
@@ -339,7 +338,7 @@ pub fn run_cycle(
     spec: &OutputSpec,
 ) -> Result<CycleReport, EngineError> {
     let Some(crushing) = crushing else {
-        return Ok(CycleReport::new(run_dynamics(input, None, spec)?, None, period(input), spec));
+        return Ok(CycleReport::new(run_dynamics(input, None, spec)?, None, period(input)));
     };
     let period = crushing_period(input)?;
     let frequency = Some(1.0 / period);
@@ -360,7 +359,7 @@ pub fn run_cycle(
     let (mut report, crushing_energy, size_reduction) = match &crushing.zones {
         CrushingZones::ByHand(zones) => {
             let size_reduction = run_size_reduction(zones.clone(), |e| e.at("crushing"))?;
-            let report = CycleReport::new(run_dynamics(input, None, spec)?, None, Some(period), spec);
+            let report = CycleReport::new(run_dynamics(input, None, spec)?, None, Some(period));
             (report, size_reduction.energy.crushing_per_cycle, size_reduction)
         }
         CrushingZones::Chamber(chamber_input) => {
@@ -379,7 +378,7 @@ pub fn run_cycle(
             let capacity =
                 Capacity::new(chamber, &chamber_period.cycle, period, chamber_input.bulk_density, load.energy)
                     .map_err(|e| e.at("crushing.chamber"))?;
-            let mut report = CycleReport::new(forces, Some(no_load), Some(period), spec);
+            let mut report = CycleReport::new(forces, Some(no_load), Some(period));
             report.crushing_wrench = spec.crushing_wrench.then(|| WrenchSeries::new(&load, spec.every));
             report.chamber = spec
                 .chamber
