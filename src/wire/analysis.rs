@@ -80,7 +80,7 @@ pub fn forward_kinematics(
     limits: &Limits,
 ) -> Result<ForwardKinematicsReport, RequestError> {
     let (design, rows, start, options) = request.to_model(limits.max_samples)?;
-    let report =
+    let mut report =
         engine::forward_kinematics(&design, &rows, start, &options, request.t.as_deref()).map_err(|e| match e {
             ForwardKinematicsError::Sample { index, error } => {
                 let field = match request.lengths {
@@ -91,7 +91,6 @@ pub fn forward_kinematics(
             }
             ForwardKinematicsError::Engine(e) => e.into(),
         })?;
-    let mut report = report;
     report.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(report)
 }
