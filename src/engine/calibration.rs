@@ -32,7 +32,7 @@ use utoipa::ToSchema;
 use std::sync::Mutex;
 
 use super::{crushing_period, geometry_zone_error, geometry_zones, progress, ChamberInput, CycleInput};
-use super::{EngineError, Warning, WarningCode};
+use super::{EngineError, SizeDistribution, Warning, WarningCode};
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone, MAX_ZONES};
 use crate::model::validation::{positive, ValidationError};
@@ -972,21 +972,6 @@ pub struct ParameterCorrelation {
     pub matrix: Vec<Vec<f64>>,
 }
 
-/// A size distribution on the survey's sieves.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct SurveyDistribution {
-    /// Mass fraction retained on each sieve, then the pan (N+1 values, dimensionless, sum 1).
-    pub retained: Vec<f64>,
-    /// Cumulative mass fraction passing each sieve (N values, dimensionless).
-    pub passing: Vec<f64>,
-}
-
-impl From<&Distribution> for SurveyDistribution {
-    fn from(d: &Distribution) -> Self {
-        Self { retained: d.retained().iter().copied().collect(), passing: d.passing() }
-    }
-}
-
 /// Measured against predicted for one survey, plot-ready.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct SurveyFit {
@@ -994,8 +979,8 @@ pub struct SurveyFit {
     pub name: String,
     /// Sieve apertures x_1 … x_N (m), coarsest first.
     pub sieves: Vec<f64>,
-    pub product_measured: SurveyDistribution,
-    pub product_predicted: SurveyDistribution,
+    pub product_measured: SizeDistribution,
+    pub product_predicted: SizeDistribution,
     /// Size through which 80 % of the feed passes (m).
     pub f80: f64,
     /// Size through which 80 % of the measured product passes (m).
@@ -1286,8 +1271,8 @@ fn survey_fits(
         out.push(SurveyFit {
             name: s.name.clone(),
             sieves: classes.sieves().to_vec(),
-            product_measured: SurveyDistribution::from(&s.product),
-            product_predicted: SurveyDistribution::from(&prediction.product),
+            product_measured: SizeDistribution::from(&s.product),
+            product_predicted: SizeDistribution::from(&prediction.product),
             f80,
             p80_measured,
             p80_predicted,
