@@ -115,7 +115,7 @@ fn the_loaded_cycle_runs_through_the_engine_alone() {
     let zone_sum: f64 = sr.zones.iter().map(|z| z.energy).sum();
     assert!((zone_sum - e1).abs() <= 1e-9 * e1, "zones {zone_sum} J vs E1 {e1} J");
     // Loaded minus no-load actuator work over the period is E1 (issue 14: within 2 %).
-    let loaded: [Vec<f64>; 6] = std::array::from_fn(|i| report.columns.legs[i].power.clone());
+    let loaded: [Vec<f64>; 6] = std::array::from_fn(|i| report.columns.legs[i].forces.power.clone());
     let no_load: [Vec<f64>; 6] = std::array::from_fn(|i| {
         report.columns.legs[i].power_no_load.clone().expect("no-load forces beside the loaded ones")
     });

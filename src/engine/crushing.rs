@@ -10,7 +10,7 @@ use super::chamber_report::ChamberReport;
 use super::size_reduction::{size_reduction, SizeReductionReport};
 use super::{
     check_finite, period, run_dynamics, run_loaded_dynamics, wrenches, ChamberPeriod, CycleInput, DynamicsSeries,
-    DynamicsSummary, EngineError, ForceColumns, LegSeries, LoadError, NoLoadEnergy, OutputSpec, Warning, WarningCode,
+    DynamicsSummary, EngineError, ForceColumns, LegDynamics, LoadError, NoLoadEnergy, OutputSpec, Warning, WarningCode,
 };
 use crate::model::chamber::{Capacity, Chamber, CrushingLoad, PressureLaw};
 use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone};
@@ -58,11 +58,7 @@ pub struct ChamberInput {
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct CycleLeg {
     #[serde(flatten)]
-    pub kinematics: LegSeries,
-    /// Actuator force f_i (N), positive = pushing; loaded when crushing is given; 0 where `force_valid` is false.
-    pub force: Vec<f64>,
-    /// Actuator power P_i = f_i l̇_i (W), positive = the actuator delivers work; loaded when crushing is given.
-    pub power: Vec<f64>,
+    pub forces: LegDynamics,
     /// Actuator force without the crushing load (N); present with a `crushing` section.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
@@ -299,7 +295,7 @@ impl CycleReport {
                     Some(n) => (Some(n.force), Some(n.power)),
                     None => (None, None),
                 };
-                CycleLeg { kinematics: l.kinematics, force: l.force, power: l.power, force_no_load, power_no_load }
+                CycleLeg { forces: l, force_no_load, power_no_load }
             })
             .collect();
         let ForceColumns { t, pose, jacobian_condition, force_valid, power, .. } = columns;
