@@ -17,7 +17,7 @@ use crate::engine::progress::{self, CancelFlag};
 use crate::engine::{
     CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries, SizeReductionReport, WorkspaceReport,
 };
-use crate::engine::{EngineError, IgnoredFields, Warning};
+use crate::engine::{EngineError, IgnoredFields};
 use crate::wire::analysis;
 use crate::wire::output::{
     recycle, to_json, CYCLE_BYTES_PER_SAMPLE, DYNAMICS_BYTES_PER_SAMPLE, KINEMATICS_BYTES_PER_SAMPLE,
@@ -155,13 +155,7 @@ pub async fn size_reduction(
     State(state): State<AppState>,
     body: ApiJson<SizeReductionRequest>,
 ) -> Result<Json<SizeReductionReport>, ApiError> {
-    run_blocking(&state, move || {
-        let mut response = analysis::size_reduction(&body.value)?;
-        response.warnings.extend(Warning::unknown_fields(&body.ignored_fields));
-        Ok(response)
-    })
-    .await
-    .map(Json)
+    run_blocking(&state, move || Ok(analysis::size_reduction(&body.value, &body.ignored_fields)?)).await.map(Json)
 }
 
 /// Calibration: fit the selection, breakage and pressure parameters to plant surveys by

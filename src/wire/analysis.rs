@@ -142,14 +142,19 @@ pub fn calibrate(
 }
 
 /// `POST /v1/size-reduction`: the feed through the zones (MODEL.md §6–7,
-/// `engine::size_reduction`). Validation errors name fields relative to the request.
-pub fn size_reduction(request: &SizeReductionRequest) -> Result<SizeReductionReport, RequestError> {
-    let report = engine::size_reduction(
+/// `engine::size_reduction`). Validation errors name fields relative to the request;
+/// unrecognised request fields become `unknown_field` warnings.
+pub fn size_reduction(
+    request: &SizeReductionRequest,
+    ignored_fields: &IgnoredFields,
+) -> Result<SizeReductionReport, RequestError> {
+    let mut report = engine::size_reduction(
         request.to_model()?,
         request.request_frequency()?,
         None,
         request.breakage.is_none(),
         request.throughput,
     )?;
+    report.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(report)
 }
