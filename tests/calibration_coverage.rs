@@ -255,10 +255,11 @@ fn stated_uncertainties_give_honest_intervals_with_the_normal_quantile() {
     assert_honest("stated sd", &case, &tallies);
 }
 
-/// Eight parameters from ten surveys (issue #31: 8 of 48 intervals were withheld): none
-/// withheld, coverage pooled over the eight ≥ 88 %.
+/// Eight parameters from ten surveys at the first case's noise (issue #31: 8 of 48 intervals
+/// were withheld): none withheld, coverage pooled over the eight ≥ 88 %. About a third of the
+/// replicates' optima lie on the edge of the laws' validity (κ = a3 + a4 ε = 0 at the largest ε,
+/// or α1 = α2): the fit is constrained there and converges (`on_validity_edge`).
 #[test]
-#[ignore = "issue #31 open item: replicate 19 fits κ = a3 + a4 ε < 0 at ε = 0.28 (the search stops on the validity edge, not converged); run with --ignored"]
 fn eight_parameters_from_ten_surveys_keep_every_interval() {
     let case = Case {
         fit: vec![
@@ -271,9 +272,6 @@ fn eight_parameters_from_ten_surveys_keep_every_interval() {
             Parameter::K3,
             Parameter::K2,
         ],
-        // At 0.01 some replicates' optimum leaves the laws' validity (α1 ≥ α2 or κ < 0 in a
-        // zone) with eight parameters free; 0.003 keeps every one inside.
-        sieving: Sieving::Retained(0.003),
         ..energy_and_sieve_noise()
     };
     let tallies = run("eight parameters", &case);

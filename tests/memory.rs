@@ -6,6 +6,7 @@
 //! out; at ten blocks every worker thread and its allocator arena is in use (8,192 samples peak
 //! about 1 MB lower, 800,000 as high as 40,960).
 
+use std::io::Read;
 use std::process::{Command, Stdio};
 
 use crusher_cycle::api::routes::PAPER_EXAMPLE;
@@ -15,21 +16,10 @@ use serde_json::{json, Value};
 /// allocator's slack; a series kept over the grid would add ≥ 159,041 × 8 B = 1.3 MB per column.
 const GROWTH_LIMIT_MB: f64 = 1.0;
 
-/// Peak resident set of the largest child process waited for so far (MB).
-fn children_peak_resident_mb() -> f64 {
-    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
-    // SAFETY: getrusage writes a whole `rusage` into the pointer it is given.
-    let usage = unsafe {
-        assert_eq!(libc::getrusage(libc::RUSAGE_CHILDREN, usage.as_mut_ptr()), 0);
-        usage.assume_init()
-    };
-    // Linux reports ru_maxrss in KiB.
-    usage.ru_maxrss as f64 * 1024.0 / 1e6
-}
-
 /// Runs the paper example over `samples` samples at 10 ms, summary and energy only, through
-/// `crusher-cycle run`, and checks the answer covers the span.
-fn run_summary_only(samples: usize) {
+/// `crusher-cycle run`, checks the answer covers the span, and gives that child's own peak
+/// resident set (MB, `wait4`'s rusage).
+fn run_summary_only(samples: usize) -> f64 {
     let mut request: Value = serde_json::from_str(PAPER_EXAMPLE).expect("example parses");
     let end = 0.01 * (samples - 1) as f64;
     request["time"] = json!({"start": 0.0, "end": end, "step": 0.01});
@@ -38,28 +28,43 @@ fn run_summary_only(samples: usize) {
     std::fs::create_dir_all(&dir).expect("temp dir");
     let input = dir.join("summary_only.json");
     std::fs::write(&input, serde_json::to_vec(&request).expect("serialises")).expect("written");
-    let output = Command::new(env!("CARGO_BIN_EXE_crusher-cycle"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_crusher-cycle"))
         .args(["run", "--input"])
         .arg(&input)
+        .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
-        .output()
+        .spawn()
         .expect("the CLI runs");
+    let mut stdout = Vec::new();
+    child.stdout.take().expect("piped").read_to_end(&mut stdout).expect("answer read");
+    let mut status = 0;
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: wait4 writes the status and a whole `rusage` into the pointers it is given; the
+    // child is ours and not yet waited for.
+    let usage = unsafe {
+        assert_eq!(libc::wait4(child.id() as libc::pid_t, &mut status, 0, usage.as_mut_ptr()), child.id() as i32);
+        usage.assume_init()
+    };
     std::fs::remove_dir_all(&dir).ok();
-    assert!(output.status.success(), "exit {:?}", output.status);
-    let answer: Value = serde_json::from_slice(&output.stdout).expect("JSON answer");
+    assert!(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0, "wait status {status}");
+    let answer: Value = serde_json::from_slice(&stdout).expect("JSON answer");
     assert!(answer.get("t").is_none() && answer["summary"]["force_peak_abs"].is_number());
     assert!(answer["energy"]["integrated_time"].as_f64().unwrap() > 0.999 * end);
+    // Linux reports ru_maxrss in KiB.
+    usage.ru_maxrss as f64 * 1024.0 / 1e6
+}
+
+/// The least peak of three runs: a run's peak varies by a few hundred kB with how many worker
+/// threads (and allocator arenas) the schedule happens to wake, the least is the run's need.
+fn least_peak_mb(samples: usize) -> f64 {
+    (0..3).map(|_| run_summary_only(samples)).fold(f64::INFINITY, f64::min)
 }
 
 #[test]
 fn summary_only_200001_sample_run_peaks_as_40960_samples() {
-    // ru_maxrss of the children is the largest child's: the short run first, then the long one
-    // can only raise it.
-    run_summary_only(40_960);
-    let short = children_peak_resident_mb();
-    run_summary_only(200_001);
-    let long = children_peak_resident_mb();
-    eprintln!("summary-only run: peak resident {short:.1} MB at 40,960 samples, {long:.1} MB at 200,001");
+    let short = least_peak_mb(40_960);
+    let long = least_peak_mb(200_001);
+    eprintln!("summary-only run: least peak resident {short:.1} MB at 40,960 samples, {long:.1} MB at 200,001");
     assert!(
         long <= short + GROWTH_LIMIT_MB,
         "200,001 samples peak at {long:.1} MB, {:.1} MB above 40,960 samples'",

@@ -62,6 +62,12 @@ const XTOL: f64 = 1e-12;
 /// Cosine between the residual vector and any free Jacobian column below which the fit has
 /// converged (MINPACK's gtol).
 const GTOL: f64 = 1e-12;
+/// Margin below which a point is on an edge of the laws' validity (the margins m, κ, 1 − κ and
+/// α2 − α1 are dimensionless and of order one).
+const EDGE_TOL: f64 = 1e-7;
+/// Fraction of the way to an edge a step stops short of it: a point on an edge keeps the strict
+/// m > 0 and α1 < α2.
+const EDGE_BACKOFF: f64 = 1e-9;
 /// Initial damping λ relative to the scaled curvature (Marquardt's diag(JᵀJ) scaling).
 const LAMBDA_START: f64 = 1e-3;
 /// Relative finite-difference step `η^{1/3}` (η = f64 epsilon): the step that balances the
@@ -558,6 +564,16 @@ impl Survey {
         }
     }
 
+    /// The compression ratios of the zones that compress (where the breakage law applies) under
+    /// `law`; `None` when the chamber's zones cannot be derived (a trial then says why).
+    fn compression_ratios(&self, law: &PressureLaw) -> Option<Vec<f64>> {
+        let ratios = |zones: &[Zone]| zones.iter().filter(|z| z.compresses()).map(|z| z.compression_ratio).collect();
+        match &self.zones {
+            SurveyZones::ByHand(z) => Some(ratios(z)),
+            SurveyZones::Chamber(c) => c.zones(law).ok().map(|z| ratios(&z)),
+        }
+    }
+
     /// The size-reduction problem of this survey under `laws` (validity of the laws in its zones;
     /// a chamber's zones under `laws.pressure`, their errors naming `cycle.crushing.chamber`).
     fn problem(&self, laws: &Laws) -> Result<SizeReduction, ValidationError> {
@@ -1045,6 +1061,142 @@ struct Outcome {
     reason: String,
 }
 
+/// The damped normal equations of one iteration on the free parameters, in the coordinates z of
+/// the steps `N z` along the active edges (N = I without any): `(Jᵀ J + λ Nᵀ D² N) z = −Nᵀ g`.
+struct DampedNormal {
+    basis: Option<DMatrix<f64>>,
+    jtj: DMatrix<f64>,
+    gradient: DVector<f64>,
+    /// The column norms of J N (the gradient test's scale).
+    columns: Vec<f64>,
+}
+
+impl DampedNormal {
+    fn new(jf: &DMatrix<f64>, gf: &DVector<f64>, basis: Option<DMatrix<f64>>) -> Self {
+        let (jtj, gradient, columns) = match &basis {
+            None => (jf.tr_mul(jf), gf.clone(), jf.column_iter().map(|c| c.norm()).collect()),
+            Some(n) => {
+                let jn = jf * n;
+                (jn.tr_mul(&jn), n.tr_mul(gf), jn.column_iter().map(|c| c.norm()).collect())
+            }
+        };
+        Self { basis, jtj, gradient, columns }
+    }
+
+    /// The step δ_F of the free parameters at damping λ with Marquardt's scale `D_F`; `None` when
+    /// the damped matrix is not positive definite.
+    fn step(&self, lambda: f64, scale: &[f64]) -> Option<DVector<f64>> {
+        match &self.basis {
+            None => {
+                let mut a = self.jtj.clone();
+                for (k, d) in scale.iter().enumerate() {
+                    a[(k, k)] += lambda * d * d;
+                }
+                Some(a.cholesky()?.solve(&(-&self.gradient)))
+            }
+            Some(n) => {
+                let d2 = DMatrix::from_diagonal(&DVector::from_iterator(scale.len(), scale.iter().map(|d| d * d)));
+                let a = &self.jtj + n.tr_mul(&(d2 * n)) * lambda;
+                Some(n * a.cholesky()?.solve(&(-&self.gradient)))
+            }
+        }
+    }
+}
+
+/// One condition of the laws' validity, `margin + normal · δ ≥ 0` for a step δ of the fitted
+/// parameters (each condition is linear in them at fixed zones).
+struct Edge {
+    margin: f64,
+    normal: DVector<f64>,
+    condition: String,
+}
+
+/// The conditions of the laws' validity at θ that a fitted parameter moves (MODEL.md §6):
+/// m = a1 + a2 ε > 0 and 0 ≤ κ = a3 + a4 ε ≤ 1 at the smallest and the largest ε of the
+/// compressing zones of every survey (both are linear in ε, so the extremes bound every zone),
+/// and α1 < α2. The zones are those at θ: a chamber's move with the pressure law, and the trial of
+/// a step then decides.
+fn validity_edges(problem: &Calibration, theta: &DVector<f64>) -> Vec<Edge> {
+    let laws = problem.laws_at(theta);
+    let p = problem.fit.len();
+    let mut edges = Vec::new();
+    let mut push = |margin: f64, terms: &[(Parameter, f64)], condition: String| {
+        let mut normal = DVector::zeros(p);
+        for &(q, c) in terms {
+            if let Some(j) = problem.fit.iter().position(|&f| f == q) {
+                normal[j] += c;
+            }
+        }
+        if margin.is_finite() && normal.iter().any(|&c| c != 0.0) {
+            edges.push(Edge { margin, normal, condition });
+        }
+    };
+    let s = laws.selection;
+    push(s.alpha2 - s.alpha1, &[(Parameter::Alpha2, 1.0), (Parameter::Alpha1, -1.0)], "selection: α1 < α2".into());
+    let b = laws.breakage;
+    if b.t10.is_none() {
+        let (least, most) = (problem.surveys.iter().chain(&problem.validate))
+            .filter_map(|survey| survey.compression_ratios(&laws.pressure))
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), e| (l.min(e), h.max(e)));
+        let extremes: &[f64] = if least < most {
+            &[least, most]
+        } else if least == most {
+            &[least]
+        } else {
+            &[]
+        };
+        for &e in extremes {
+            let (m, kappa) = (b.a1 + b.a2 * e, b.a3 + b.a4 * e);
+            let (a1, a2) = ((Parameter::A1, 1.0), (Parameter::A2, e));
+            push(m, &[a1, a2], format!("breakage: m = a1 + a2 ε > 0 at ε = {e:.4}"));
+            push(
+                kappa,
+                &[(Parameter::A3, 1.0), (Parameter::A4, e)],
+                format!("breakage: κ = a3 + a4 ε ≥ 0 at ε = {e:.4}"),
+            );
+            push(
+                1.0 - kappa,
+                &[(Parameter::A3, -1.0), (Parameter::A4, -e)],
+                format!("breakage: κ = a3 + a4 ε ≤ 1 at ε = {e:.4}"),
+            );
+        }
+    }
+    edges
+}
+
+/// The edges among `candidates` (those the point is on) that block the descent of the free
+/// parameters: released one at a time, the most negative first, until every KKT multiplier μ of
+/// `g_F = Σ μ_i a_i,F` (least squares) is positive (an active-set step: Nocedal & Wright 2006
+/// §16.5). At a single edge this is the rule of a bound: held when −g points out.
+fn binding_edges(edges: &[Edge], mut candidates: Vec<usize>, free: &[usize], gradient: &DVector<f64>) -> Vec<usize> {
+    let gf = DVector::from_iterator(free.len(), free.iter().map(|&j| gradient[j]));
+    candidates.retain(|&i| free.iter().any(|&j| edges[i].normal[j] != 0.0));
+    while !candidates.is_empty() {
+        let normals = DMatrix::from_fn(free.len(), candidates.len(), |k, c| edges[candidates[c]].normal[free[k]]);
+        let Ok(mu) = normals.svd(true, true).solve(&gf, 1e-12) else {
+            candidates.clear();
+            break;
+        };
+        let (worst, &least) = mu.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).expect("not empty");
+        if least > 0.0 {
+            break;
+        }
+        candidates.remove(worst);
+    }
+    candidates
+}
+
+/// An orthonormal basis (columns) of the free steps that keep the margin of every `active`
+/// edge: the null space of their normals on the free parameters.
+fn edge_basis(edges: &[Edge], active: &[usize], free: &[usize]) -> DMatrix<f64> {
+    let normals = DMatrix::from_fn(active.len(), free.len(), |c, k| edges[active[c]].normal[free[k]]);
+    let eigen = normals.tr_mul(&normals).symmetric_eigen();
+    let largest = eigen.eigenvalues.amax();
+    let null: Vec<usize> = (0..free.len()).filter(|&k| eigen.eigenvalues[k] <= 1e-12 * largest).collect();
+    eigen.eigenvectors.select_columns(&null)
+}
+
 /// Projected Levenberg–Marquardt on the whitened residuals from `theta`, `held` (if any) kept at
 /// its value, with Marquardt's scaling `D = diag(max column norms of J)`: parameters at a bound
 /// whose gradient points outwards are held, the damped step `(J_Fᵀ J_F + λ D_F²) δ = −J_Fᵀ r` of
@@ -1099,44 +1251,67 @@ fn levenberg_marquardt(
                 Some(j) != held && !((theta[j] <= low && gradient[j] > 0.0) || (theta[j] >= high && gradient[j] < 0.0))
             })
             .collect();
+        // The edges of the laws' validity the point is on and that block the descent: steps keep
+        // their margins (an active set, like the held bounds); any other edge stops a step short.
+        let edges = validity_edges(problem, &theta);
+        let on_edge: Vec<usize> = (0..edges.len()).filter(|&i| edges[i].margin <= EDGE_TOL).collect();
+        let mut active = binding_edges(&edges, on_edge, &free, &gradient);
+        let jf = jac.select_columns(&free);
+        let gf = DVector::from_iterator(free.len(), free.iter().map(|&j| gradient[j]));
+        let scale: Vec<f64> = free.iter().map(|&j| diag[j]).collect();
+        let mut normal = DampedNormal::new(&jf, &gf, (!active.is_empty()).then(|| edge_basis(&edges, &active, &free)));
         let r_norm = ssr.sqrt();
-        let cosine = free
-            .iter()
-            .map(|&j| {
-                let c = jac.column(j).norm();
+        let cosine = (0..normal.gradient.len())
+            .map(|k| {
+                let c = normal.columns[k];
                 if c > 0.0 {
-                    (gradient[j] / (c * r_norm)).abs()
+                    (normal.gradient[k] / (c * r_norm)).abs()
                 } else {
                     0.0
                 }
             })
             .fold(0.0, f64::max);
         if free.is_empty() || cosine <= GTOL {
-            finish!(iteration, true, "the gradient vanishes on the free parameters");
+            let reason = if active.is_empty() {
+                "the gradient vanishes on the free parameters"
+            } else {
+                "the gradient vanishes along the edge of the laws' validity"
+            };
+            finish!(iteration, true, reason);
         }
-        let jf = jac.select_columns(&free);
-        let jtj = jf.tr_mul(&jf);
-        let gf = DVector::from_iterator(free.len(), free.iter().map(|&j| gradient[j]));
         let theta_scale = theta.component_mul(&diag).norm();
         let mut accepted = false;
         let mut hit_invalid = false;
         for _ in 0..MAX_TRIALS {
-            let mut a = jtj.clone();
-            for (k, &j) in free.iter().enumerate() {
-                a[(k, k)] += lambda * diag[j] * diag[j];
-            }
-            let Some(chol) = a.cholesky() else {
+            let Some(delta) = normal.step(lambda, &scale) else {
                 lambda *= nu;
                 nu *= 2.0;
                 continue;
             };
-            let delta = chol.solve(&(-&gf));
             let mut candidate = theta.clone();
             for (k, &j) in free.iter().enumerate() {
                 let (low, high) = problem.bounds[j];
                 candidate[j] = (theta[j] + delta[k]).clamp(low, high);
             }
-            let step = &candidate - &theta;
+            let mut step = &candidate - &theta;
+            // The first other edge the step would cross, and how far along the step it lies.
+            let crossing = (edges.iter().enumerate())
+                .filter(|(i, e)| !active.contains(i) && e.margin >= 0.0)
+                .filter_map(|(i, e)| {
+                    let slope = e.normal.dot(&step);
+                    (slope < 0.0).then(|| (i, e.margin / -slope))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((i, reach)) = crossing.filter(|c| c.1 < 1.0) {
+                if edges[i].margin <= EDGE_TOL {
+                    // A released edge that this damped step would cross at once: keep it too.
+                    active.push(i);
+                    normal = DampedNormal::new(&jf, &gf, Some(edge_basis(&edges, &active, &free)));
+                    continue;
+                }
+                step *= reach * (1.0 - EDGE_BACKOFF);
+                candidate = &theta + &step;
+            }
             let step_scaled = step.component_mul(&diag).norm();
             if step_scaled <= XTOL * theta_scale.max(f64::MIN_POSITIVE) {
                 if hit_invalid {
@@ -1701,6 +1876,21 @@ pub fn calibrate(problem: &Calibration) -> Result<CalibrationReport, EngineError
                     .into(),
             )
             .about(at_bound),
+        );
+    }
+    let on_edge: Vec<String> = (validity_edges(problem, &outcome.theta).into_iter())
+        .filter(|e| e.margin <= EDGE_TOL)
+        .map(|e| e.condition)
+        .collect();
+    if !on_edge.is_empty() {
+        warnings.push(
+            Warning::remark(
+                WarningCode::OnValidityEdge,
+                "the optimum lies on the edge of the laws' validity: the fit is constrained there, and the optimum \
+                 of the unconstrained model may lie beyond it; profile intervals stop at it (`ci95_clipped`)"
+                    .into(),
+            )
+            .about(on_edge),
         );
     }
     let correlation = ParameterCorrelation {

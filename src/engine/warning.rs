@@ -74,6 +74,8 @@ warning_codes! {
     NoIntervals => "no_intervals",
     /// Calibration: these fitted parameters ended on a bound; `items` names them.
     AtBound => "at_bound",
+    /// Calibration: the optimum lies on the edge of the laws' validity (m = a1 + a2 ε = 0, κ = a3 + a4 ε = 0 or 1 in a zone, or α1 = α2): the fit is constrained there; `items` names each condition met.
+    OnValidityEdge => "on_validity_edge",
     /// Calibration: a survey's measured P80 is not below its F80, so it has no operating work index; `items` names the surveys.
     WorkIndexUndefined => "work_index_undefined",
     /// Calibration: a survey's `cycle.crushing` gives selection, breakage or pressure laws other than the calibration's top-level ones, which replace them; `items` names them.
