@@ -157,6 +157,8 @@ struct Tally {
     covered: usize,
     wald_covered: usize,
     withheld: usize,
+    /// Fits that stopped without meeting a convergence test (their intervals still count).
+    not_converged: usize,
     estimates: Vec<f64>,
     std_errors: Vec<f64>,
 }
@@ -182,11 +184,14 @@ fn run(name: &str, case: &Case) -> Vec<Tally> {
     let mut tallies = vec![Tally::default(); case.fit.len()];
     for seed in 0..n {
         let report = calibrate(&problem(case, seed)).unwrap();
-        assert!(report.converged, "{name}, seed {seed}: {}", report.termination);
+        if !report.converged {
+            eprintln!("{name}, seed {seed}: {}", report.termination);
+        }
         for (k, f) in report.fitted.iter().enumerate() {
             let want = case.fit[k].get(&truth());
             let t = &mut tallies[k];
             t.estimates.push(f.value);
+            t.not_converged += usize::from(!report.converged);
             match (f.ci95, f.wald95, f.std_error) {
                 (Some([lo, hi]), Some([wlo, whi]), Some(se)) => {
                     t.covered += usize::from(lo <= want && want <= hi);
@@ -200,13 +205,14 @@ fn run(name: &str, case: &Case) -> Vec<Tally> {
     if std::env::var_os("COVERAGE_PRINT").is_some() {
         for (k, t) in tallies.iter().enumerate() {
             println!(
-                "| {name} | {} | `{}` | {:.1} % | {:.1} % | {:.2} | {} |",
+                "| {name} | {} | `{}` | {:.1} % | {:.1} % | {:.2} | {} | {} |",
                 case.model.name(),
                 case.fit[k].name(),
                 100.0 * t.covered as f64 / n as f64,
                 100.0 * t.wald_covered as f64 / n as f64,
                 t.se_ratio(),
-                t.withheld
+                t.withheld,
+                t.not_converged
             );
         }
     }
@@ -221,6 +227,7 @@ fn assert_honest(name: &str, case: &Case, tallies: &[Tally]) {
     for (k, t) in tallies.iter().enumerate() {
         let p = case.fit[k].name();
         assert_eq!(t.withheld, 0, "{name}: {p} lost {} intervals", t.withheld);
+        assert_eq!(t.not_converged, 0, "{name}: {} fits did not converge", t.not_converged);
         let coverage = t.covered as f64 / n;
         assert!(coverage >= 0.84, "{name}: {p} covered in {:.1} % of the fits", 100.0 * coverage);
         let ratio = t.se_ratio();
@@ -256,9 +263,9 @@ fn stated_uncertainties_give_honest_intervals_with_the_normal_quantile() {
 }
 
 /// Eight parameters from ten surveys at the first case's noise (issue #31: 8 of 48 intervals
-/// were withheld): none withheld, coverage pooled over the eight ≥ 88 %. About a third of the
-/// replicates' optima lie on the edge of the laws' validity (κ = a3 + a4 ε = 0 at the largest ε,
-/// or α1 = α2): the fit is constrained there and converges (`on_validity_edge`).
+/// were withheld): none withheld, coverage pooled over the eight ≥ 88 %. 17 of these 50
+/// replicates' optima lie on the edge of the laws' validity: the fit is constrained there and
+/// converges (`on_validity_edge`).
 #[test]
 fn eight_parameters_from_ten_surveys_keep_every_interval() {
     let case = Case {
@@ -276,7 +283,15 @@ fn eight_parameters_from_ten_surveys_keep_every_interval() {
     };
     let tallies = run("eight parameters", &case);
     let n = fits() as usize;
-    assert!(tallies.iter().all(|t| t.withheld == 0), "{tallies:?}");
+    for (t, p) in tallies.iter().zip(&case.fit) {
+        assert!(
+            t.withheld == 0 && t.not_converged == 0,
+            "{}: {} withheld, {} not converged",
+            p.name(),
+            t.withheld,
+            t.not_converged
+        );
+    }
     let pooled = tallies.iter().map(|t| t.covered).sum::<usize>() as f64 / (n * tallies.len()) as f64;
     assert!(pooled >= 0.88, "pooled coverage {:.1} %", 100.0 * pooled);
 }
