@@ -10,7 +10,7 @@
 # The server runs pinned to SERVER_CORE (`taskset`), the load generator (wrk) to LOAD_CORE. The
 # server's user + system CPU (/proc/PID/stat, every thread) over a load round divided by the
 # requests it answered is the CPU per request. The engine-only time is the criterion bench
-# `whole_cycle/paper_example_summary_only_with_engine` (analysis::cycle of the parsed request
+# `cycle/paper_example_summary_only_with_engine` (analysis::cycle of the parsed request
 # with `fields: ["summary", "energy"]` and its JSON), run pinned to SERVER_CORE between the load
 # rounds; each round prints both and their ratio. Needs wrk (apt-get install -y wrk).
 set -euo pipefail
@@ -73,8 +73,8 @@ for round in $(seq 1 "$ROUNDS"); do
     read -r requests errors <<<"$result"
     [ "$errors" = 0 ] || { echo "round $round: $errors errors" >&2; exit 1; }
     server_us=$(python3 -c "print(($after - $before) / $ticks / $requests * 1e6)")
-    taskset -c "$SERVER_CORE" cargo bench --locked --bench cycle -- --noplot "whole_cycle/$BENCH\$" >/dev/null 2>&1
-    engine_us=$(python3 -c "import json; print(json.load(open('target/criterion/whole_cycle/$BENCH/new/estimates.json'))['median']['point_estimate'] / 1e3)")
+    taskset -c "$SERVER_CORE" cargo bench --locked --bench cycle -- --noplot "cycle/$BENCH\$" >/dev/null 2>&1
+    engine_us=$(python3 -c "import json; print(json.load(open('target/criterion/cycle/$BENCH/new/estimates.json'))['median']['point_estimate'] / 1e3)")
     python3 -c "print(f'round $round: {$requests} requests, server CPU {$server_us:.1f} µs per request, engine only {$engine_us:.1f} µs: ratio {$server_us / $engine_us:.3f}')"
 done
 [ -z "${perf_pid:-}" ] || wait "$perf_pid" || true
