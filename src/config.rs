@@ -5,7 +5,6 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use axum::http::HeaderValue;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::model::progress::CancelFlag;
@@ -147,7 +146,7 @@ impl ServeArgs {
     /// The configuration of the router built from these options; reads the API keys file.
     pub fn app_config(&self) -> std::io::Result<AppConfig> {
         let api_keys = match &self.auth.api_keys_file {
-            Some(path) => Some(std::sync::Arc::new(crate::api::auth::ApiKeys::load(path)?)),
+            Some(path) => Some(std::sync::Arc::new(crate::keys::ApiKeys::load(path)?)),
             None => None,
         };
         Ok(AppConfig {
@@ -178,7 +177,8 @@ pub enum LogFormat {
 pub enum CorsOrigin {
     Empty,
     Any,
-    Origin(HeaderValue),
+    /// `scheme://host[:port]`, checked to be a valid header value (ASCII letters, digits, `.-:[]`).
+    Origin(String),
 }
 
 /// Parse one CORS origin: `*`, or `http(s)://host[:port]` without path (browsers send exactly
@@ -199,7 +199,7 @@ pub fn parse_origin(s: &str) -> Result<CorsOrigin, String> {
     if !host_ok {
         return Err(format!("CORS origin `{s}` must be scheme://host[:port] with no path or trailing slash"));
     }
-    HeaderValue::from_str(s).map(CorsOrigin::Origin).map_err(|e| format!("CORS origin `{s}`: {e}"))
+    Ok(CorsOrigin::Origin(s.to_string()))
 }
 
 /// Which browser origins may call the API.
@@ -210,8 +210,8 @@ pub enum Cors {
     None,
     /// Any origin (`*`).
     Any,
-    /// These exact origins.
-    List(Vec<HeaderValue>),
+    /// These exact origins (`scheme://host[:port]`).
+    List(Vec<String>),
 }
 
 impl Cors {
@@ -220,7 +220,7 @@ impl Cors {
         if origins.contains(&CorsOrigin::Any) {
             return Cors::Any;
         }
-        let list: Vec<HeaderValue> = origins
+        let list: Vec<String> = origins
             .iter()
             .filter_map(|o| match o {
                 CorsOrigin::Origin(v) => Some(v.clone()),
@@ -246,7 +246,7 @@ pub struct AppConfig {
     /// `{"done": false, …}` at once, so their clients get the final line before the drain ends.
     pub draining: CancelFlag,
     /// Accepted API keys; `None`: no authentication.
-    pub api_keys: Option<std::sync::Arc<crate::api::auth::ApiKeys>>,
+    pub api_keys: Option<std::sync::Arc<crate::keys::ApiKeys>>,
     /// With keys: `/metrics` needs one too.
     pub metrics_require_key: bool,
 }

@@ -11,6 +11,7 @@ pub mod api;
 pub mod cli;
 pub mod config;
 pub mod engine;
+pub mod keys;
 pub mod model;
 pub mod server;
 pub mod shards;

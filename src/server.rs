@@ -443,7 +443,7 @@ mod allocator {
 
 /// Re-read the API keys on SIGHUP and every `interval` (0: SIGHUP only); a failed read keeps
 /// the keys in force. Logs the number of keys, never a key.
-async fn reload_keys(keys: Arc<crate::api::auth::ApiKeys>, interval: Duration) {
+async fn reload_keys(keys: Arc<crate::keys::ApiKeys>, interval: Duration) {
     #[cfg(unix)]
     let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()).ok();
     loop {

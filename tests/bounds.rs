@@ -13,9 +13,9 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 use common::{assert_problem, paper_example, post_json, send, send_with};
 use crusher_cycle::api::app;
-use crusher_cycle::api::auth::ApiKeys;
 use crusher_cycle::config::{AppConfig, ConnectionLimits, Limits};
 use crusher_cycle::engine::MAX_LISTED_FIELDS;
+use crusher_cycle::keys::ApiKeys;
 use crusher_cycle::server::{serve_with_options, ServeOptions};
 
 /// Upper bound of every wait in these tests (a hang guard, not a timing assert).

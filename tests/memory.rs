@@ -19,6 +19,8 @@ const GROWTH_LIMIT_MB: f64 = 1.0;
 /// Runs the paper example over `samples` samples at 10 ms, summary and energy only, through
 /// `crusher-cycle run`, checks the answer covers the span, and gives that child's own peak
 /// resident set (MB, `wait4`'s rusage).
+// The child is reaped by `wait4` (for its own rusage), which std's `Child` cannot see.
+#[allow(clippy::zombie_processes)]
 fn run_summary_only(samples: usize) -> f64 {
     let mut request: Value = serde_json::from_str(PAPER_EXAMPLE).expect("example parses");
     let end = 0.01 * (samples - 1) as f64;

@@ -7,8 +7,8 @@ mod common;
 use std::time::Duration;
 
 use crusher_cycle::api::app;
-use crusher_cycle::api::auth::ApiKeys;
 use crusher_cycle::config::{AppConfig, Limits};
+use crusher_cycle::keys::ApiKeys;
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{json, Value};
 use tokio::net::TcpListener;

@@ -171,7 +171,8 @@ pub fn cors_layer(cors: &Cors) -> CorsLayer {
     let origins = match cors {
         Cors::None => AllowOrigin::list(Vec::<HeaderValue>::new()),
         Cors::Any => AllowOrigin::any(),
-        Cors::List(list) => AllowOrigin::list(list.clone()),
+        // `parse_origin` admits only characters a header value takes.
+        Cors::List(list) => AllowOrigin::list(list.iter().filter_map(|o| HeaderValue::from_str(o).ok())),
     };
     CorsLayer::new()
         .allow_origin(origins)

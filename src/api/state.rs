@@ -4,9 +4,9 @@ use std::sync::Arc;
 
 use tokio::sync::Semaphore;
 
-use super::auth::ApiKeys;
 use super::metrics::Metrics;
 use crate::config::Limits;
+use crate::keys::ApiKeys;
 use crate::model::progress::CancelFlag;
 
 /// What handlers need besides the request.
