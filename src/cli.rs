@@ -20,7 +20,8 @@ use crate::engine::sweep::{self, Shard, Sweep, SweepEnd, SweepPoint, SweepReport
 use crate::shards::{self, Location, ShardObject, StoreError};
 use crate::wire::analysis;
 use crate::wire::output::to_json;
-use crate::wire::table::{render, Format};
+use crate::wire::output::Format;
+use crate::wire::table::render;
 use crate::wire::{evaluator, ndjson_line, ObjectiveDto, OptimizeRequest, SweepRequest};
 use crate::wire::{parse_json, CalibrateRequest, CycleRequest, RequestError};
 

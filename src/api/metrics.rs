@@ -12,20 +12,18 @@
 //! which every Prometheus scrapes, with the names, labels and `le` bounds of the earlier hand-written
 //! exposition (OpenMetrics would write `le="30.0"` for `le="30"`, which Prometheus 2 stores as is).
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use axum::extract::{MatchedPath, Request, State};
-use axum::http::header;
 use axum::middleware::Next;
-use axum::response::{IntoResponse, Response};
+use axum::response::Response;
 use prometheus_client::encoding::{prometheus_text, EncodeLabelSet};
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;
 use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::Histogram;
 use prometheus_client::registry::{Registry, Unit};
-
-use super::state::AppState;
 
 /// Upper bounds of the latency histogram buckets (s): 1 ms to 30 s (the default timeout).
 pub const LATENCY_BUCKETS_S: [f64; 14] =
@@ -180,7 +178,7 @@ pub fn method_label(method: &axum::http::Method) -> &'static str {
 pub const OTHER_METHOD: &str = "other";
 
 /// Middleware: time every request and count it under its route template and status.
-pub async fn track(State(state): State<AppState>, request: Request, next: Next) -> Response {
+pub async fn track(State(metrics): State<Arc<Metrics>>, request: Request, next: Next) -> Response {
     let started = Instant::now();
     let method = method_label(request.method());
     let route = request
@@ -195,19 +193,11 @@ pub async fn track(State(state): State<AppState>, request: Request, next: Next) 
             self.0.dec();
         }
     }
-    state.metrics.http_in_flight.inc();
-    let _in_flight = InFlight(&state.metrics.http_in_flight);
+    metrics.http_in_flight.inc();
+    let _in_flight = InFlight(&metrics.http_in_flight);
     let response = next.run(request).await;
-    state.metrics.observe(method, &route, response.status().as_u16(), started.elapsed());
+    metrics.observe(method, &route, response.status().as_u16(), started.elapsed());
     response
-}
-
-/// Prometheus metrics in the text exposition format.
-#[utoipa::path(get, path = "/metrics", tag = "operations",
-    responses((status = 200, description = "Prometheus text exposition format 0.0.4", body = String, content_type = "text/plain")))]
-pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
-    let body = state.metrics.render(state.heavy_in_flight(), state.limits.max_concurrent);
-    ([(header::CONTENT_TYPE, PROMETHEUS_TEXT)], body)
 }
 
 #[cfg(test)]

@@ -53,9 +53,9 @@ pub fn app(config: impl Into<AppConfig>) -> Router {
         .route("/readyz", get(routes::readyz))
         .route("/v1/monitor/ws", get(monitor::monitor_ws));
     if config.metrics_require_key {
-        keyed = keyed.route("/metrics", get(metrics::metrics));
+        keyed = keyed.route("/metrics", get(routes::metrics));
     } else {
-        open = open.route("/metrics", get(metrics::metrics));
+        open = open.route("/metrics", get(routes::metrics));
     }
     let keyed = keyed.route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_key));
     let router = open

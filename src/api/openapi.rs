@@ -21,7 +21,7 @@ use crate::wire::*;
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
         routes::calibrate, super::sweep::sweep, super::optimize::optimize, super::monitor::monitor,
-        super::monitor::monitor_ws, super::monitor::monitor_example, super::metrics::metrics),
+        super::monitor::monitor_ws, super::monitor::monitor_example, super::routes::metrics),
     components(schemas(Problem, CycleRequest, engine::KinematicsSeries, engine::DynamicsSeries, engine::CycleReport,
         Warning, engine::WorkspaceReport, FitRequest, FitResponse, ForwardKinematicsRequest,
         engine::ForwardKinematicsReport, SizeReductionRequest, engine::SizeReductionReport, CalibrateRequest,

@@ -20,7 +20,8 @@ use crate::engine::{
 use crate::engine::{EngineError, IgnoredFields};
 use crate::wire::analysis;
 use crate::wire::output::recycle;
-use crate::wire::table::{render, Format, Table};
+use crate::wire::output::Format;
+use crate::wire::table::{render, Table};
 use crate::wire::RequestError;
 use crate::wire::{
     CalibrateRequest, CycleRequest, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest, SizeReductionRequest,
@@ -47,6 +48,14 @@ pub struct Health {
     responses((status = 200, description = "The process is up", body = Health)))]
 pub async fn healthz() -> Json<Health> {
     Json(Health { status: "ok", version: env!("CARGO_PKG_VERSION") })
+}
+
+/// Prometheus metrics in the text exposition format.
+#[utoipa::path(get, path = "/metrics", tag = "operations",
+    responses((status = 200, description = "Prometheus text exposition format 0.0.4", body = String, content_type = "text/plain")))]
+pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
+    let body = state.metrics.render(state.heavy_in_flight(), state.limits.max_concurrent);
+    ([(header::CONTENT_TYPE, super::metrics::PROMETHEUS_TEXT)], body)
 }
 
 /// Readiness: the service accepts analyses.

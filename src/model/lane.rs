@@ -54,8 +54,6 @@ pub trait Lane:
     fn signum(self) -> Self;
     /// Lane-wise maximum (as `f64::max`).
     fn max(self, other: Self) -> Self;
-    /// `(sin, cos)` of every lane by [`crate::model::sincos::sin_cos`] (the same routine for every `Lane`).
-    fn sin_cos(self) -> (Self, Self);
 
     fn lt(self, other: Self) -> Self::Mask;
     fn gt(self, other: Self) -> Self::Mask;
@@ -123,10 +121,6 @@ impl Lane for f64 {
     #[inline(always)]
     fn max(self, other: Self) -> Self {
         f64::max(self, other)
-    }
-    #[inline(always)]
-    fn sin_cos(self) -> (Self, Self) {
-        super::sincos::sin_cos(self)
     }
     #[inline(always)]
     fn lt(self, other: Self) -> bool {
@@ -322,10 +316,6 @@ impl Lane for F64x4 {
     #[inline(always)]
     fn max(self, other: Self) -> Self {
         self.zip(other, f64::max)
-    }
-    #[inline(always)]
-    fn sin_cos(self) -> (Self, Self) {
-        super::sincos::sin_cos(self)
     }
     #[inline(always)]
     fn lt(self, other: Self) -> Mask4 {

@@ -1,10 +1,10 @@
 //! Request → engine → response, synchronously. The HTTP handlers run these on a blocking
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
+use super::output::Format;
 use super::output::{check_answer_size, output_spec, CYCLE_FIELDS, DYNAMICS_FIELDS, KINEMATICS_FIELDS};
 use super::output::{CYCLE_SERIES, DYNAMICS_SERIES, KINEMATICS_SERIES};
 use super::problem::RequestError;
-use super::table::Format;
 use super::{CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, LegLengthsDto, SizeReductionRequest};
 use crate::config::Limits;
 use crate::engine::{self, fit_trajectory, run_cycle, run_dynamics, run_kinematics};

@@ -10,6 +10,7 @@ pub mod analysis;
 mod bounded;
 mod calibrate;
 mod cycle;
+mod forward;
 pub mod monitor;
 mod optimize;
 pub mod output;
@@ -23,6 +24,7 @@ mod trajectory;
 
 pub use calibrate::*;
 pub use cycle::*;
+pub use forward::*;
 pub use monitor::{MonitorRequest, MonitorStreamConfig};
 pub use optimize::*;
 pub use parse::{parse_json, Parsed};

@@ -154,7 +154,7 @@ impl MonitorOptionsDto {
     /// Field paths relative to `options`.
     pub fn to_model(&self) -> Result<MonitorOptions, ValidationError> {
         finite_slice("gravity", &self.gravity)?;
-        let fk = super::trajectory::fk_options(self.tolerance, self.max_iterations, self.max_jacobian_condition)?;
+        let fk = super::forward::fk_options(self.tolerance, self.max_iterations, self.max_jacobian_condition)?;
         let options = MonitorOptions {
             leg_model: self.leg_model.into(),
             gravity: Vec3::from_column_slice(&self.gravity),

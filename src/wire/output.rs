@@ -8,7 +8,6 @@ use std::sync::{Mutex, PoisonError};
 use serde::Serialize;
 
 use super::problem::RequestError;
-use super::table::Format;
 use super::OutputDto;
 use crate::engine::OutputSpec;
 use crate::model::validation::ValidationError;
@@ -53,6 +52,49 @@ pub const CYCLE_SERIES: &[(&str, u64)] = &[
 /// The longest JSON of one number and its comma: a shortest round-trip f64 such as
 /// `-2.2250738585072014e-308,` (25 bytes); `false,` is shorter.
 pub const MAX_NUMBER_BYTES: u64 = 25;
+
+/// The formats of a series answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Json,
+    Csv,
+    Arrow,
+}
+
+impl Format {
+    pub const ALL: [Format; 3] = [Format::Json, Format::Csv, Format::Arrow];
+
+    /// The media type of the answer.
+    pub fn media_type(self) -> &'static str {
+        match self {
+            Format::Json => "application/json",
+            Format::Csv => "text/csv",
+            Format::Arrow => "application/vnd.apache.arrow.stream",
+        }
+    }
+
+    /// The name of `--format` (`json`, `csv`, `arrow`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Json => "json",
+            Format::Csv => "csv",
+            Format::Arrow => "arrow",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Format> {
+        Format::ALL.into_iter().find(|f| f.name() == name)
+    }
+
+    /// The most bytes one number of a series takes (the answer-size estimate): a JSON or CSV
+    /// number with its separator, or Arrow's 8-byte float (a boolean takes less in each).
+    pub fn number_bytes(self) -> u64 {
+        match self {
+            Format::Json | Format::Csv => MAX_NUMBER_BYTES,
+            Format::Arrow => 8,
+        }
+    }
+}
 /// The parts of an answer that do not grow with the samples (summary, energy, size reduction,
 /// chamber, warnings with their bounded items): 2–13 kB in the examples, bounded here by 16 KiB.
 pub const FIXED_ANSWER_BYTES: usize = 16 * 1024;

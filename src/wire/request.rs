@@ -12,7 +12,7 @@ use crate::model::trajectory::{Harmonic, TimeGrid, Trajectory};
 use crate::model::validation::{finite_slice, positive, ValidationError};
 
 use super::cycle::CrushingDto;
-use super::trajectory::{GyrationDto, SamplesDto};
+use super::trajectory::{GyrationDto, HarmonicDto, SamplesDto};
 
 /// A cycle analysis request. The example `GET /v1/examples/paper` is a complete one.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -157,24 +157,6 @@ pub struct TrajectoryDto {
     pub samples: Option<SamplesDto>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gyration: Option<GyrationDto>,
-}
-
-/// Fourier series per pose coordinate (MODEL.md §2; seed eq. 51 is first order):
-/// `q_j(t) = mean_j + Σ_k cos[k][j]·cos((k+1)ωt) + sin[k][j]·sin((k+1)ωt)`.
-/// Pose order x, y, z (m), α, β, γ (rad); absolute, not relative to `home`.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-#[schema(as = Harmonic)]
-pub struct HarmonicDto {
-    /// Fundamental angular frequency ω (rad/s), ≥ 0.
-    pub omega: f64,
-    /// Mean pose [x, y, z, α, β, γ] (m, m, m, rad, rad, rad).
-    pub mean: [f64; 6],
-    /// Cosine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
-    #[serde(default)]
-    pub cos: Vec<[f64; 6]>,
-    /// Sine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
-    #[serde(default)]
-    pub sin: Vec<[f64; 6]>,
 }
 
 /// Sample grid: `start, start + step, …` up to and including `end` (s); or, for a periodic

@@ -13,56 +13,13 @@ use arrow_schema::{DataType, Field, Schema};
 use serde::Serialize;
 use serde_json::{Map, Value};
 
-use super::output::MAX_NUMBER_BYTES;
+use super::output::Format;
 use super::problem::RequestError;
 use crate::engine::{CycleLeg, CycleReport, DynamicsSeries, ForceColumns, KinematicsSeries, LegDynamics};
 use crate::engine::{LegSeries, PoseSeries};
 
 /// Key of the Arrow schema's custom metadata holding the answer's parts that are not series.
 pub const ARROW_METADATA_KEY: &str = "crusher_cycle";
-
-/// The formats of a series answer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Format {
-    Json,
-    Csv,
-    Arrow,
-}
-
-impl Format {
-    pub const ALL: [Format; 3] = [Format::Json, Format::Csv, Format::Arrow];
-
-    /// The media type of the answer.
-    pub fn media_type(self) -> &'static str {
-        match self {
-            Format::Json => "application/json",
-            Format::Csv => "text/csv",
-            Format::Arrow => "application/vnd.apache.arrow.stream",
-        }
-    }
-
-    /// The name of `--format` (`json`, `csv`, `arrow`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Format::Json => "json",
-            Format::Csv => "csv",
-            Format::Arrow => "arrow",
-        }
-    }
-
-    pub fn from_name(name: &str) -> Option<Format> {
-        Format::ALL.into_iter().find(|f| f.name() == name)
-    }
-
-    /// The most bytes one number of a series takes (the answer-size estimate): a JSON or CSV
-    /// number with its separator, or Arrow's 8-byte float (a boolean takes less in each).
-    pub fn number_bytes(self) -> u64 {
-        match self {
-            Format::Json | Format::Csv => MAX_NUMBER_BYTES,
-            Format::Arrow => 8,
-        }
-    }
-}
 
 /// The values of one column, moved out of the answer (no copy).
 #[derive(Debug, Clone)]

@@ -4,6 +4,7 @@ use nalgebra::Matrix3;
 
 use super::{Mat3, Vec3};
 use crate::model::lane::Lane;
+use crate::model::sincos::sin_cos;
 
 /// Sines and cosines of the Euler angles `[α, β, γ]`: the rotation and the Euler-rate maps all
 /// derive from these six numbers, computed once per sample.
@@ -20,9 +21,9 @@ pub struct EulerTrig<S: Lane = f64> {
 impl<S: Lane> EulerTrig<S> {
     #[inline(always)]
     pub fn new(alpha: S, beta: S, gamma: S) -> Self {
-        let (sa, ca) = alpha.sin_cos();
-        let (sb, cb) = beta.sin_cos();
-        let (sg, cg) = gamma.sin_cos();
+        let (sa, ca) = sin_cos(alpha);
+        let (sb, cb) = sin_cos(beta);
+        let (sg, cg) = sin_cos(gamma);
         Self { sa, ca, sb, cb, sg, cg }
     }
 

@@ -3,6 +3,7 @@
 use crate::model::lane::{zeros6, Lane};
 use crate::model::math::Vec6;
 use crate::model::pose::{PoseState, POSE_COORDINATES};
+use crate::model::sincos::sin_cos;
 use crate::model::validation::{finite_slice, non_negative, ValidationError};
 
 /// Most harmonics a request may carry: bounds the per-sample work.
@@ -69,7 +70,7 @@ impl Harmonic {
     #[inline(always)]
     pub fn state_lanes<S: Lane>(&self, t: S) -> PoseState<S> {
         let mut state = PoseState { q: self.mean.map(S::splat), q_dot: zeros6(), q_ddot: zeros6() };
-        let (s1, c1) = (t * self.omega).sin_cos();
+        let (s1, c1) = sin_cos(t * self.omega);
         let (mut s, mut c) = (s1, c1);
         for k in 0..self.cos.len().max(self.sin.len()) {
             let w = (k + 1) as f64 * self.omega;
