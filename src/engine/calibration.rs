@@ -1063,6 +1063,8 @@ struct Outcome {
 
 /// The damped normal equations of one iteration on the free parameters, in the coordinates z of
 /// the steps `N z` along the active edges (N = I without any): `(Jᵀ J + λ Nᵀ D² N) z = −Nᵀ g`.
+/// Without edges (`basis: None`) it does the unconstrained arithmetic itself rather than multiply
+/// by an identity, so fits that never reach an edge stay bit for bit what they were.
 struct DampedNormal {
     basis: Option<DMatrix<f64>>,
     jtj: DMatrix<f64>,
@@ -1108,7 +1110,28 @@ impl DampedNormal {
 struct Edge {
     margin: f64,
     normal: DVector<f64>,
-    condition: String,
+    condition: EdgeCondition,
+}
+
+/// Which condition an [`Edge`] is, at which compression ratio ε; spelled out only in the
+/// `on_validity_edge` warning.
+#[derive(Debug, Clone, Copy)]
+enum EdgeCondition {
+    SelectionOrder,
+    BreakageExponent(f64),
+    BreakageWeightLow(f64),
+    BreakageWeightHigh(f64),
+}
+
+impl std::fmt::Display for EdgeCondition {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            EdgeCondition::SelectionOrder => write!(f, "selection: α1 < α2"),
+            EdgeCondition::BreakageExponent(e) => write!(f, "breakage: m = a1 + a2 ε > 0 at ε = {e:.4}"),
+            EdgeCondition::BreakageWeightLow(e) => write!(f, "breakage: κ = a3 + a4 ε ≥ 0 at ε = {e:.4}"),
+            EdgeCondition::BreakageWeightHigh(e) => write!(f, "breakage: κ = a3 + a4 ε ≤ 1 at ε = {e:.4}"),
+        }
+    }
 }
 
 /// The conditions of the laws' validity at θ that a fitted parameter moves (MODEL.md §6):
@@ -1120,7 +1143,7 @@ fn validity_edges(problem: &Calibration, theta: &DVector<f64>) -> Vec<Edge> {
     let laws = problem.laws_at(theta);
     let p = problem.fit.len();
     let mut edges = Vec::new();
-    let mut push = |margin: f64, terms: &[(Parameter, f64)], condition: String| {
+    let mut push = |margin: f64, terms: &[(Parameter, f64)], condition: EdgeCondition| {
         let mut normal = DVector::zeros(p);
         for &(q, c) in terms {
             if let Some(j) = problem.fit.iter().position(|&f| f == q) {
@@ -1132,7 +1155,7 @@ fn validity_edges(problem: &Calibration, theta: &DVector<f64>) -> Vec<Edge> {
         }
     };
     let s = laws.selection;
-    push(s.alpha2 - s.alpha1, &[(Parameter::Alpha2, 1.0), (Parameter::Alpha1, -1.0)], "selection: α1 < α2".into());
+    push(s.alpha2 - s.alpha1, &[(Parameter::Alpha2, 1.0), (Parameter::Alpha1, -1.0)], EdgeCondition::SelectionOrder);
     let b = laws.breakage;
     if b.t10.is_none() {
         let (least, most) = (problem.surveys.iter().chain(&problem.validate))
@@ -1149,17 +1172,9 @@ fn validity_edges(problem: &Calibration, theta: &DVector<f64>) -> Vec<Edge> {
         for &e in extremes {
             let (m, kappa) = (b.a1 + b.a2 * e, b.a3 + b.a4 * e);
             let (a1, a2) = ((Parameter::A1, 1.0), (Parameter::A2, e));
-            push(m, &[a1, a2], format!("breakage: m = a1 + a2 ε > 0 at ε = {e:.4}"));
-            push(
-                kappa,
-                &[(Parameter::A3, 1.0), (Parameter::A4, e)],
-                format!("breakage: κ = a3 + a4 ε ≥ 0 at ε = {e:.4}"),
-            );
-            push(
-                1.0 - kappa,
-                &[(Parameter::A3, -1.0), (Parameter::A4, -e)],
-                format!("breakage: κ = a3 + a4 ε ≤ 1 at ε = {e:.4}"),
-            );
+            push(m, &[a1, a2], EdgeCondition::BreakageExponent(e));
+            push(kappa, &[(Parameter::A3, 1.0), (Parameter::A4, e)], EdgeCondition::BreakageWeightLow(e));
+            push(1.0 - kappa, &[(Parameter::A3, -1.0), (Parameter::A4, -e)], EdgeCondition::BreakageWeightHigh(e));
         }
     }
     edges
@@ -1169,12 +1184,11 @@ fn validity_edges(problem: &Calibration, theta: &DVector<f64>) -> Vec<Edge> {
 /// parameters: released one at a time, the most negative first, until every KKT multiplier μ of
 /// `g_F = Σ μ_i a_i,F` (least squares) is positive (an active-set step: Nocedal & Wright 2006
 /// §16.5). At a single edge this is the rule of a bound: held when −g points out.
-fn binding_edges(edges: &[Edge], mut candidates: Vec<usize>, free: &[usize], gradient: &DVector<f64>) -> Vec<usize> {
-    let gf = DVector::from_iterator(free.len(), free.iter().map(|&j| gradient[j]));
+fn binding_edges(edges: &[Edge], mut candidates: Vec<usize>, free: &[usize], gf: &DVector<f64>) -> Vec<usize> {
     candidates.retain(|&i| free.iter().any(|&j| edges[i].normal[j] != 0.0));
     while !candidates.is_empty() {
         let normals = DMatrix::from_fn(free.len(), candidates.len(), |k, c| edges[candidates[c]].normal[free[k]]);
-        let Ok(mu) = normals.svd(true, true).solve(&gf, 1e-12) else {
+        let Ok(mu) = normals.svd(true, true).solve(gf, 1e-12) else {
             candidates.clear();
             break;
         };
@@ -1255,9 +1269,9 @@ fn levenberg_marquardt(
         // their margins (an active set, like the held bounds); any other edge stops a step short.
         let edges = validity_edges(problem, &theta);
         let on_edge: Vec<usize> = (0..edges.len()).filter(|&i| edges[i].margin <= EDGE_TOL).collect();
-        let mut active = binding_edges(&edges, on_edge, &free, &gradient);
         let jf = jac.select_columns(&free);
         let gf = DVector::from_iterator(free.len(), free.iter().map(|&j| gradient[j]));
+        let mut active = binding_edges(&edges, on_edge, &free, &gf);
         let scale: Vec<f64> = free.iter().map(|&j| diag[j]).collect();
         let mut normal = DampedNormal::new(&jf, &gf, (!active.is_empty()).then(|| edge_basis(&edges, &active, &free)));
         let r_norm = ssr.sqrt();
@@ -1880,7 +1894,7 @@ pub fn calibrate(problem: &Calibration) -> Result<CalibrationReport, EngineError
     }
     let on_edge: Vec<String> = (validity_edges(problem, &outcome.theta).into_iter())
         .filter(|e| e.margin <= EDGE_TOL)
-        .map(|e| e.condition)
+        .map(|e| e.condition.to_string())
         .collect();
     if !on_edge.is_empty() {
         warnings.push(
