@@ -29,18 +29,14 @@ command -v wrk >/dev/null || { echo "wrk not found: apt-get install -y wrk" >&2;
 # The bench binary once, so the rounds time the bench, not its build.
 cargo bench --locked --bench cycle --no-run >/dev/null 2>&1
 
+# The server starts from this shell pinned to SERVER_CORE, so it inherits the pin (and sizes its
+# runtime for one core); the shell gets its own cores back afterwards.
+own_cores=$(taskset -pc $$ | awk '{print $NF}')
+taskset -pc "$SERVER_CORE" $$ >/dev/null
 # shellcheck disable=SC2086
-taskset -c "$SERVER_CORE" "$BIN" serve --addr 127.0.0.1:0 --log-format json ${SERVER_FLAGS:-} 2>/dev/null &
-SERVER_PID=$!
-trap stop_server EXIT
+start_server "$BIN" ${SERVER_FLAGS:-}
+taskset -pc "$own_cores" $$ >/dev/null
 work=$(mktemp -d)
-for _ in $(seq 1 100); do
-    port=$(ss -ltnpH 2>/dev/null | awk -v pid="pid=$SERVER_PID," '$0 ~ pid {split($4, a, ":"); print a[length(a)]}' | head -n1)
-    [ -n "$port" ] && break
-    sleep 0.05
-done
-[ -n "${port:-}" ] || { echo "the server did not listen" >&2; exit 1; }
-BASE_URL="http://127.0.0.1:$port"
 curl -fsS "$BASE_URL/v1/examples/paper" |
     python3 -c 'import json, sys; r = json.load(sys.stdin); r["output"] = {"fields": ["summary", "energy"]}; print(json.dumps(r))' \
         >"$work/body.json"
