@@ -3,9 +3,11 @@
 model ← engine ← wire ← api, with config and keys beside wire, and the CLI, the server and
 telemetry on top. A module may name (`crate::…`) only the layers below it, and nothing below
 `api` may name an HTTP crate. Files may not name each other in a circle (`crate::…` and
-`super::…` paths outside `#[cfg(test)]`), except the circles of KNOWN_CIRCLES, which issue #27
-removes one by one: a listed circle that no longer exists fails too, so the list only shrinks.
-Exits 1 and lists every crossing and circle.
+`super::…` paths outside `#[cfg(test)]`): the files of a folder form a stack.
+The layout of CONTRIBUTING.md is the map of src/: every file of src/ is named there (by its
+path, or by a folder that holds it) and every name there is a file or folder of src/.
+No file of src/ is over MAX_LINES lines (a file that grows past it holds more than one job).
+Exits 1 and lists every crossing, circle, long file and difference of the map.
 
     python3 scripts/layers.py
 """
@@ -23,10 +25,7 @@ ALLOWED = {
     "wire": {"model", "engine", "config"},
     "shards": {"model", "engine"},
 }
-# Circles between files that predate this check (issue #27 names them), as sorted module paths.
-KNOWN_CIRCLES = {
-    ("model::chamber::gap", "model::chamber::load", "model::chamber::rays", "model::chamber::zones"),
-}
+MAX_LINES = 800
 HTTP_CRATES = ("axum", "hyper", "tower", "tower_http", "http")
 NAMED = re.compile(r"\bcrate::([a-z_]+)")
 HTTP = re.compile(r"(?<![:\w])(" + "|".join(HTTP_CRATES) + r")::")
@@ -126,8 +125,42 @@ def circles(edges):
     return found
 
 
+def layout_differences():
+    """Differences between src/ and the layout block of CONTRIBUTING.md: a line `src/a.rs` or
+    `src/dir/` at the margin names a file or opens a folder; a line indented by two spaces names
+    an entry of the open folder (`name.rs`, `sub/` covering its files); deeper lines continue."""
+    text = (ROOT.parent / "CONTRIBUTING.md").read_text()
+    block = text.split("## Layout", 1)[1].split("```", 2)[1]
+    named, folder = [], None
+    for line in block.splitlines():
+        entry = line.split(maxsplit=1)[0] if line.strip() else ""
+        if not line.startswith(" "):
+            folder = None
+            if entry.startswith("src/"):
+                if entry.endswith("/"):
+                    folder = entry[4:]
+                named.append(entry[4:])
+        elif folder is not None and line.startswith("  ") and not line.startswith("   "):
+            if entry.endswith(".rs") or entry.endswith("/"):
+                named.append(folder + entry)
+    problems = [f"CONTRIBUTING.md names {n} twice" for n in sorted({n for n in named if named.count(n) > 1})]
+    for n in sorted(set(named)):
+        if not (ROOT / n).exists():
+            problems.append(f"CONTRIBUTING.md names src/{n}, which does not exist")
+    folders = {n for n in named if n.endswith("/")}
+    for path in sorted(ROOT.rglob("*.rs")):
+        rel = path.relative_to(ROOT).as_posix()
+        parents = {"/".join(rel.split("/")[:k]) + "/" for k in range(1, rel.count("/") + 1)}
+        # A file is on the map when named itself, or held by a named folder that is not just
+        # the section header of src/'s top level (engine/, model/, …: those list their files).
+        covered = rel in named or any(f in folders and f.count("/") > 1 for f in parents)
+        if not covered:
+            problems.append(f"src/{rel} is not in CONTRIBUTING.md's layout")
+    return problems
+
+
 def main() -> int:
-    crossings = []
+    crossings = layout_differences()
     for path in sorted(ROOT.rglob("*.rs")):
         layer = layer_of(path)
         if layer not in ALLOWED:
@@ -138,17 +171,19 @@ def main() -> int:
                     crossings.append(f"{path.relative_to(ROOT.parent)}:{number}: {layer} names crate::{named}")
             for crate in HTTP.findall(code):
                 crossings.append(f"{path.relative_to(ROOT.parent)}:{number}: {layer} names the HTTP crate {crate}")
+    for path in sorted(ROOT.rglob("*.rs")):
+        count = len(path.read_text().splitlines())
+        if count > MAX_LINES:
+            crossings.append(f"{path.relative_to(ROOT.parent)}: {count} lines, over {MAX_LINES}")
     found = set(circles(file_edges(module_files())))
-    for circle in sorted(found - KNOWN_CIRCLES):
+    for circle in sorted(found):
         crossings.append("a circle between files: " + " ↔ ".join(circle))
-    for circle in sorted(KNOWN_CIRCLES - found):
-        crossings.append("a known circle is gone, remove it from KNOWN_CIRCLES: " + " ↔ ".join(circle))
     for c in crossings:
         print(c)
     if crossings:
         print(f"layers: {len(crossings)} problem(s)")
         return 1
-    print(f"layers: every module names only the layers below it; {len(found)} known circle(s) left (issue #27)")
+    print(f"layers: every module names only the layers below it, no circle between files, no file over {MAX_LINES} lines, src/ is on the map")
     return 0
 
 

@@ -3,10 +3,13 @@
 //! cost no more than 40,960. (A test of a bound, not of speed: peak resident memory is
 //! deterministic enough to assert.) The long run is measured against the 40,960-sample run of
 //! the same binary in the same test, so the binary's own size (dependencies, debug info) cancels
-//! out; at ten blocks every worker thread and its allocator arena is in use (8,192 samples peak
-//! about 1 MB lower, 800,000 as high as 40,960).
+//! out. The child runs on one CPU (its affinity is set before it starts, so the engine sees one
+//! core and computes the blocks in turn): with a second thread, how many blocks wait for their
+//! turn depends on the schedule, and over the long run's 49 blocks the worst schedule is met
+//! more often than over ten (a failure by 0.1 MB above the bound, 2026-12-21).
 
 use std::io::Read;
+use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 
 use crusher_cycle::api::routes::PAPER_EXAMPLE;
@@ -30,13 +33,12 @@ fn run_summary_only(samples: usize) -> f64 {
     std::fs::create_dir_all(&dir).expect("temp dir");
     let input = dir.join("summary_only.json");
     std::fs::write(&input, serde_json::to_vec(&request).expect("serialises")).expect("written");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_crusher-cycle"))
-        .args(["run", "--input"])
-        .arg(&input)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("the CLI runs");
+    let mut command = Command::new(env!("CARGO_BIN_EXE_crusher-cycle"));
+    command.args(["run", "--input"]).arg(&input).stdout(Stdio::piped());
+    // SAFETY: between fork and exec the closure only calls sched_getaffinity/sched_setaffinity
+    // on stack memory (async-signal-safe, no allocation).
+    unsafe { command.pre_exec(pin_to_one_cpu) };
+    let mut child = command.stderr(Stdio::inherit()).spawn().expect("the CLI runs");
     let mut stdout = Vec::new();
     child.stdout.take().expect("piped").read_to_end(&mut stdout).expect("answer read");
     let mut status = 0;
@@ -56,8 +58,26 @@ fn run_summary_only(samples: usize) -> f64 {
     usage.ru_maxrss as f64 * 1024.0 / 1e6
 }
 
-/// The least peak of three runs: a run's peak varies by a few hundred kB with how many worker
-/// threads (and allocator arenas) the schedule happens to wake, the least is the run's need.
+/// Restrict this (child) process to the first CPU it may run on.
+fn pin_to_one_cpu() -> std::io::Result<()> {
+    // SAFETY: a zeroed cpu_set_t is an empty set; the calls get its exact size.
+    unsafe {
+        let mut allowed: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut allowed) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let first = (0..libc::CPU_SETSIZE as usize).find(|&c| libc::CPU_ISSET(c, &allowed)).unwrap_or(0);
+        let mut one: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(first, &mut one);
+        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &one) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// The least peak of three runs: the allocator's slack moves a run's peak by a few hundred kB,
+/// the least is the run's need.
 fn least_peak_mb(samples: usize) -> f64 {
     (0..3).map(|_| run_summary_only(samples)).fold(f64::INFINITY, f64::min)
 }

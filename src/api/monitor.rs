@@ -27,7 +27,7 @@ use crate::wire::output::to_json;
 use crate::wire::{analysis, parse_json, MonitorRequest, MonitorStreamConfig, RequestError};
 
 /// The monitoring example request (`data/monitor_example.json`): two periods of the loaded
-/// example's own lengths and forces with sensor noise and one force spike (`tests/monitor.rs`
+/// example's own lengths and forces with sensor noise and one force spike (`tests/fitting/monitor.rs`
 /// regenerates it).
 pub const MONITOR_EXAMPLE: &str = include_str!("../../data/monitor_example.json");
 

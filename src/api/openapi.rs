@@ -1,5 +1,5 @@
 //! The OpenAPI document, generated from the handlers and DTOs. Checked in at
-//! `openapi/openapi.json`; `tests/openapi_sync.rs` fails when the two differ.
+//! `openapi/openapi.json`; `tests/service/openapi_sync.rs` fails when the two differ.
 
 use utoipa::openapi::RefOr;
 use utoipa::{Modify, OpenApi};

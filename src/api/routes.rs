@@ -396,10 +396,11 @@ where
     let span = tracing::Span::current();
     let metrics = state.metrics.clone();
     let cancelled = flag.clone();
-    // A long grid may take more threads, each from the same slots (engine/blocks.rs).
+    // A long grid may take more threads, each from the same slots (engine/blocks.rs), and no
+    // more than the other cores: more would only take slots from other requests.
     let slots = state.heavy.clone();
     let budget: progress::ThreadBudget = std::sync::Arc::new(move |wanted: usize| {
-        let free = slots.available_permits().min(wanted);
+        let free = slots.available_permits().min(wanted).min(progress::cores().saturating_sub(1));
         match slots.clone().try_acquire_many_owned(free as u32) {
             Ok(permits) if free > 0 => (free, Box::new(permits) as progress::ThreadGrant),
             _ => (0, Box::new(())),

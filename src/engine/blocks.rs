@@ -30,7 +30,7 @@ fn block(b: usize, count: usize) -> Range<usize> {
 ///
 /// Blocks are independent (each starts its own cond(J_x) tracker), so with more than one block
 /// they are computed on up to [`MAX_THREADS`] threads, as many as [`progress::extra_threads`]
-/// grants (no more than the cores; issue 18): thread `w` of `n` takes the blocks `b ≡ w (mod n)`
+/// grants (its owner keeps to the cores: the server, and the CLI's default; issue 18): thread `w` of `n` takes the blocks `b ≡ w (mod n)`
 /// and reduces each one itself when its turn comes, so the reduction of one block overlaps the
 /// computation of the next and at most one finished block per thread waits.
 /// The reduction runs in time order whatever the thread: the answer is the same bit for bit on
@@ -43,8 +43,7 @@ pub(super) fn for_each_block<T: Send>(
 ) -> Result<(), EngineError> {
     let pool = ColumnPool::default();
     let block_count = count.div_ceil(BLOCK_SAMPLES);
-    // More threads than cores would only take slots from other requests.
-    let wanted = block_count.saturating_sub(1).min(MAX_THREADS - 1).min(progress::cores().saturating_sub(1));
+    let wanted = block_count.saturating_sub(1).min(MAX_THREADS - 1);
     let (extra, _grant) = progress::extra_threads(wanted);
     let threads = extra + 1;
     let turns =
@@ -262,7 +261,7 @@ impl OutputSpec {
 mod tests {
     use super::*;
 
-    /// On up to four threads (as many as the cores) every block is computed once, reduced in time order, under the flag of
+    /// On four threads (whatever the cores) every block is computed once, reduced in time order, under the flag of
     /// the computation (the workers see it raised) and with its work counted here.
     #[test]
     fn threaded_blocks_are_reduced_in_order_under_the_callers_flag() {
@@ -285,11 +284,11 @@ mod tests {
         let reduced = result.unwrap();
         assert_eq!(reduced.iter().map(|(r, _)| r.clone()).collect::<Vec<_>>(), blocks(count).collect::<Vec<_>>());
         assert!(reduced.iter().all(|(_, raised)| *raised), "a worker ran without the caller's flag");
-        assert_eq!(threads.lock().unwrap().len(), progress::cores().clamp(1, MAX_THREADS));
+        assert_eq!(threads.lock().unwrap().len(), MAX_THREADS);
         assert_eq!(counts.work, 10, "every block's work is credited to the caller");
     }
 
-    /// Run `compute` over a grid of 9 blocks with as many threads as the cores grant.
+    /// Run `compute` over a grid of 9 blocks with every thread the engine asks for.
     fn on_every_core<T: Send>(
         compute: impl Fn(Range<usize>, &ColumnPool) -> Result<T, EngineError> + Sync,
     ) -> (Result<(), EngineError>, Vec<T>) {

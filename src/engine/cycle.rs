@@ -1,149 +1,560 @@
-//! A loaded cycle (MODEL.md §7 → §4): the chamber over one period of the trajectory and the
-//! crushing wrench on the analysis grid; [`super::run_loaded_dynamics`] gives the driving forces
-//! with and without it.
-//!
-//! **Two grids.** The zones (open/closed volumes, ε_k, opening times) need exactly one period,
-//! whatever the analysis interval. They are built on their own grid: `m + 1` samples from
-//! `time.start` to `time.start + T`, `m = ⌈T/step⌉` clamped to
-//! [[`MIN_PERIOD_INTERVALS`], [`MAX_PERIOD_INTERVALS`]], so its step is at most the analysis step
-//! (when the analysis grid is one period at `step = T/m`, the two grids coincide). The crushing
-//! wrench is then evaluated directly at every analysis sample from the pose there and the zones'
-//! strokes (no interpolation), so any analysis interval — shorter or longer than a period — gets
-//! the load of the same periodic chamber; analysis samples at the phase of a period-grid sample
-//! reuse the wrench computed with the zones (the loaded example: the two grids coincide).
+//! The cycle and size-reduction use cases with their crushing section (MODEL.md §6–7): zones by
+//! hand or from the chamber, the size reduction, the crushing load, the loaded and no-load
+//! forces, the capacity and the energies. Plain model inputs in, typed reports out; the wire
+//! layer only converts requests and formats the answers.
 
-use std::f64::consts::TAU;
+use serde::Serialize;
+use utoipa::ToSchema;
 
-use super::CycleInput;
-use crate::model::chamber::gap::MAX_CYCLE_SAMPLES;
-use crate::model::chamber::zones::{MAX_NODE_EVALUATIONS, MAX_ZONES};
-use crate::model::chamber::{Chamber, ChamberCycle, CrushingLoad, CycleMotion, PressureLaw};
-use crate::model::dynamics::Wrench;
-use crate::model::math::Vec3;
-use crate::model::pose::PoseState;
-use crate::model::validation::ValidationError;
+use super::chamber_report::ChamberReport;
+use super::size_reduction::{size_reduction, SizeReductionReport};
+use super::{
+    check_finite, half_sector_wrenches, period, run_dynamics, run_loaded_dynamics_with_reference, wrenches,
+    ChamberPeriod, CycleInput, DynamicsSeries, DynamicsSummary, EngineError, ForceColumns, LegDynamics, LoadError,
+    NoLoadEnergy, OutputSpec, Warning, WarningCode,
+};
+use crate::model::chamber::{Chamber, CrushingLoad, Flow, PressureLaw};
+use crate::model::comminution::{Breakage, Distribution, Selection, SizeClasses, SizeReduction, Zone};
+use crate::model::validation::{FieldPath, ValidationError};
 
-/// Fewest intervals of the one-period chamber grid: opening times resolve to T/16 at worst.
-pub const MIN_PERIOD_INTERVALS: usize = 16;
-/// Most intervals of the one-period chamber grid. The sampled extremes V_o, V_c are O(Δt²), so
-/// 1024 samples per period leave ~1e-6 relative error in E1; it bounds the zone stacking work.
-pub const MAX_PERIOD_INTERVALS: usize = 1024;
-
-/// The chamber over one period: its motion and zones.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ChamberPeriod {
-    /// Period T = 2π/ω (s).
-    pub period: f64,
-    /// Mantle motion over `[time.start, time.start + T]`.
-    pub motion: CycleMotion,
-    pub cycle: ChamberCycle,
+/// The crushing section of a cycle, validated. Field paths of its errors start with `crushing`.
+#[derive(Debug, Clone)]
+pub struct CrushingInput {
+    pub classes: SizeClasses,
+    pub feed: Distribution,
+    pub zones: CrushingZones,
+    pub selection: Selection,
+    pub breakage: Breakage,
+    /// `breakage` holds the default parameters, whose stated ε range applies (MODEL.md §6).
+    pub default_breakage: bool,
+    pub pressure: PressureLaw,
+    /// Bulk density of the compressed beds (kg/m³), > 0: the mass per stroke of the t10 law.
+    pub bulk_density: f64,
+    /// Mass throughput (kg/s), > 0: gives the specific energies.
+    pub throughput: Option<f64>,
 }
 
-impl ChamberPeriod {
-    /// Zones of `chamber` over one period `period` (s) of the input's trajectory, the beds pressed
-    /// by `law`; `gravity` is the fall acceleration (m/s²), `profile_levels` the heights of the
-    /// gap profile. Field paths
-    /// are relative to the chamber (`sectors`, `mantle`, `feed_level`, …), as
-    /// [`ChamberCycle::new`] gives them.
-    pub fn new(
-        input: &CycleInput,
-        chamber: &Chamber,
-        period: f64,
-        gravity: f64,
-        profile_levels: usize,
-        law: &PressureLaw,
-    ) -> Result<Self, ValidationError> {
-        let intervals = ((period / input.time.step) * (1.0 - 1e-9)).ceil();
-        let m = if intervals.is_finite() {
-            (intervals as usize).clamp(MIN_PERIOD_INTERVALS, MAX_PERIOD_INTERVALS)
-        } else {
-            MAX_PERIOD_INTERVALS
+/// Where the zones of a crushing section come from.
+#[derive(Debug, Clone)]
+pub enum CrushingZones {
+    /// Given by hand (1 to 1000, feed end first).
+    ByHand(Vec<Zone>),
+    /// From the liner geometry and the mantle motion over one period (MODEL.md §7).
+    Chamber(ChamberInput),
+}
+
+/// A crushing chamber and the settings of its zone stacking and capacity.
+#[derive(Debug, Clone)]
+pub struct ChamberInput {
+    pub chamber: Chamber,
+    /// Fall acceleration of the zone stacking (m/s²).
+    pub gravity: f64,
+    /// Heights of the reported gap profile.
+    pub profile_levels: usize,
+    /// Bulk density of the discharged material (kg/m³), for the capacity.
+    pub bulk_density: f64,
+}
+
+/// One leg's columns: the kinematics plus the actuator force and power. With a `crushing`
+/// section `force` and `power` are the loaded ones (crushing wrench applied) and the no-load
+/// ones follow as `force_no_load`, `power_no_load`; without it they are the no-load ones.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct CycleLeg {
+    #[serde(flatten)]
+    pub forces: LegDynamics,
+    /// Actuator force without the crushing load (N); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub force_no_load: Option<Vec<f64>>,
+    /// Actuator power without the crushing load (W); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub power_no_load: Option<Vec<f64>>,
+}
+
+/// The crushing wrench on the mantle per sample: the force of the bed on the mantle and its
+/// moment about O1, base frame (the external wrench of MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct WrenchSeries {
+    /// Force x (N).
+    pub fx: Vec<f64>,
+    /// Force y (N).
+    pub fy: Vec<f64>,
+    /// Force z (N).
+    pub fz: Vec<f64>,
+    /// Moment about O1, x (N·m).
+    pub nx: Vec<f64>,
+    /// Moment about O1, y (N·m).
+    pub ny: Vec<f64>,
+    /// Moment about O1, z (N·m).
+    pub nz: Vec<f64>,
+}
+
+impl WrenchSeries {
+    /// The wrench of `load`, every `every`-th sample.
+    fn new(load: &CrushingLoad, every: usize) -> Self {
+        let c = |f: &dyn Fn(usize) -> f64| (0..load.force.len()).step_by(every.max(1)).map(f).collect::<Vec<f64>>();
+        Self {
+            fx: c(&|k| load.force[k].x),
+            fy: c(&|k| load.force[k].y),
+            fz: c(&|k| load.force[k].z),
+            nx: c(&|k| load.moment[k].x),
+            ny: c(&|k| load.moment[k].y),
+            nz: c(&|k| load.moment[k].z),
+        }
+    }
+}
+
+/// Energy of a cycle (MODEL.md §5, §7; seed eq. 53 E = E1 + E0). The `no_load_*` fields are
+/// integrals over the analysed interval of the no-load forces; `no_load_per_cycle`, `crushing`
+/// and `total` are per cycle (one period T = 2π/ω).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct CycleEnergy {
+    #[serde(flatten)]
+    pub no_load: NoLoadEnergy,
+    /// Period T = 2π/ω of the trajectory (s); absent when it is not periodic.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub period: Option<f64>,
+    /// E0 per cycle (J): `no_load × period / integrated_time`; absent when the trajectory is not periodic or nothing was integrated.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub no_load_per_cycle: Option<f64>,
+    /// Crushing energy E1 per cycle (J): from the chamber's pressure integral with a `crushing.chamber`, else `size_reduction.energy.crushing_per_cycle`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub crushing: Option<f64>,
+    /// Total energy per cycle (J): what the actuators draw, per `total_basis`. With a `crushing.chamber`
+    /// (`loaded_actuators`): ∫ Σ (P_i⁺ − η P_i⁻) dt per cycle with the loaded forces (MODEL.md §5), which
+    /// exceeds E1 + E0 when η < 1; with zones by hand there are no loaded forces (`crushing_plus_no_load`): E1 + E0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub total: Option<f64>,
+    /// What `total` holds: `loaded_actuators` or `crushing_plus_no_load`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub total_basis: Option<TotalBasis>,
+    /// E1 + E0 per cycle (J) = `crushing + no_load_per_cycle`, the seed's decomposition (eq. 53).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub crushing_plus_no_load: Option<f64>,
+    /// Loaded actuator energy per cycle (J): `loaded × period / integrated_time`; with a `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub loaded_per_cycle: Option<f64>,
+    /// Crushing power E1/T (W).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub crushing_power: Option<f64>,
+    /// Total power `total`/T (W).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub total_power: Option<f64>,
+    /// Specific crushing energy E1/T / throughput (kWh/t), the throughput per `throughput_basis`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub specific_energy: Option<f64>,
+    /// Which throughput `specific_energy` divides by: `request` (`crushing.throughput`) or `capacity` (`chamber.capacity.mass_flow`, a chamber without a throughput); absent without either.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub throughput_basis: Option<ThroughputBasis>,
+    /// Net work of the actuators with the crushing load over the analysed interval, ∫ Σ P_i dt (J); with a crushing section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub loaded_net: Option<f64>,
+    /// Loaded work of actuators that cannot regenerate, ∫ Σ max(P_i, 0) dt (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub loaded_motoring: Option<f64>,
+    /// Loaded work the actuators absorb, ∫ Σ max(−P_i, 0) dt (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub loaded_braking: Option<f64>,
+    /// Loaded energy ∫ Σ (P_i⁺ − η P_i⁻) dt over the analysed interval (J), η = `regeneration_efficiency`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub loaded: Option<f64>,
+}
+
+/// What `energy.total` holds (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TotalBasis {
+    /// ∫ Σ (P_i⁺ − η P_i⁻) dt per cycle with the loaded forces (a `crushing.chamber`).
+    LoadedActuators,
+    /// E1 + E0 (zones by hand: no loaded forces).
+    CrushingPlusNoLoad,
+}
+
+/// Where the throughput of the per-tonne figures comes from (MODEL.md §7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ThroughputBasis {
+    /// The request's `crushing.throughput`.
+    Request,
+    /// The chamber's capacity, `chamber.capacity.mass_flow` (no throughput in the request).
+    Capacity,
+}
+
+impl CycleEnergy {
+    /// The no-load energy `no_load` and, beside loaded forces, the `loaded` one over the analysed
+    /// interval, with their per-cycle values for a period `period` (s).
+    fn new(no_load: NoLoadEnergy, loaded: Option<NoLoadEnergy>, period: Option<f64>) -> Self {
+        let per_cycle =
+            |e: &NoLoadEnergy| period.filter(|_| e.integrated_time > 0.0).map(|t| e.no_load * t / e.integrated_time);
+        Self {
+            period,
+            no_load_per_cycle: per_cycle(&no_load),
+            crushing: None,
+            total: None,
+            total_basis: None,
+            crushing_plus_no_load: None,
+            loaded_per_cycle: loaded.as_ref().and_then(per_cycle),
+            crushing_power: None,
+            total_power: None,
+            specific_energy: None,
+            throughput_basis: None,
+            loaded_net: loaded.map(|e| e.no_load_net),
+            loaded_motoring: loaded.map(|e| e.no_load_motoring),
+            loaded_braking: loaded.map(|e| e.no_load_braking),
+            loaded: loaded.map(|e| e.no_load),
+            no_load,
+        }
+    }
+
+    /// Add the crushing energy E1 per cycle (J) and what follows from it: total, powers and,
+    /// with a throughput (kg/s) and where it comes from, the specific energy.
+    fn with_crushing(mut self, e1: f64, throughput: Option<(f64, ThroughputBasis)>) -> Self {
+        self.crushing = Some(e1);
+        self.crushing_plus_no_load = self.no_load_per_cycle.map(|e0| e1 + e0);
+        // MODEL.md §5: the total is what the actuators draw under load, where there are loaded forces.
+        (self.total, self.total_basis) = match self.loaded_per_cycle {
+            Some(loaded) => (Some(loaded), Some(TotalBasis::LoadedActuators)),
+            None => (self.crushing_plus_no_load, self.crushing_plus_no_load.map(|_| TotalBasis::CrushingPlusNoLoad)),
         };
-        // Stacking evaluates up to 2·MAX_ZONES heights and the profile its levels, each over every
-        // sector and sample; refuse up front what would exceed the chamber's work cap.
-        let work = (m + 1) as f64 * chamber.sectors as f64 * (profile_levels + 2 * MAX_ZONES) as f64;
-        if work > MAX_NODE_EVALUATIONS as f64 {
-            return Err(ValidationError::new(
-                "sectors",
+        if let Some(t) = self.period {
+            self.crushing_power = Some(e1 / t);
+            self.total_power = self.total.map(|total| total / t);
+            // J/kg / 3600 = kWh/t.
+            self.specific_energy = throughput.map(|(q, _)| e1 / t / q / 3600.0);
+            self.throughput_basis = throughput.map(|(_, basis)| basis);
+        }
+        self
+    }
+
+    /// Every number, for the finiteness check.
+    fn numbers(&self) -> impl Iterator<Item = f64> {
+        [
+            self.period,
+            self.no_load_per_cycle,
+            self.crushing,
+            self.total,
+            self.crushing_plus_no_load,
+            self.loaded_per_cycle,
+            self.crushing_power,
+            self.total_power,
+            self.specific_energy,
+            self.loaded_net,
+            self.loaded_motoring,
+            self.loaded_braking,
+            self.loaded,
+        ]
+        .into_iter()
+        .flatten()
+    }
+}
+
+/// Everything about one cycle (the answer of `/v1/cycle`, the dashboard endpoint): what
+/// `/v1/dynamics` returns, with the forces loaded by the crushing section when one is given,
+/// plus the size reduction, the chamber and the energy per cycle. Every array has one value per
+/// returned sample of `t`; a field is absent when `output.fields` leaves it out.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(as = CycleResponse)]
+pub struct CycleReport {
+    #[serde(flatten)]
+    pub columns: ForceColumns<CycleLeg>,
+    /// Total actuator power without the crushing load (W); present with a `crushing` section.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub power_no_load: Vec<f64>,
+    /// Crushing wrench per sample; present with a `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub crushing_wrench: Option<WrenchSeries>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub energy: Option<CycleEnergy>,
+    /// Extremes and warnings of the (loaded, with a crushing section) forces.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub summary: Option<DynamicsSummary>,
+    /// The size reduction of the `crushing` section (zones by hand or from the chamber).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub size_reduction: Option<SizeReductionReport>,
+    /// The chamber report of `crushing.chamber`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub chamber: Option<ChamberReport>,
+}
+
+/// How well the chamber's sectors resolve the crushing load (MODEL.md §7 "Azimuth quadrature"):
+/// the same cycle with the load at half the sectors, and the Richardson estimate of the
+/// second-order azimuth error of `summary.force_peak_abs`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct LoadResolution {
+    /// `summary.force_peak_abs` with the load on every other sector node, i.e. at half the
+    /// sectors (N).
+    pub force_peak_abs_half_sectors: f64,
+    /// Estimated azimuth error of `summary.force_peak_abs` (N): `|peak − peak at half the
+    /// sectors| / 3`, Richardson for a second-order rule.
+    pub force_peak_error: f64,
+    /// `force_peak_error / force_peak_abs` (dimensionless); above [`MAX_PEAK_ERROR`] (0.01) the
+    /// answer warns `load_under_resolved`.
+    pub force_peak_relative_error: f64,
+}
+
+/// Largest estimated relative azimuth error of the peak force without a `load_under_resolved`
+/// warning (dimensionless).
+pub const MAX_PEAK_ERROR: f64 = 0.01;
+
+impl LoadResolution {
+    /// From the peak at the chamber's sectors and at half of them (N).
+    pub fn new(peak: f64, half_sectors: f64) -> Self {
+        // Second order: e(h) ≈ C h², so e(h) ≈ (P(h) − P(2h)) / (2² − 1).
+        let error = (peak - half_sectors).abs() / 3.0;
+        let relative = if peak > 0.0 { error / peak } else { 0.0 };
+        Self { force_peak_abs_half_sectors: half_sectors, force_peak_error: error, force_peak_relative_error: relative }
+    }
+
+    /// The `load_under_resolved` warning when the estimate exceeds [`MAX_PEAK_ERROR`].
+    fn warning(&self, sectors: usize) -> Option<Warning> {
+        (self.force_peak_relative_error > MAX_PEAK_ERROR).then(|| {
+            Warning::remark(
+                WarningCode::LoadUnderResolved,
                 format!(
-                    "{} samples per period × {} sectors × up to {} heights = {work:e} gap evaluations; at most \
-                     {MAX_NODE_EVALUATIONS} are allowed: use fewer sectors or profile levels, or a coarser time step",
-                    m + 1,
-                    chamber.sectors,
-                    profile_levels + 2 * MAX_ZONES
+                    "the peak actuator force has an estimated azimuth error of {:.3e} N ({:.2} %) at {sectors} sectors \
+                     (the same cycle at half the sectors peaks at {:.6e} N): raise crushing.chamber.sectors",
+                    self.force_peak_error,
+                    100.0 * self.force_peak_relative_error,
+                    self.force_peak_abs_half_sectors
                 ),
-            ));
-        }
-        let t0 = input.time.start;
-        let times: Vec<f64> = (0..=m).map(|i| t0 + period * i as f64 / m as f64).collect();
-        let poses: Vec<PoseState> = times.iter().map(|&t| input.trajectory.state(t)).collect();
-        let motion = CycleMotion::new(&times, &poses, period).map_err(|e| e.at("motion"))?;
-        let cycle = ChamberCycle::with_pressure(chamber, &motion, gravity, profile_levels, law)?;
-        Ok(Self { period, motion, cycle })
-    }
-
-    /// The crushing wrench at every sample of the analysis grid (and E1), the beds pressed by
-    /// `law` at the zones' feed spreads `spreads` (one per zone, or empty). Field paths relative
-    /// to the chamber; the time grid's size error names `step` under `time` (see [`LoadError`]).
-    pub fn load(
-        &self,
-        input: &CycleInput,
-        chamber: &Chamber,
-        law: &PressureLaw,
-        spreads: &[f64],
-    ) -> Result<CrushingLoad, LoadError> {
-        let n = input.time.count;
-        if n + 2 > MAX_CYCLE_SAMPLES {
-            return Err(LoadError::Grid(ValidationError::new(
-                "step",
-                format!("the crushing load is evaluated at every sample: at most {} samples with a crushing chamber, got {n}", MAX_CYCLE_SAMPLES - 2),
-            )));
-        }
-        let mut times: Vec<f64> = input.time.times().collect();
-        // CycleMotion wants samples spanning a period; a shorter analysis interval is padded up
-        // to t0 + T with two samples whose wrench is dropped again below.
-        let (first, last) = (times[0], times[n - 1]);
-        let step = if n > 1 { (last - first) / (n - 1) as f64 } else { 0.0 };
-        if n < 3 || last - first + step < self.period {
-            let end = first + self.period;
-            times.extend([last + 0.5 * (end - last), end]);
-        }
-        let poses: Vec<PoseState> = times.iter().map(|&t| input.trajectory.state(t)).collect();
-        let motion = CycleMotion::new(&times, &poses, self.period).map_err(|e| LoadError::Chamber(e.at("motion")))?;
-        let mut load = CrushingLoad::new(chamber, &motion, &self.cycle, law, spreads).map_err(LoadError::Chamber)?;
-        load.times.truncate(n);
-        load.force.truncate(n);
-        load.moment.truncate(n);
-        load.half_force.truncate(n);
-        load.half_moment.truncate(n);
-        Ok(load)
+            )
+        })
     }
 }
 
-/// Why the load could not be evaluated: an error of the chamber or of the request's time grid.
-#[derive(Debug, Clone, PartialEq)]
-pub enum LoadError {
-    /// Field path relative to the chamber.
-    Chamber(ValidationError),
-    /// Field path relative to `time`.
-    Grid(ValidationError),
+impl CycleReport {
+    /// The forces reported as `force` (loaded when `no_load` is given) and, beside loaded ones,
+    /// the no-load run; `period` is T (s) when periodic. Both runs kept what the spec returns.
+    fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>) -> Self {
+        let DynamicsSeries { columns, energy, summary } = main;
+        let (legs_no_load, power_no_load, loaded_energy, no_load_energy) = match no_load {
+            // The no-load fields report the no-load run; the loaded ones the main run.
+            Some(n) => (Some(n.columns.legs), n.columns.power, energy, n.energy),
+            None => (None, Vec::new(), None, energy),
+        };
+        let mut extra = legs_no_load.map(Vec::into_iter);
+        let legs = (columns.legs.into_iter())
+            .map(|l| {
+                let (force_no_load, power_no_load) = match extra.as_mut().and_then(Iterator::next) {
+                    Some(n) => (Some(n.force), Some(n.power)),
+                    None => (None, None),
+                };
+                CycleLeg { forces: l, force_no_load, power_no_load }
+            })
+            .collect();
+        let ForceColumns { t, pose, jacobian_condition, force_valid, power, .. } = columns;
+        Self {
+            columns: ForceColumns { t, pose, legs, jacobian_condition, force_valid, power },
+            power_no_load,
+            crushing_wrench: None,
+            energy: no_load_energy.map(|e| CycleEnergy::new(e, loaded_energy, period)),
+            summary,
+            size_reduction: None,
+            chamber: None,
+        }
+    }
+
+    /// Every number of the crushing section (energy, wrench, chamber) finite, via [`check_finite`].
+    fn check_finite(&self) -> Result<(), EngineError> {
+        let mut numbers: Vec<f64> = self.energy.iter().flat_map(CycleEnergy::numbers).collect();
+        if let Some(w) = &self.crushing_wrench {
+            for c in [&w.fx, &w.fy, &w.fz, &w.nx, &w.ny, &w.nz] {
+                numbers.extend_from_slice(c);
+            }
+        }
+        if let Some(c) = &self.chamber {
+            numbers.extend(c.numbers());
+        }
+        if let Some(r) = self.summary.as_ref().and_then(|s| s.load_resolution.as_ref()) {
+            numbers.extend([r.force_peak_abs_half_sectors, r.force_peak_error, r.force_peak_relative_error]);
+        }
+        check_finite("crushing results", &numbers, &[])
+    }
 }
 
-/// The crushing wrench series as the external wrench of the dynamics (MODEL.md §4).
-pub fn wrenches(load: &CrushingLoad) -> Vec<Wrench> {
-    as_wrenches(&load.force, &load.moment)
+/// The cycle use case: kinematics and forces over the grid, and with a crushing section the size
+/// reduction and, from a chamber, the crushing load on the forces; what `spec` selects is
+/// returned.
+pub fn run_cycle(
+    input: &CycleInput,
+    crushing: Option<&CrushingInput>,
+    spec: &OutputSpec,
+) -> Result<CycleReport, EngineError> {
+    let Some(crushing) = crushing else {
+        return Ok(CycleReport::new(run_dynamics(input, None, spec)?, None, period(input)));
+    };
+    let period = crushing_period(input)?;
+    let frequency = Some(1.0 / period);
+    // Errors of the zones name them (`at_zones`), the rest the crushing section.
+    let run_size_reduction = |zones, at_zones: fn(ValidationError) -> ValidationError, throughput: Option<f64>| {
+        let c = crushing;
+        let invalid = |e: ValidationError| match e.field.is_under(&FieldPath::name("zones")) {
+            true => at_zones(e),
+            false => e.at("crushing"),
+        };
+        let model = SizeReduction::new(c.classes.clone(), c.feed.clone(), zones, c.selection, c.breakage, c.pressure)
+            .and_then(|m| m.with_bulk_density(c.bulk_density))
+            .map_err(invalid)?;
+        size_reduction(model, None, frequency, c.default_breakage, throughput).map_err(|e| match e {
+            EngineError::Invalid(v) => EngineError::Invalid(invalid(v)),
+            other => other,
+        })
+    };
+    let requested = crushing.throughput.map(|q| (q, ThroughputBasis::Request));
+    let (mut report, crushing_energy, size_reduction, throughput) = match &crushing.zones {
+        CrushingZones::ByHand(zones) => {
+            // Hand zones have no capacity: only the request's throughput (MODEL.md §7).
+            let size_reduction = run_size_reduction(zones.clone(), |e| e.at("crushing"), crushing.throughput)?;
+            let report = CycleReport::new(run_dynamics(input, None, spec)?, None, Some(period));
+            (report, size_reduction.energy.crushing_per_cycle, size_reduction, requested)
+        }
+        CrushingZones::Chamber(chamber_input) => {
+            let chamber = &chamber_input.chamber;
+            let law = &crushing.pressure;
+            let GeometryZones { period: chamber_period, zones, mut remarks } =
+                geometry_zones(input, chamber_input, period, law)?;
+            // The capacity needs the zones only; it is the throughput when the request has none.
+            let capacity =
+                Flow::new(chamber, &chamber_period.motion, &chamber_period.cycle, period, chamber_input.bulk_density)
+                    .map_err(|e| e.at("crushing.chamber"))?;
+            let throughput = requested.or(Some((capacity.mass_flow, ThroughputBasis::Capacity)));
+            let mut size_reduction = run_size_reduction(zones, geometry_zone_error, throughput.map(|(q, _)| q))?;
+            size_reduction.warnings.append(&mut remarks);
+            let spreads: Vec<f64> = size_reduction.zones.iter().map(|z| z.feed_sigma).collect();
+            let load = chamber_period.load(input, chamber, law, &spreads).map_err(|e| match e {
+                LoadError::Chamber(v) => v.at("crushing.chamber"),
+                LoadError::Grid(v) => v.at("time"),
+            })?;
+            let (forces, no_load, half_peak) =
+                run_loaded_dynamics_with_reference(input, &wrenches(&load), &half_sector_wrenches(&load), spec)?;
+            let capacity = capacity.with_energy(load.energy, period);
+            let mut report = CycleReport::new(forces, Some(no_load), Some(period));
+            report.crushing_wrench = spec.crushing_wrench.then(|| WrenchSeries::new(&load, spec.every));
+            if let Some(summary) = report.summary.as_mut() {
+                let resolution = LoadResolution::new(summary.force_peak_abs, half_peak);
+                summary.kinematics.warnings.extend(resolution.warning(chamber.sectors));
+                summary.load_resolution = Some(resolution);
+            }
+            report.chamber = spec.chamber.then(|| {
+                ChamberReport::new(
+                    chamber,
+                    &chamber_period,
+                    &load,
+                    &capacity,
+                    chamber_input.bulk_density,
+                    crushing.throughput,
+                )
+            });
+            (report, load.energy, size_reduction, throughput)
+        }
+    };
+    report.energy = report.energy.map(|e| e.with_crushing(crushing_energy, throughput));
+    report.size_reduction = spec.size_reduction.then_some(size_reduction);
+    report.check_finite()?;
+    Ok(report)
 }
 
-/// The same load at half the sectors (MODEL.md §7 "Azimuth quadrature"), for the error estimate.
-pub fn half_sector_wrenches(load: &CrushingLoad) -> Vec<Wrench> {
-    as_wrenches(&load.half_force, &load.half_moment)
+/// The period T (s) of a cycle with a crushing section: E1 is per cycle, so the trajectory must
+/// be periodic (field `crushing`).
+pub fn crushing_period(input: &CycleInput) -> Result<f64, ValidationError> {
+    period(input).ok_or_else(|| {
+        ValidationError::new(
+            "crushing",
+            "crushing energy is per cycle: the trajectory must be periodic (harmonic with ω > 0, gyration with ω ≠ 0, \
+             or a periodic sample table)",
+        )
+    })
 }
 
-fn as_wrenches(force: &[Vec3], moment: &[Vec3]) -> Vec<Wrench> {
-    force.iter().zip(moment).map(|(f, n)| Wrench { force: *f, moment: *n }).collect()
+/// A chamber's size-reduction zones over one period of the trajectory (MODEL.md §7 → §6).
+#[derive(Debug, Clone)]
+pub struct GeometryZones {
+    /// The chamber over the period: motion and chamber zones (for the load and the capacity).
+    pub period: ChamberPeriod,
+    /// The size-reduction zones, feed end first.
+    pub zones: Vec<Zone>,
+    /// `closed_gap_limited` remarks, one per zone concerned.
+    pub remarks: Vec<Warning>,
 }
 
-/// Period of the trajectory (s), when it is periodic.
-pub fn period(input: &CycleInput) -> Option<f64> {
-    input.trajectory.omega().map(|w| TAU / w)
+impl GeometryZones {
+    /// The cycle frequency 1/T (Hz) the zones' strokes are counted over.
+    pub fn frequency(&self) -> f64 {
+        1.0 / self.period.period
+    }
+}
+
+/// The zones of `chamber` over one period `period` (s) of the input's trajectory, the beds
+/// pressed by `law` (their ε_k are energy-equivalent under it): what `/v1/cycle` runs the size
+/// reduction over. Field paths from the cycle request's root (`crushing.chamber…`).
+pub fn geometry_zones(
+    input: &CycleInput,
+    chamber: &ChamberInput,
+    period: f64,
+    law: &PressureLaw,
+) -> Result<GeometryZones, ValidationError> {
+    let chamber_period =
+        ChamberPeriod::new(input, &chamber.chamber, period, chamber.gravity, chamber.profile_levels, law)
+            .map_err(|e| e.at("crushing.chamber"))?;
+    let mut remarks = Vec::new();
+    let zones = chamber_zones(&chamber_period, &mut remarks).map_err(geometry_zone_error)?;
+    Ok(GeometryZones { period: chamber_period, zones, remarks })
+}
+
+/// An error of a geometry-derived zone (`zones[k].…`) names the chamber: there is no `zones`
+/// field (`crushing.chamber`, the reason saying which zone).
+pub fn geometry_zone_error(e: ValidationError) -> ValidationError {
+    if e.is_cancelled() {
+        return e;
+    }
+    ValidationError::new("crushing.chamber", format!("geometry-derived {}: {}", e.field, e.reason))
+}
+
+/// The zones of a chamber as size-reduction zones (MODEL.md §7 → §6): ε_k, the normal closed gap
+/// at the compression height (the selection scale), b_k = open volume per area, A_k, the strokes
+/// per period and the share of the stream. A closed gap above b_k (a nearly still gap) is
+/// limited to b_k, with a warning. Field paths `zones[k].…`.
+fn chamber_zones(period: &ChamberPeriod, warnings: &mut Vec<Warning>) -> Result<Vec<Zone>, ValidationError> {
+    (period.cycle.zones.iter().enumerate())
+        .map(|(k, z)| {
+            let b = z.open_volume_per_area();
+            if z.closed_gap > b {
+                warnings.push(Warning::remark(
+                    WarningCode::ClosedGapLimited,
+                    format!(
+                        "zone {}: the closed gap {:.4e} m exceeds the open bed volume per area {:.4e} m; the selection uses the latter",
+                        k + 1,
+                        z.closed_gap,
+                        b
+                    ),
+                ).about([(k + 1).to_string()]));
+            }
+            // A zone that never closes has no strokes; it breaks nothing and takes no energy.
+            let strokes = if z.strokes > 0.0 { z.strokes } else { 1.0 };
+            Zone::new(z.epsilon, z.closed_gap.min(b), b, z.area)
+                .and_then(|zone| zone.with_strokes_and_share(strokes, z.share))
+                .map_err(|e| e.at(FieldPath::name("zones").item(k)))
+        })
+        .collect()
 }

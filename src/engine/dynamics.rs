@@ -8,7 +8,7 @@ use utoipa::ToSchema;
 
 use super::blocks::{for_each_block, OutputSpec};
 use super::columns::{self, ColumnPool, Steps};
-use super::crushing::LoadResolution;
+use super::cycle::LoadResolution;
 use super::kinematics::{for_each_batch, Batch, KinematicsBlock, KinematicsReducer, Occurrences};
 use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
 use super::{KinematicsSummary, LegSeries, PoseSeries};

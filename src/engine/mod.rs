@@ -5,9 +5,9 @@
 
 mod blocks;
 pub mod calibration;
+mod chamber_cycle;
 mod chamber_report;
 mod columns;
-mod crushing;
 mod cycle;
 mod dynamics;
 mod kinematics;
@@ -20,7 +20,7 @@ mod warning;
 
 pub use blocks::{OutputSpec, BLOCK_SAMPLES};
 pub use chamber_report::{CapacityReport, ChamberReport, ChamberZones, GapProfile};
-pub use crushing::{
+pub use cycle::{
     crushing_period, geometry_zone_error, geometry_zones, run_cycle, ChamberInput, CrushingInput, CrushingZones,
     CycleEnergy, CycleLeg, CycleReport, GeometryZones, LoadResolution, ThroughputBasis, TotalBasis, WrenchSeries,
     MAX_PEAK_ERROR,
@@ -30,7 +30,7 @@ pub use size_reduction::{
 };
 
 pub use crate::model::progress;
-pub use cycle::{
+pub use chamber_cycle::{
     half_sector_wrenches, period, wrenches, ChamberPeriod, LoadError, MAX_PERIOD_INTERVALS, MIN_PERIOD_INTERVALS,
 };
 pub use dynamics::{

@@ -13,7 +13,7 @@ use crate::engine::{EngineError, ForwardKinematicsError, IgnoredFields, Warning}
 use crate::engine::{SizeReductionReport, WorkspaceReport};
 use crate::model::math::Vec3;
 use crate::model::trajectory::OmegaChoice;
-use crate::model::validation::{finite_slice, ValidationError};
+use crate::model::validation::{finite_slice, FieldPath, ValidationError};
 
 /// `POST /v1/kinematics`, answered as JSON.
 pub fn kinematics(
@@ -80,7 +80,7 @@ pub fn trajectory_fit(
         }
     };
     let report = fit_trajectory(&t, &pose, request.order, choice, relative).map_err(|e| match e {
-        EngineError::Invalid(v) if v.field.starts_with('t') => RequestError::Invalid(v.at("samples")),
+        EngineError::Invalid(v) if v.field.is_under(&FieldPath::name("t")) => RequestError::Invalid(v.at("samples")),
         other => other.into(),
     })?;
     let mut response = FitResponse::new(report);

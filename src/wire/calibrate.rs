@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::cycle::{ChamberDto, CrushingDto};
+use super::crushing::{ChamberDto, CrushingDto};
 use super::size_reduction::{laws_to_model, zones_to_model};
 use super::{clip, BreakageDto, CycleRequest, FeedDto, FractionUnitDto, PressureDto, SelectionDto, ZoneDto};
 use crate::engine::calibration::{
@@ -16,7 +16,7 @@ use crate::engine::calibration::{
 use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::{Distribution, FractionUnit, SizeClasses};
-use crate::model::validation::{positive, ValidationError};
+use crate::model::validation::{positive, FieldPath, ValidationError};
 
 /// A calibration: surveys to fit, optional surveys to validate, start values and the names of
 /// the parameters to fit.
@@ -280,7 +280,7 @@ impl SurveyDto {
         };
         let mut survey = Survey::new(name, classes, feed, zones, product, energy, throughput, frequency, weight)
             .map_err(|mut e| {
-                if e.field == "cycle_frequency" {
+                if e.field == FieldPath::name("cycle_frequency") {
                     e.field = frequency_field.into();
                 }
                 e
@@ -368,12 +368,12 @@ impl CalibrateRequest {
             breakage: b.to_model().map_err(|e| e.at("breakage"))?,
             pressure: PressureLaw::new(p.k1, p.k2, p.k_sigma).map_err(|e| e.at("pressure"))?,
         };
-        let convert = |list: &[SurveyDto], label: &str, name: &str| {
+        let convert = |list: &[SurveyDto], label: &'static str, name: &str| {
             list.iter()
                 .enumerate()
                 .map(|(i, s)| {
                     s.to_model(format!("{name} {}", i + 1), &start, max_samples)
-                        .map_err(|e| e.at(&format!("{label}[{i}]")))
+                        .map_err(|e| e.at(FieldPath::name(label).item(i)))
                 })
                 .collect::<Result<Vec<_>, _>>()
         };

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::request::DesignDto;
+use super::cycle::DesignDto;
 use crate::engine::DEFAULT_MAX_CONDITION;
 use crate::model::design::Design;
 use crate::model::forward_kinematics::{FkOptions, DEFAULT_FK_ITERATIONS, DEFAULT_FK_TOLERANCE};

@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::cycle::ChamberDto;
-use super::request::{DesignDto, LegModelDto};
+use super::crushing::ChamberDto;
+use super::cycle::{DesignDto, LegModelDto};
 use crate::engine::monitor::{
     MeasuredChunk, MonitorOptions, MonitorSetup, DEFAULT_EVENT_FACTOR, DEFAULT_EVENT_WINDOW, DEFAULT_MAX_EVENT_SAMPLES,
     DEFAULT_SMOOTHING_ORDER, DEFAULT_SMOOTHING_WINDOW,

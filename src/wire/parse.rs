@@ -25,8 +25,8 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<Parsed<T>, Reques
         serde_path_to_error::deserialize(ignoring)
     };
     let value = value.map_err(|e| {
-        let field = e.path().to_string();
-        let field = if field == "." { String::new() } else { field };
+        // The root has no segments (serde_path_to_error writes it ".").
+        let field = if e.path().iter().next().is_none() { String::new() } else { e.path().to_string() };
         let inner = e.into_inner();
         let message = inner.to_string();
         // A number too large for f64 (1e999) is a syntax error to serde_json, but to the user it

@@ -144,7 +144,7 @@ impl RequestError {
         let (field, reason) = match self {
             RequestError::Shape { field, reason } => (Some(field.clone()), Some(reason.clone())),
             RequestError::Invalid(e) | RequestError::Unanalysable(EngineError::Invalid(e)) => {
-                (Some(e.field.clone()), Some(e.reason.clone()))
+                (Some(e.field.to_string()), Some(e.reason.clone()))
             }
             _ => (None, None),
         };

@@ -11,7 +11,7 @@ use crate::model::comminution::selection::Compression;
 use crate::model::comminution::{
     sqrt2_series, Breakage, Distribution, FractionUnit, Selection, SizeClasses, SizeLaw, SizeReduction, Zone, MAX_ZONES,
 };
-use crate::model::validation::{positive, ValidationError};
+use crate::model::validation::{positive, FieldPath, ValidationError};
 
 /// A size-reduction analysis: the feed passes the zones in order (feed end first).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -376,7 +376,7 @@ pub(super) fn zones_to_model(zones: &[ZoneDto]) -> Result<Vec<Zone>, ValidationE
         .map(|(k, z)| {
             Zone::new(z.compression_ratio, z.closed_gap, z.bed_height, z.area)
                 .and_then(|zone| zone.with_strokes_and_share(z.strokes.unwrap_or(1.0), z.share.unwrap_or(1.0)))
-                .map_err(|e| e.at(&format!("zones[{k}]")))
+                .map_err(|e| e.at(FieldPath::name("zones").item(k)))
         })
         .collect()
 }

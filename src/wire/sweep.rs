@@ -14,7 +14,7 @@ use super::{parse_json, CycleRequest, OutputDto};
 use crate::config::Limits;
 use crate::engine::sweep::{Axis, Combine, Constraint, Goal, Objective, PointOutcome, Sense, Sweep};
 use crate::engine::EngineError;
-use crate::model::validation::ValidationError;
+use crate::model::validation::{FieldPath, ValidationError};
 
 /// A design study: the base cycle request evaluated at every point of the axes.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
@@ -158,7 +158,7 @@ impl SweepRequest {
             .axes
             .iter()
             .enumerate()
-            .map(|(k, a)| a.to_model(limits.max_sweep_points).map_err(|e| e.at(&format!("axes[{k}]"))))
+            .map(|(k, a)| a.to_model(limits.max_sweep_points).map_err(|e| e.at(FieldPath::name("axes").item(k))))
             .collect::<Result<Vec<_>, _>>()?;
         let objective = self.objective.as_ref().map(|o| o.to_model().map_err(|e| e.at("objective"))).transpose()?;
         let mut base: Value = serde_json::from_str(self.base.get())

@@ -159,8 +159,7 @@ impl SamplesDto {
 
 /// `pose[k][j]` / `t[k]` of a CSV become `csv` with the data row number (header is row 0).
 fn csv_row_error(e: ValidationError) -> ValidationError {
-    let row = e.field.split(['[', ']']).nth(1).and_then(|k| k.parse::<usize>().ok());
-    match row {
+    match e.field.first_index() {
         Some(k) => ValidationError::new("csv", format!("data row {}: {}", k + 1, e.reason)),
         None => ValidationError::new("csv", e.reason),
     }

@@ -1,6 +1,9 @@
 //! Helpers shared by the integration tests: the app, requests through `oneshot`, fixtures.
 #![allow(dead_code)]
 
+/// A fixed noise stream for the Monte Carlo tests (fitting).
+pub mod noise;
+
 use axum::body::Body;
 use axum::http::{header, HeaderMap, Request, StatusCode};
 use crusher_cycle::api::app;

@@ -25,7 +25,7 @@
 //! choke zone. Above it the zones are full; at and below it each zone k carries the same mass
 //! flow, filled to `Q / Q_k ≤ 1` (mass conservation from zone to zone).
 //!
-//! **Trends** (tests/chamber.rs): in the mantle-restricted state `Q ∝ Δn · strokes/T`, so
+//! **Trends** (tests/physics/chamber.rs): in the mantle-restricted state `Q ∝ Δn · strokes/T`, so
 //! proportional to the throw and rising with the speed; in the free-fall state `s ∝ 1/ω²` and
 //! `Q ∝ 1/ω`, falling with speed: a maximum between the two (Evertsson's), and a larger CSS
 //! widens every cross-section.

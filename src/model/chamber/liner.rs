@@ -2,7 +2,7 @@
 //! mantle frame, each a polyline of `(z, r)` points with z strictly increasing.
 
 use crate::model::lane::{F64x4, Lane, BATCH};
-use crate::model::validation::{finite, positive, ValidationError};
+use crate::model::validation::{finite, positive, FieldPath, ValidationError};
 
 /// Most points a liner profile may carry: bounds the per-evaluation work (binary search) and the
 /// request size. Real liner drawings need a few dozen.
@@ -50,8 +50,8 @@ impl LinerProfile {
             ));
         }
         for (i, &(z, r)) in points.iter().enumerate() {
-            finite("z", z).map_err(|e| e.at(&format!("[{i}]")))?;
-            positive("r", r).map_err(|e| e.at(&format!("[{i}]")))?;
+            finite("z", z).map_err(|e| e.at(FieldPath::index(i)))?;
+            positive("r", r).map_err(|e| e.at(FieldPath::index(i)))?;
         }
         for (i, pair) in points.windows(2).enumerate() {
             if pair[1].0 <= pair[0].0 {

@@ -12,7 +12,7 @@ use super::classes::{Distribution, SizeClasses};
 use super::selection::Selection;
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::chamber::DEFAULT_BULK_DENSITY;
-use crate::model::validation::{finite, positive, ValidationError};
+use crate::model::validation::{finite, positive, FieldPath, ValidationError};
 /// J/kg per kWh/t: 1 kWh/t = 3.6e6 J / 1000 kg.
 const J_PER_KG_PER_KWH_PER_T: f64 = 3600.0;
 
@@ -183,7 +183,10 @@ impl SizeReduction {
             .enumerate()
             .map(|(k, z)| {
                 if z.compresses() && breakage.t10.is_none() {
-                    breakage.seed_shape(z.compression_ratio).map(Some).map_err(|e| e.at(&format!("zones[{k}]")))
+                    breakage
+                        .seed_shape(z.compression_ratio)
+                        .map(Some)
+                        .map_err(|e| e.at(FieldPath::name("zones").item(k)))
                 } else {
                     Ok(None)
                 }

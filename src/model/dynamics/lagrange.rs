@@ -27,7 +27,7 @@
 //!   seed's `f = J_q^{-T} τ` (eq. 17) is solved as `J_xᵀ f = [F; N] + Σ_i [G_i; R a_i × G_i]`:
 //!   identical where `E` is invertible and free of the Euler-angle singularity at `cos β = 0`.
 //!
-//! tests/dynamics.rs checks this against the seed's form: `M_ek` assembled explicitly from
+//! tests/physics/dynamics.rs checks this against the seed's form: `M_ek` assembled explicitly from
 //! `H`, `T_m`, `M_p` equals the response of `τ` to unit `q̈`, and the power balance
 //! `Σ f_i l̇_i = d/dt(½ q̇ᵀ M_ek q̇ + E_p)` holds along random trajectories.
 

@@ -4,7 +4,7 @@
 use super::spline::{CubicSpline6, SplineEnds};
 use crate::model::math::{Vec3, Vec6};
 use crate::model::pose::{PoseState, POSE_COORDINATES};
-use crate::model::validation::ValidationError;
+use crate::model::validation::{FieldPath, ValidationError};
 
 /// A periodic table must close: `|pose[n−1] − pose[0]|` per coordinate at most this share of
 /// that coordinate's range over the table (plus [`PERIODIC_CLOSURE_ABS`]). Loose enough for
@@ -99,12 +99,10 @@ impl Sampled {
                 SplineEnds::Periodic
             }
         };
-        let spline = CubicSpline6::new(t, pose, ends).map_err(|e| {
+        let spline = CubicSpline6::new(t, pose, ends).map_err(|mut e| {
             // The spline names its values `y`; here they are `pose`.
-            match e.field.strip_prefix('y') {
-                Some(rest) => ValidationError::new(format!("pose{rest}"), e.reason),
-                None => e,
-            }
+            e.field = std::mem::take(&mut e.field).replace_prefix(&FieldPath::name("y"), FieldPath::name("pose"));
+            e
         })?;
         Ok(Self { spline, periodicity })
     }

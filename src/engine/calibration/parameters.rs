@@ -1,0 +1,157 @@
+//! The fittable parameters: one table row each (request name, bounds, validity, typical
+//! scale, the slot in the laws), and the laws they belong to.
+
+use crate::model::chamber::pressure::PressureLaw;
+use crate::model::comminution::selection::{COMPRESSION_EXPONENT_RANGE, COMPRESSION_SCALE_RANGE};
+use crate::model::comminution::{Breakage, Selection};
+use crate::model::validation::ValidationError;
+
+/// A parameter that can be fitted, by its request name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Parameter {
+    Alpha1,
+    Alpha2,
+    K3,
+    A1,
+    A2,
+    A3,
+    A4,
+    K1,
+    K2,
+    KSigma,
+    CompressionScale,
+    CompressionExponent,
+    T10A,
+    T10B,
+}
+
+/// Everything calibration knows about one parameter, in one row of [`TABLE`].
+struct ParameterRow {
+    /// The request name, also the field path of its start value.
+    name: &'static str,
+    /// Default bounds (see [`Parameter::default_bounds`]).
+    bounds: (f64, f64),
+    /// The smallest value the law admits and whether it is itself admissible.
+    validity: Option<(f64, bool)>,
+    /// The typical magnitude when the default is zero or absent (else the default's magnitude).
+    typical_when_no_default: f64,
+    /// Where the parameter lives in the laws (None: the t10 law is absent).
+    slot: fn(&mut Laws) -> Option<&mut f64>,
+}
+
+const NONE: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
+const NON_NEGATIVE: (f64, f64) = (0.0, f64::INFINITY);
+
+/// One row per parameter, in the order of [`Parameter::ALL`]. Default bounds: the literature
+/// ranges of the King/Whiten ramp (α1 0.5–0.95, α2 1.7–3.5, K3 1–3; King 2001); none for
+/// a1..a4 (their admissible region is m > 0 and κ ∈ [0, 1] at every zone of the surveys,
+/// enforced on every step); ≥ 0 for the pressure law; MODEL.md §6's admissible ranges of φ's
+/// constants and of A (a fraction). Validity (MODEL.md §6–7): α1 ≥ 0, α2 > 0, K3 > 0,
+/// k1, k2, kσ ≥ 0; a1..a4 free. The typical magnitude of k1 (default 0) is the linear
+/// coefficient that matches the default k2 ε² at ε = 0.2.
+#[rustfmt::skip]
+const TABLE: [ParameterRow; 14] = [
+    ParameterRow { name: "selection.alpha1", bounds: (0.5, 0.95), validity: Some((0.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.alpha1) },
+    ParameterRow { name: "selection.alpha2", bounds: (1.7, 3.5), validity: Some((0.0, false)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.alpha2) },
+    ParameterRow { name: "selection.k3", bounds: (1.0, 3.0), validity: Some((0.0, false)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.k3) },
+    ParameterRow { name: "breakage.a1", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a1) },
+    ParameterRow { name: "breakage.a2", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a2) },
+    ParameterRow { name: "breakage.a3", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a3) },
+    ParameterRow { name: "breakage.a4", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a4) },
+    ParameterRow { name: "pressure.k1", bounds: NON_NEGATIVE, validity: Some((0.0, true)), typical_when_no_default: 5e7, slot: |l| Some(&mut l.pressure.k1) },
+    ParameterRow { name: "pressure.k2", bounds: NON_NEGATIVE, validity: Some((0.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.pressure.k2) },
+    ParameterRow { name: "pressure.k_sigma", bounds: NON_NEGATIVE, validity: Some((0.0, true)), typical_when_no_default: 1.0, slot: |l| Some(&mut l.pressure.k_sigma) },
+    ParameterRow { name: "selection.compression_scale", bounds: COMPRESSION_SCALE_RANGE, validity: Some((COMPRESSION_SCALE_RANGE.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.compression_scale) },
+    ParameterRow { name: "selection.compression_exponent", bounds: COMPRESSION_EXPONENT_RANGE, validity: Some((COMPRESSION_EXPONENT_RANGE.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.compression_exponent) },
+    ParameterRow { name: "breakage.t10.a", bounds: (0.0, 1.0), validity: Some((0.0, false)), typical_when_no_default: 0.5, slot: |l| l.breakage.t10.as_mut().map(|t| &mut t.a) },
+    ParameterRow { name: "breakage.t10.b", bounds: NON_NEGATIVE, validity: Some((0.0, false)), typical_when_no_default: 1.0, slot: |l| l.breakage.t10.as_mut().map(|t| &mut t.b) },
+];
+
+impl Parameter {
+    /// Every parameter, in the order of the names.
+    pub const ALL: [Parameter; 14] = [
+        Parameter::Alpha1,
+        Parameter::Alpha2,
+        Parameter::K3,
+        Parameter::A1,
+        Parameter::A2,
+        Parameter::A3,
+        Parameter::A4,
+        Parameter::K1,
+        Parameter::K2,
+        Parameter::KSigma,
+        Parameter::CompressionScale,
+        Parameter::CompressionExponent,
+        Parameter::T10A,
+        Parameter::T10B,
+    ];
+
+    fn row(self) -> &'static ParameterRow {
+        &TABLE[self as usize]
+    }
+
+    /// The request name, also the field path of the start value (`selection.alpha1`, …).
+    pub fn name(self) -> &'static str {
+        self.row().name
+    }
+
+    /// The parameter of a request name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Default bounds (the table's literature ranges; none for a1..a4, whose admissible region
+    /// is enforced on every step).
+    pub fn default_bounds(self) -> (f64, f64) {
+        self.row().bounds
+    }
+
+    /// The smallest value the law admits and whether it is itself admissible.
+    pub(super) fn validity(self) -> Option<(f64, bool)> {
+        self.row().validity
+    }
+
+    /// Typical magnitude, the floor of the finite-difference step scale (a parameter at 0 still
+    /// gets a step of its own size): the default's magnitude, or the table's where the default
+    /// is zero or absent.
+    pub(super) fn typical(self) -> f64 {
+        let default = self.get(&Laws::default()).abs();
+        if default > 0.0 && default.is_finite() {
+            default
+        } else {
+            self.row().typical_when_no_default
+        }
+    }
+
+    /// The parameter's value in `laws` (NaN without the t10 law: `Calibration::new` rejects
+    /// fitting it then).
+    pub fn get(self, laws: &Laws) -> f64 {
+        let mut copy = *laws;
+        (self.row().slot)(&mut copy).map_or(f64::NAN, |v| *v)
+    }
+
+    pub(super) fn set(self, laws: &mut Laws, value: f64) {
+        if let Some(slot) = (self.row().slot)(laws) {
+            *slot = value;
+        }
+    }
+}
+
+/// The three laws of the size-reduction model: what calibration fits.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Laws {
+    pub selection: Selection,
+    pub breakage: Breakage,
+    pub pressure: PressureLaw,
+}
+
+impl Laws {
+    /// The laws' own invariants (α1 < α2, K3 > 0, finite a's, non-negative pressure law).
+    pub(super) fn validated(self) -> Result<Self, ValidationError> {
+        self.selection.validated().map_err(|e| e.at("selection"))?;
+        self.breakage.validated().map_err(|e| e.at("breakage"))?;
+        let p = self.pressure;
+        PressureLaw::new(p.k1, p.k2, p.k_sigma).map_err(|e| e.at("pressure"))?;
+        Ok(self)
+    }
+}

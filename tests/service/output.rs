@@ -1,0 +1,88 @@
+//! `output` shaping: decimated series and selected fields, with exact summaries.
+
+use crate::common::*;
+use serde_json::json;
+
+#[tokio::test]
+async fn decimation_keeps_columns_aligned_and_the_summary_exact() {
+    let full = post_json("/v1/cycle", &paper_example()).await;
+    assert_eq!(full.status, 200);
+    let mut request = paper_example();
+    request["output"] = json!({"every": 10});
+    let thin = post_json("/v1/cycle", &request).await;
+    assert_eq!(thin.status, 200, "{}", thin.short());
+
+    let t_full = column(&full.body["t"]);
+    let t = column(&thin.body["t"]);
+    assert_eq!(t.len(), (t_full.len() - 1) / 10 + 1);
+    assert_eq!(t, t_full.iter().copied().step_by(10).collect::<Vec<_>>());
+    for leg in 0..6 {
+        for q in ["length", "velocity", "acceleration", "force", "power"] {
+            let kept = column(&thin.body["legs"][leg][q]);
+            let all = column(&full.body["legs"][leg][q]);
+            assert_eq!(kept, all.iter().copied().step_by(10).collect::<Vec<_>>(), "legs[{leg}].{q}");
+        }
+    }
+    assert_eq!(column(&thin.body["pose"]["gamma"]).len(), t.len());
+    assert_eq!(column(&thin.body["power"]).len(), t.len());
+    // Summaries and energies come from every sample, not from the returned ones.
+    assert_eq!(thin.body["summary"], full.body["summary"]);
+    assert_eq!(thin.body["energy"], full.body["energy"]);
+}
+
+#[tokio::test]
+async fn field_selection_returns_only_what_is_asked() {
+    let full = post_json("/v1/dynamics", &paper_example()).await;
+    let mut request = paper_example();
+    request["output"] = json!({"fields": ["summary", "energy"]});
+    let reply = post_json("/v1/dynamics", &request).await;
+    assert_eq!(reply.status, 200);
+    let keys: Vec<&String> = reply.body.as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["energy", "summary"]);
+    assert_eq!(reply.body["summary"], full.body["summary"]);
+    assert!(
+        reply.raw.len() * 50 < full.raw.len(),
+        "summary-only is small: {} vs {} bytes",
+        reply.raw.len(),
+        full.raw.len()
+    );
+}
+
+#[tokio::test]
+async fn bad_output_options_name_the_field() {
+    let mut request = paper_example();
+    request["output"] = json!({"fields": ["summary", "forces"]});
+    let reply = post_json("/v1/kinematics", &request).await;
+    assert_problem(&reply, 422, Some("output.fields[1]"));
+    assert!(reply.body["reason"].as_str().unwrap().contains("summary"), "lists the valid names");
+
+    request["output"] = json!({"every": 0});
+    assert_problem(&post_json("/v1/kinematics", &request).await, 422, Some("output.every"));
+    request["output"] = json!({"every": -2});
+    assert_problem(&post_json("/v1/kinematics", &request).await, 422, Some("output.every"));
+}
+
+#[tokio::test]
+async fn an_empty_field_list_is_refused_and_selected_fields_are_optional_in_the_schema() {
+    let mut request = paper_example();
+    request["output"] = json!({"fields": []});
+    assert_problem(&post_json("/v1/cycle", &request).await, 422, Some("output.fields"));
+    // A shaped response leaves fields out, so the response schemas require none of them.
+    let doc: serde_json::Value = serde_json::from_str(&crusher_cycle::api::openapi::openapi_json()).unwrap();
+    let schemas = &doc["components"]["schemas"];
+    for name in ["KinematicsResponse", "DynamicsResponse", "CycleResponse"] {
+        // The schema itself, or the parts of its `allOf` (a `$ref` resolved).
+        let schema = &schemas[name];
+        let resolve = |part: &serde_json::Value| match part["$ref"].as_str() {
+            Some(r) => schemas[r.trim_start_matches("#/components/schemas/")].clone(),
+            None => part.clone(),
+        };
+        let parts: Vec<serde_json::Value> = schema["allOf"]
+            .as_array()
+            .map_or_else(|| vec![schema.clone()], |parts| parts.iter().map(resolve).collect());
+        assert!(parts.iter().any(|p| p["properties"].get("t").is_some()), "{name} lists its fields");
+        for part in parts {
+            assert!(part["required"].as_array().is_none_or(|r| r.is_empty()), "{name}");
+        }
+    }
+}
