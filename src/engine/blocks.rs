@@ -8,6 +8,7 @@ use std::ops::Range;
 use std::sync::{Condvar, Mutex, PoisonError};
 
 use super::columns::ColumnPool;
+use super::fields::{Field, FieldSet};
 use super::progress;
 use super::EngineError;
 
@@ -155,66 +156,22 @@ pub const MAX_THREADS: usize = 4;
 pub struct OutputSpec {
     /// Keep every `every`-th sample (≥ 1).
     pub every: usize,
-    /// Sample times `t`.
-    pub t: bool,
-    /// The six pose columns.
-    pub pose: bool,
-    /// The legs' columns (kinematics, and forces and power where computed).
-    pub legs: bool,
-    /// cond(J_x) per sample.
-    pub jacobian_condition: bool,
-    /// Where forces were computed.
-    pub force_valid: bool,
-    /// Total power of the forces reported as `force`.
-    pub power: bool,
-    /// Total power of the no-load forces (a loaded cycle).
-    pub power_no_load: bool,
-    /// The crushing wrench per sample (a cycle with a chamber).
-    pub crushing_wrench: bool,
-    /// The summary (extremes and warnings).
-    pub summary: bool,
-    /// The energy.
-    pub energy: bool,
-    /// The size reduction of a cycle with crushing.
-    pub size_reduction: bool,
-    /// The chamber report of a cycle with a chamber.
-    pub chamber: bool,
+    /// The fields returned.
+    pub fields: FieldSet,
 }
 
 impl OutputSpec {
     /// Every column, every sample.
-    pub const ALL: Self = Self {
-        every: 1,
-        t: true,
-        pose: true,
-        legs: true,
-        jacobian_condition: true,
-        force_valid: true,
-        power: true,
-        power_no_load: true,
-        crushing_wrench: true,
-        summary: true,
-        energy: true,
-        size_reduction: true,
-        chamber: true,
-    };
+    pub const ALL: Self = Self { every: 1, fields: FieldSet::ALL };
 
     /// No series at all: the summaries, energies and reports only.
-    pub const NONE: Self = Self {
-        every: 1,
-        t: false,
-        pose: false,
-        legs: false,
-        jacobian_condition: false,
-        force_valid: false,
-        power: false,
-        power_no_load: false,
-        crushing_wrench: false,
-        summary: true,
-        energy: true,
-        size_reduction: true,
-        chamber: true,
-    };
+    pub const NONE: Self =
+        Self { every: 1, fields: FieldSet::of(&[Field::Summary, Field::Energy, Field::SizeReduction, Field::Chamber]) };
+
+    /// Whether the answer returns `field`.
+    pub const fn wants(&self, field: Field) -> bool {
+        self.fields.contains(field)
+    }
 
     /// Samples kept of a grid of `count` samples.
     pub fn kept_samples(&self, count: usize) -> usize {

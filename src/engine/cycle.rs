@@ -7,6 +7,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::chamber_report::ChamberReport;
+use super::fields::Field;
 use super::size_reduction::{size_reduction, SizeReductionReport};
 use super::{
     check_finite, half_sector_wrenches, period, run_dynamics, run_loaded_dynamics_with_reference, wrenches,
@@ -295,6 +296,10 @@ pub struct CycleReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub chamber: Option<ChamberReport>,
+    /// Warnings about the request itself (`unknown_field`: a field the service does not read),
+    /// whatever `output.fields` asks; absent when there are none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<Warning>,
 }
 
 /// How well the chamber's sectors resolve the crushing load (MODEL.md §7 "Azimuth quadrature"):
@@ -347,7 +352,7 @@ impl CycleReport {
     /// The forces reported as `force` (loaded when `no_load` is given) and, beside loaded ones,
     /// the no-load run; `period` is T (s) when periodic. Both runs kept what the spec returns.
     fn new(main: DynamicsSeries, no_load: Option<DynamicsSeries>, period: Option<f64>) -> Self {
-        let DynamicsSeries { columns, energy, summary } = main;
+        let DynamicsSeries { columns, energy, summary, warnings } = main;
         let (legs_no_load, power_no_load, loaded_energy, no_load_energy) = match no_load {
             // The no-load fields report the no-load run; the loaded ones the main run.
             Some(n) => (Some(n.columns.legs), n.columns.power, energy, n.energy),
@@ -372,6 +377,7 @@ impl CycleReport {
             summary,
             size_reduction: None,
             chamber: None,
+            warnings,
         }
     }
 
@@ -450,13 +456,13 @@ pub fn run_cycle(
                 run_loaded_dynamics_with_reference(input, &wrenches(&load), &half_sector_wrenches(&load), spec)?;
             let capacity = capacity.with_energy(load.energy, period);
             let mut report = CycleReport::new(forces, Some(no_load), Some(period));
-            report.crushing_wrench = spec.crushing_wrench.then(|| WrenchSeries::new(&load, spec.every));
+            report.crushing_wrench = spec.wants(Field::CrushingWrench).then(|| WrenchSeries::new(&load, spec.every));
             if let Some(summary) = report.summary.as_mut() {
                 let resolution = LoadResolution::new(summary.force_peak_abs, half_peak);
                 summary.kinematics.warnings.extend(resolution.warning(chamber.sectors));
                 summary.load_resolution = Some(resolution);
             }
-            report.chamber = spec.chamber.then(|| {
+            report.chamber = spec.wants(Field::Chamber).then(|| {
                 ChamberReport::new(
                     chamber,
                     &chamber_period,
@@ -470,7 +476,7 @@ pub fn run_cycle(
         }
     };
     report.energy = report.energy.map(|e| e.with_crushing(crushing_energy, throughput));
-    report.size_reduction = spec.size_reduction.then_some(size_reduction);
+    report.size_reduction = spec.wants(Field::SizeReduction).then_some(size_reduction);
     report.check_finite()?;
     Ok(report)
 }

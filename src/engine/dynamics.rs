@@ -9,8 +9,9 @@ use utoipa::ToSchema;
 use super::blocks::{for_each_block, OutputSpec};
 use super::columns::{self, ColumnPool, Steps};
 use super::cycle::LoadResolution;
+use super::fields::Field;
 use super::kinematics::{for_each_batch, Batch, KinematicsBlock, KinematicsReducer, Occurrences};
-use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, WarningCode};
+use super::{check_finite, CycleInput, EngineError, KinematicsCollector, KinematicsSeries, Warning, WarningCode};
 use super::{KinematicsSummary, LegSeries, PoseSeries};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::dynamics::{inverse_dynamics_lanes, LegModel, Wrench};
@@ -132,6 +133,10 @@ pub struct DynamicsSeries {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub summary: Option<DynamicsSummary>,
+    /// Warnings about the request itself (`unknown_field`: a field the service does not read),
+    /// whatever `output.fields` asks; absent when there are none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<Warning>,
 }
 
 /// Accumulates forces and power of one block batch by batch, given each sample's `cond(J_x)`
@@ -315,10 +320,10 @@ impl<'d> ForceReducer<'d> {
         }
         let (spec, start) = (self.spec, kinematics.start);
         for (kept, column) in self.force.iter_mut().zip(force).chain(self.leg_power.iter_mut().zip(leg_power)) {
-            spec.keep_column(spec.legs, kept, column, start, pool);
+            spec.keep_column(spec.wants(Field::Legs), kept, column, start, pool);
         }
         spec.keep_column(self.keep_power, &mut self.power, power, start, pool);
-        if spec.force_valid {
+        if spec.wants(Field::ForceValid) {
             let _ = spec.keep(&mut self.valid, valid, start);
         }
     }
@@ -405,8 +410,9 @@ impl<'d> ForceReducer<'d> {
                 force_valid: self.valid,
                 power: self.power,
             },
-            energy: self.spec.energy.then_some(energy),
-            summary: self.spec.summary.then_some(summary),
+            energy: self.spec.wants(Field::Energy).then_some(energy),
+            summary: self.spec.wants(Field::Summary).then_some(summary),
+            warnings: Vec::new(),
         })
     }
 }
@@ -422,22 +428,27 @@ pub fn run_dynamics(
     if let Some(w) = external {
         check_wrench_count(input, w)?;
     }
-    let ([forces], []) = run_force_passes(input, [external], [spec.power], [], spec)?;
+    let ([forces], []) = run_force_passes(input, [external], [spec.wants(Field::Power)], [], spec)?;
     Ok(forces)
 }
 
 /// Loaded and no-load dynamics of the cycle in one pass over the grid: the kinematics and
 /// cond(J_x) are computed once, the forces twice, with the crushing wrench `load` (one per
 /// sample) and without it. Both series carry the same kinematic columns; the no-load one keeps
-/// its total power as `spec.power_no_load` says.
+/// its total power as `spec.wants(Field::PowerNoLoad)` says.
 pub fn run_loaded_dynamics(
     input: &CycleInput,
     load: &[Wrench],
     spec: &OutputSpec,
 ) -> Result<(DynamicsSeries, DynamicsSeries), EngineError> {
     check_wrench_count(input, load)?;
-    let ([loaded, no_load], []) =
-        run_force_passes(input, [Some(load), None], [spec.power, spec.power_no_load], [], spec)?;
+    let ([loaded, no_load], []) = run_force_passes(
+        input,
+        [Some(load), None],
+        [spec.wants(Field::Power), spec.wants(Field::PowerNoLoad)],
+        [],
+        spec,
+    )?;
     Ok((loaded, no_load))
 }
 
@@ -452,8 +463,13 @@ pub fn run_loaded_dynamics_with_reference(
 ) -> Result<(DynamicsSeries, DynamicsSeries, f64), EngineError> {
     check_wrench_count(input, load)?;
     check_wrench_count(input, reference)?;
-    let ([loaded, no_load], [peak]) =
-        run_force_passes(input, [Some(load), None], [spec.power, spec.power_no_load], [reference], spec)?;
+    let ([loaded, no_load], [peak]) = run_force_passes(
+        input,
+        [Some(load), None],
+        [spec.wants(Field::Power), spec.wants(Field::PowerNoLoad)],
+        [reference],
+        spec,
+    )?;
     Ok((loaded, no_load, peak))
 }
 
@@ -470,7 +486,7 @@ fn run_force_passes<const N: usize, const R: usize>(
 ) -> Result<([DynamicsSeries; N], [f64; R]), EngineError> {
     let mut kinematics = KinematicsReducer::new(input, spec);
     let mut forces = keep_power.map(|keep| ForceReducer::new(input, spec, keep));
-    let peak_only = OutputSpec { legs: false, force_valid: false, ..OutputSpec::NONE };
+    let peak_only = OutputSpec::NONE;
     let mut references = reference.map(|_| ForceReducer::new(input, &peak_only, false));
     let compute = |samples: Range<usize>, pool: &ColumnPool| {
         let mut kin_block = KinematicsCollector::for_block(input, samples.clone(), pool);

@@ -7,6 +7,7 @@ use utoipa::ToSchema;
 
 use super::blocks::{for_each_block, OutputSpec};
 use super::columns::{self, ColumnPool, Steps};
+use super::fields::Field;
 use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::kinematics::{inverse_kinematics, inverse_kinematics_into, Kinematics};
@@ -163,6 +164,10 @@ pub struct KinematicsSeries {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub summary: Option<KinematicsSummary>,
+    /// Warnings about the request itself (`unknown_field`: a field the service does not read),
+    /// whatever `output.fields` asks; absent when there are none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<Warning>,
 }
 
 /// The kinematic columns of one block of the grid, appended batch by batch ([`for_each_batch`])
@@ -346,16 +351,16 @@ impl<'d> KinematicsReducer<'d> {
             self.near_singular = self.near_singular.then(seen, |a, b| a > b);
         }
         let (spec, kept) = (self.spec, &mut self.kept);
-        spec.keep_column(spec.t, &mut kept.t, t, start, pool);
+        spec.keep_column(spec.wants(Field::T), &mut kept.t, t, start, pool);
         for (kept, column) in kept.pose.iter_mut().zip(pose) {
-            spec.keep_column(spec.pose, kept, column, start, pool);
+            spec.keep_column(spec.wants(Field::Pose), kept, column, start, pool);
         }
         for (kept, leg) in kept.legs.iter_mut().zip(legs) {
-            spec.keep_column(spec.legs, &mut kept.length, leg.length, start, pool);
-            spec.keep_column(spec.legs, &mut kept.velocity, leg.velocity, start, pool);
-            spec.keep_column(spec.legs, &mut kept.acceleration, leg.acceleration, start, pool);
+            spec.keep_column(spec.wants(Field::Legs), &mut kept.length, leg.length, start, pool);
+            spec.keep_column(spec.wants(Field::Legs), &mut kept.velocity, leg.velocity, start, pool);
+            spec.keep_column(spec.wants(Field::Legs), &mut kept.acceleration, leg.acceleration, start, pool);
         }
-        spec.keep_column(spec.jacobian_condition, &mut kept.condition, condition, start, pool);
+        spec.keep_column(spec.wants(Field::JacobianCondition), &mut kept.condition, condition, start, pool);
     }
 
     /// The kept series (without their summary) and the summary.
@@ -427,9 +432,10 @@ impl<'d> KinematicsReducer<'d> {
         let series = KinematicsSeries {
             t: kept.t,
             pose: PoseSeries::from_columns(kept.pose),
-            legs: if self.spec.legs { kept.legs.into() } else { Vec::new() },
+            legs: if self.spec.wants(Field::Legs) { kept.legs.into() } else { Vec::new() },
             jacobian_condition: kept.condition,
             summary: None,
+            warnings: Vec::new(),
         };
         Ok((series, summary))
     }
@@ -439,7 +445,7 @@ impl<'d> KinematicsReducer<'d> {
 /// the series `spec` selects, and the summary over every sample.
 pub fn run_kinematics(input: &CycleInput, spec: &OutputSpec) -> Result<KinematicsSeries, EngineError> {
     let (series, summary) = kinematics_pass(input, spec)?;
-    Ok(KinematicsSeries { summary: spec.summary.then_some(summary), ..series })
+    Ok(KinematicsSeries { summary: spec.wants(Field::Summary).then_some(summary), ..series })
 }
 
 /// The series `spec` keeps (without their summary) and the summary, in one pass over the grid.

@@ -10,6 +10,7 @@ mod chamber_report;
 mod columns;
 mod cycle;
 mod dynamics;
+mod fields;
 mod kinematics;
 mod measured;
 pub mod monitor;
@@ -25,6 +26,7 @@ pub use cycle::{
     CycleEnergy, CycleLeg, CycleReport, GeometryZones, LoadResolution, ThroughputBasis, TotalBasis, WrenchSeries,
     MAX_PEAK_ERROR,
 };
+pub use fields::{Analysis, Field, FieldSet};
 pub use size_reduction::{
     size_reduction, CrushingEnergy, SizeDistribution, SizeReductionReport, SizeSpread, ZoneOutcome,
 };

@@ -2,15 +2,14 @@
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
 use super::output::Format;
-use super::output::{check_answer_size, output_spec, CYCLE_FIELDS, DYNAMICS_FIELDS, KINEMATICS_FIELDS};
-use super::output::{CYCLE_SERIES, DYNAMICS_SERIES, KINEMATICS_SERIES};
+use super::output::{check_answer_size, output_spec};
 use super::problem::RequestError;
 use super::{CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, LegLengthsDto, SizeReductionRequest};
 use crate::config::Limits;
 use crate::engine::{self, fit_trajectory, run_cycle, run_dynamics, run_kinematics};
+use crate::engine::{Analysis, SizeReductionReport, WorkspaceReport};
 use crate::engine::{CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries};
 use crate::engine::{EngineError, ForwardKinematicsError, IgnoredFields, Warning};
-use crate::engine::{SizeReductionReport, WorkspaceReport};
 use crate::model::math::Vec3;
 use crate::model::trajectory::OmegaChoice;
 use crate::model::validation::{finite_slice, FieldPath, ValidationError};
@@ -32,14 +31,14 @@ pub fn kinematics_as(
     format: Format,
 ) -> Result<KinematicsSeries, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let spec = output_spec(request.output.as_ref(), KINEMATICS_FIELDS)?;
+    let spec = output_spec(request.output.as_ref(), Analysis::Kinematics)?;
     let samples = input.time.count as u64;
-    check_answer_size(request.output.as_ref(), KINEMATICS_SERIES, samples, limits.max_response_bytes, format)?;
+    check_answer_size(request.output.as_ref(), Analysis::Kinematics, samples, limits.max_response_bytes, format)?;
     let mut series = run_kinematics(&input, &spec)?;
     if let Some(summary) = series.summary.as_mut() {
         summary.warnings.extend(Warning::partial_period(&input));
-        summary.warnings.extend(Warning::unknown_fields(ignored_fields));
     }
+    series.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(series)
 }
 
@@ -127,14 +126,14 @@ pub fn dynamics_as(
     format: Format,
 ) -> Result<DynamicsSeries, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let spec = output_spec(request.output.as_ref(), DYNAMICS_FIELDS)?;
+    let spec = output_spec(request.output.as_ref(), Analysis::Dynamics)?;
     let samples = input.time.count as u64;
-    check_answer_size(request.output.as_ref(), DYNAMICS_SERIES, samples, limits.max_response_bytes, format)?;
+    check_answer_size(request.output.as_ref(), Analysis::Dynamics, samples, limits.max_response_bytes, format)?;
     let mut series = run_dynamics(&input, None, &spec)?;
     if let Some(summary) = series.summary.as_mut() {
         summary.kinematics.warnings.extend(Warning::partial_period(&input));
-        summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
     }
+    series.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(series)
 }
 
@@ -158,15 +157,15 @@ pub fn cycle_as(
     format: Format,
 ) -> Result<CycleReport, RequestError> {
     let input = request.to_model(limits.max_samples)?;
-    let spec = output_spec(request.output.as_ref(), CYCLE_FIELDS)?;
+    let spec = output_spec(request.output.as_ref(), Analysis::Cycle)?;
     let samples = input.time.count as u64;
-    check_answer_size(request.output.as_ref(), CYCLE_SERIES, samples, limits.max_response_bytes, format)?;
+    check_answer_size(request.output.as_ref(), Analysis::Cycle, samples, limits.max_response_bytes, format)?;
     let crushing = request.crushing.as_ref().map(|c| c.to_model().map_err(|e| e.at("crushing"))).transpose()?;
     let mut report = run_cycle(&input, crushing.as_ref(), &spec)?;
     if let Some(summary) = report.summary.as_mut() {
         summary.kinematics.warnings.extend(Warning::partial_period(&input));
-        summary.kinematics.warnings.extend(Warning::unknown_fields(ignored_fields));
     }
+    report.warnings.extend(Warning::unknown_fields(ignored_fields));
     Ok(report)
 }
 

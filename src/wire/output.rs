@@ -9,45 +9,8 @@ use serde::Serialize;
 
 use super::problem::RequestError;
 use super::OutputDto;
-use crate::engine::OutputSpec;
-use crate::model::validation::ValidationError;
-
-/// Top-level fields of a `/v1/kinematics` answer, in order.
-pub const KINEMATICS_FIELDS: &[&str] = &["t", "pose", "legs", "jacobian_condition", "summary"];
-/// Top-level fields of a `/v1/dynamics` answer, in order.
-pub const DYNAMICS_FIELDS: &[&str] =
-    &["t", "pose", "legs", "jacobian_condition", "force_valid", "power", "energy", "summary"];
-/// Top-level fields of a `/v1/cycle` answer, in order.
-pub const CYCLE_FIELDS: &[&str] = &[
-    "t",
-    "pose",
-    "legs",
-    "jacobian_condition",
-    "force_valid",
-    "power",
-    "power_no_load",
-    "crushing_wrench",
-    "energy",
-    "summary",
-    "size_reduction",
-    "chamber",
-];
-
-/// The series of each analysis, with the numbers each holds per returned sample (`legs`: six
-/// legs × their columns). With [`MAX_NUMBER_BYTES`] they bound an answer's size before computing.
-pub const KINEMATICS_SERIES: &[(&str, u64)] = &[("t", 1), ("pose", 6), ("legs", 18), ("jacobian_condition", 1)];
-pub const DYNAMICS_SERIES: &[(&str, u64)] =
-    &[("t", 1), ("pose", 6), ("legs", 30), ("jacobian_condition", 1), ("force_valid", 1), ("power", 1)];
-pub const CYCLE_SERIES: &[(&str, u64)] = &[
-    ("t", 1),
-    ("pose", 6),
-    ("legs", 42),
-    ("jacobian_condition", 1),
-    ("force_valid", 1),
-    ("power", 1),
-    ("power_no_load", 1),
-    ("crushing_wrench", 6),
-];
+use crate::engine::{Analysis, Field, FieldSet, OutputSpec};
+use crate::model::validation::{FieldPath, ValidationError};
 
 /// The longest JSON of one number and its comma: a shortest round-trip f64 such as
 /// `-2.2250738585072014e-308,` (25 bytes); `false,` is shorter.
@@ -101,27 +64,33 @@ pub const FIXED_ANSWER_BYTES: usize = 16 * 1024;
 
 /// Estimated JSON bytes of an answer with `series` over `samples` samples, shaped by `output`
 /// (`output.fields`, `output.every`): the one estimate of every analysis, the CLI and sweeps.
-pub fn answer_bytes(output: Option<&OutputDto>, series: &[(&str, u64)], samples: u64) -> u64 {
-    answer_bytes_as(output, series, samples, Format::Json)
+pub fn answer_bytes(output: Option<&OutputDto>, analysis: Analysis, samples: u64) -> u64 {
+    answer_bytes_as(output, analysis, samples, Format::Json)
 }
 
 /// [`answer_bytes`] in `format`: its bytes per number ([`Format::number_bytes`]).
-pub fn answer_bytes_as(output: Option<&OutputDto>, series: &[(&str, u64)], samples: u64, format: Format) -> u64 {
+pub fn answer_bytes_as(output: Option<&OutputDto>, analysis: Analysis, samples: u64, format: Format) -> u64 {
     let every = output.map_or(1, |o| o.every.max(1)) as u64;
-    let numbers: u64 = asked_series(output, series).map(|(_, n)| n).sum();
+    let numbers: u64 = asked_series(output, analysis).map(|(_, n)| n).sum();
     samples
         .div_ceil(every)
         .saturating_mul(numbers.saturating_mul(format.number_bytes()))
         .saturating_add(FIXED_ANSWER_BYTES as u64)
 }
 
-/// The entries of `series` that `output.fields` asks for (all without `fields`).
-fn asked_series<'a>(
-    output: Option<&'a OutputDto>,
-    series: &'a [(&'a str, u64)],
-) -> impl Iterator<Item = &'a (&'a str, u64)> + 'a {
-    let fields = output.and_then(|o| o.fields.as_deref());
-    series.iter().filter(move |(name, _)| fields.is_none_or(|f| f.iter().any(|asked| asked == name)))
+/// The series of `analysis` that `output.fields` asks for (all without `fields`).
+fn asked_series(output: Option<&OutputDto>, analysis: Analysis) -> impl Iterator<Item = &'static (Field, u64)> {
+    let asked = asked_fields(output);
+    analysis.series().iter().filter(move |(field, _)| asked.contains(*field))
+}
+
+/// The fields `output.fields` names (every field without `fields`; a name that is no field is
+/// left out here and refused by [`output_spec`]).
+fn asked_fields(output: Option<&OutputDto>) -> FieldSet {
+    match output.and_then(|o| o.fields.as_deref()) {
+        None => FieldSet::ALL,
+        Some(names) => names.iter().filter_map(|n| Field::from_name(n)).fold(FieldSet::EMPTY, FieldSet::with),
+    }
 }
 
 /// Refuse, before computing, an answer in `format` estimated over `max_response_bytes` (422
@@ -129,20 +98,20 @@ fn asked_series<'a>(
 /// without any series (406: those formats carry the series only).
 pub fn check_answer_size(
     output: Option<&OutputDto>,
-    series: &[(&str, u64)],
+    analysis: Analysis,
     samples: u64,
     max_response_bytes: usize,
     format: Format,
 ) -> Result<(), RequestError> {
-    if format != Format::Json && asked_series(output, series).next().is_none() {
+    if format != Format::Json && asked_series(output, analysis).next().is_none() {
         return Err(RequestError::NotAcceptable(format!(
             "`output.fields` asks for no series, and a {} answer carries the series only: ask for one of {}, or for \
              application/json (the summary, energy, size reduction and chamber)",
             format.media_type(),
-            series.iter().map(|(name, _)| *name).collect::<Vec<_>>().join(", ")
+            analysis.series().iter().map(|(field, _)| field.name()).collect::<Vec<_>>().join(", ")
         )));
     }
-    let estimate = answer_bytes_as(output, series, samples, format);
+    let estimate = answer_bytes_as(output, analysis, samples, format);
     if estimate <= max_response_bytes as u64 {
         return Ok(());
     }
@@ -160,36 +129,22 @@ pub fn check_answer_size(
     .into())
 }
 
-/// What `output` asks of an answer with the top-level fields `known`: the fields named by
-/// `output.fields` (all by default), the series decimated to every `output.every`-th sample. A
-/// name that is not one of `known` is a 422 naming `output.fields[i]` and listing the valid ones.
-pub fn output_spec(output: Option<&OutputDto>, known: &[&str]) -> Result<OutputSpec, RequestError> {
+/// What `output` asks of an answer of `analysis`: the fields named by `output.fields` (all by
+/// default), the series decimated to every `output.every`-th sample. A name that is not one of
+/// the analysis' fields is a 422 naming `output.fields[i]` and listing the valid ones.
+pub fn output_spec(output: Option<&OutputDto>, analysis: Analysis) -> Result<OutputSpec, RequestError> {
     let Some(output) = output else { return Ok(OutputSpec::ALL) };
-    let fields = output.fields.as_deref();
-    if let Some((i, unknown)) = fields.iter().copied().flatten().enumerate().find(|(_, f)| !known.contains(&f.as_str()))
-    {
-        return Err(ValidationError::new(
-            format!("output.fields[{i}]"),
-            format!("`{unknown}` is not a field of this response; choose from {}", known.join(", ")),
-        )
-        .into());
+    for (i, name) in output.fields.iter().flatten().enumerate() {
+        if !Field::from_name(name).is_some_and(|f| analysis.has(f)) {
+            let known: Vec<&str> = analysis.fields().iter().map(|f| f.name()).collect();
+            return Err(ValidationError::new(
+                FieldPath::name("output").then("fields").item(i),
+                format!("`{name}` is not a field of this response; choose from {}", known.join(", ")),
+            )
+            .into());
+        }
     }
-    let wants = |key: &str| fields.is_none_or(|f| f.iter().any(|name| name == key));
-    Ok(OutputSpec {
-        every: output.every.max(1),
-        t: wants("t"),
-        pose: wants("pose"),
-        legs: wants("legs"),
-        jacobian_condition: wants("jacobian_condition"),
-        force_valid: wants("force_valid"),
-        power: wants("power"),
-        power_no_load: wants("power_no_load"),
-        crushing_wrench: wants("crushing_wrench"),
-        summary: wants("summary"),
-        energy: wants("energy"),
-        size_reduction: wants("size_reduction"),
-        chamber: wants("chamber"),
-    })
+    Ok(OutputSpec { every: output.every.max(1), fields: asked_fields(Some(output)) })
 }
 
 /// A response as JSON bytes (compact, or indented for people), in a buffer kept from an earlier

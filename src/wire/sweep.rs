@@ -8,12 +8,12 @@ use serde_json::Value;
 use utoipa::ToSchema;
 
 use super::analysis;
-use super::output::{answer_bytes, to_json, CYCLE_SERIES, FIXED_ANSWER_BYTES};
+use super::output::{answer_bytes, to_json, FIXED_ANSWER_BYTES};
 use super::problem::{Problem, RequestError};
 use super::{parse_json, CycleRequest, OutputDto};
 use crate::config::Limits;
 use crate::engine::sweep::{Axis, Combine, Constraint, Goal, Objective, PointOutcome, Sense, Sweep};
-use crate::engine::EngineError;
+use crate::engine::{Analysis, EngineError};
 use crate::model::validation::{FieldPath, ValidationError};
 
 /// A design study: the base cycle request evaluated at every point of the axes.
@@ -238,7 +238,7 @@ pub(crate) fn check_answer_size<'a>(
         true => None,
         false => output.and_then(|o| serde_json::from_value(o.clone()).ok()),
     };
-    let series = answer_bytes(output.as_ref(), CYCLE_SERIES, total_samples)
+    let series = answer_bytes(output.as_ref(), Analysis::Cycle, total_samples)
         .saturating_sub(FIXED_ANSWER_BYTES as u64)
         .saturating_add(points.saturating_mul(FIXED_ANSWER_BYTES as u64 + POINT_FRAME_BYTES as u64));
     let total = echoes.iter().fold(series, |sum, &e| sum.saturating_add(e));

@@ -16,7 +16,7 @@ use serde_json::{Map, Value};
 use super::output::Format;
 use super::problem::RequestError;
 use crate::engine::{CycleLeg, CycleReport, DynamicsSeries, ForceColumns, KinematicsSeries, LegDynamics};
-use crate::engine::{LegSeries, PoseSeries};
+use crate::engine::{LegSeries, PoseSeries, Warning};
 
 /// Key of the Arrow schema's custom metadata holding the answer's parts that are not series.
 pub const ARROW_METADATA_KEY: &str = "crusher_cycle";
@@ -128,6 +128,11 @@ fn object<const N: usize>(parts: [(&str, Option<Value>); N]) -> Map<String, Valu
 }
 
 /// A part of an answer as a JSON value, when the answer has it.
+/// The answer's request-level warnings, when it has any.
+fn warnings(warnings: &[Warning]) -> Result<Option<Value>, RequestError> {
+    part(&Some(warnings).filter(|w| !w.is_empty()))
+}
+
 fn part<T: Serialize>(value: &Option<T>) -> Result<Option<Value>, RequestError> {
     value
         .as_ref()
@@ -147,7 +152,7 @@ impl Table for KinematicsSeries {
     }
 
     fn scalars(&self) -> Result<Map<String, Value>, RequestError> {
-        Ok(object([("summary", part(&self.summary)?)]))
+        Ok(object([("summary", part(&self.summary)?), ("warnings", warnings(&self.warnings)?)]))
     }
 }
 
@@ -159,7 +164,11 @@ impl Table for DynamicsSeries {
     }
 
     fn scalars(&self) -> Result<Map<String, Value>, RequestError> {
-        Ok(object([("energy", part(&self.energy)?), ("summary", part(&self.summary)?)]))
+        Ok(object([
+            ("energy", part(&self.energy)?),
+            ("summary", part(&self.summary)?),
+            ("warnings", warnings(&self.warnings)?),
+        ]))
     }
 }
 
@@ -189,6 +198,7 @@ impl Table for CycleReport {
             ("summary", part(&self.summary)?),
             ("size_reduction", part(&self.size_reduction)?),
             ("chamber", part(&self.chamber)?),
+            ("warnings", warnings(&self.warnings)?),
         ]))
     }
 }

@@ -103,7 +103,7 @@ async fn unknown_fields_are_reported_not_silently_dropped() {
     req["design"]["mantle"]["masss"] = json!(10.0);
     let reply = post_json("/v1/kinematics", &req).await;
     assert_eq!(reply.status, 200);
-    let warnings = reply.body["summary"]["warnings"].as_array().unwrap();
+    let warnings = reply.body["warnings"].as_array().unwrap();
     let w = warnings.iter().find(|w| w["code"] == "unknown_field").expect("an unknown_field warning");
     assert_eq!(w["code"], "unknown_field");
     assert!(w["message"].as_str().unwrap().contains("design.mantle.masss"));

@@ -46,7 +46,7 @@ async fn a_million_unknown_fields_give_one_short_warning() {
     assert_eq!(reply.status, StatusCode::OK, "{}", reply.short());
     // The answer is the plain answer plus one warning: bounded whatever the body.
     assert!(reply.raw.len() < small.raw.len() + 4096, "{} vs {} bytes", reply.raw.len(), small.raw.len());
-    let warnings = reply.body["summary"]["warnings"].as_array().unwrap();
+    let warnings = reply.body["warnings"].as_array().unwrap();
     let unknown: Vec<&Value> = warnings.iter().filter(|w| w["code"] == "unknown_field").collect();
     assert_eq!(unknown.len(), 1, "{unknown:?}");
     assert_eq!(unknown[0]["count"], UNKNOWN);
@@ -367,7 +367,7 @@ async fn output_fields_do_not_bypass_the_answer_size_limit() {
         body["output"] = json!({"fields": ["summary"], "every": 1});
         let e = crusher_cycle::wire::output::answer_bytes(
             Some(&serde_json::from_value(body["output"].clone()).unwrap()),
-            crusher_cycle::wire::output::CYCLE_SERIES,
+            crusher_cycle::engine::Analysis::Cycle,
             1_000_000,
         );
         assert!(e < 1 << 20, "{e}");

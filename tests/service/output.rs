@@ -86,3 +86,51 @@ async fn an_empty_field_list_is_refused_and_selected_fields_are_optional_in_the_
         }
     }
 }
+
+/// The engine's typed field names are the answers' own: with every field asked, the top-level
+/// keys of each analysis are exactly its `Analysis::fields()` (the loaded example has them all).
+#[tokio::test]
+async fn every_answer_has_exactly_its_typed_fields() {
+    use crusher_cycle::engine::Analysis;
+    let loaded: serde_json::Value = serde_json::from_str(crusher_cycle::api::routes::LOADED_EXAMPLE).unwrap();
+    for (route, analysis) in
+        [("/v1/kinematics", Analysis::Kinematics), ("/v1/dynamics", Analysis::Dynamics), ("/v1/cycle", Analysis::Cycle)]
+    {
+        let reply = post_json(route, &loaded).await;
+        assert_eq!(reply.status, 200, "{route}: {}", reply.short());
+        let mut keys: Vec<&str> = reply.body.as_object().unwrap().keys().map(String::as_str).collect();
+        let mut want: Vec<&str> = analysis.fields().iter().map(|f| f.name()).collect();
+        keys.sort_unstable();
+        want.sort_unstable();
+        assert_eq!(keys, want, "{route}");
+    }
+}
+
+/// A request-level warning (`unknown_field`) comes back at the top of the answer whatever
+/// `output.fields` asks, and only there (not in the summary's warnings).
+#[tokio::test]
+async fn unknown_fields_are_reported_at_the_top_whatever_the_fields() {
+    let mut request = paper_example();
+    request["colour"] = json!("red");
+    for (route, fields) in
+        [("/v1/kinematics", json!(["t"])), ("/v1/dynamics", json!(["summary"])), ("/v1/cycle", json!(null))]
+    {
+        request["output"] = json!({"fields": fields});
+        if fields.is_null() {
+            request.as_object_mut().unwrap().remove("output");
+        }
+        let reply = post_json(route, &request).await;
+        assert_eq!(reply.status, 200, "{route}: {}", reply.short());
+        let warnings = reply.body["warnings"].as_array().unwrap_or_else(|| panic!("{route}: {}", reply.short()));
+        assert_eq!(warnings.len(), 1, "{route}");
+        assert_eq!(warnings[0]["code"], "unknown_field");
+        assert!(warnings[0]["message"].as_str().unwrap().contains("colour"), "{route}: {}", warnings[0]);
+        let summary_warnings = reply.body["summary"]["warnings"].as_array().into_iter().flatten();
+        let summary_warnings =
+            summary_warnings.chain(reply.body["summary"]["kinematics"]["warnings"].as_array().into_iter().flatten());
+        assert!(summary_warnings.clone().all(|w| w["code"] != "unknown_field"), "{route}");
+    }
+    // Without an unknown field there is no `warnings` at all.
+    let reply = post_json("/v1/cycle", &paper_example()).await;
+    assert!(reply.body.get("warnings").is_none());
+}
