@@ -15,9 +15,9 @@ use tokio::sync::{mpsc, OwnedSemaphorePermit};
 use super::error::{ApiError, Problem};
 use super::extract::ApiJson;
 use super::state::AppState;
-use super::sweep::{acquire, json_answer, send_unless_stopped, stop_problem, watchdog, CancelOnDrop, Lines};
+use super::sweep::{acquire, json_answer, send_unless_stopped, stop_problem, watchdog, Lines};
 use crate::engine::optimize::{self, Evaluation, Optimization, OptimizeEnd, OptimizeReport};
-use crate::engine::progress::CancelFlag;
+use crate::engine::progress::{CancelFlag, CancelOnDrop};
 use crate::engine::sweep::Stopped;
 use crate::wire::{evaluator, ndjson_line, raw_problem, OptimizeRequest, NDJSON};
 

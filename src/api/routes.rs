@@ -13,7 +13,7 @@ use super::extract::{ApiJson, JsonOrCsv};
 use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
 use crate::engine::calibration::CalibrationReport;
-use crate::engine::progress::{self, CancelFlag};
+use crate::engine::progress::{self, CancelFlag, CancelOnDrop};
 use crate::engine::{
     CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries, SizeReductionReport, WorkspaceReport,
 };
@@ -383,13 +383,6 @@ where
         state.metrics.heavy_rejected();
         return Err(overloaded);
     };
-    /// Raises the flag when this future ends for any reason (done, timed out, dropped).
-    struct CancelOnDrop(CancelFlag);
-    impl Drop for CancelOnDrop {
-        fn drop(&mut self) {
-            self.0.cancel();
-        }
-    }
     // A child of the server's drain flag: the end of the drain cancels every analysis at once.
     let flag: CancelFlag = state.shutdown.child();
     let _cancel_on_drop = CancelOnDrop(flag.clone());

@@ -22,7 +22,7 @@ use super::error::{ApiError, Problem};
 use super::extract::ApiJson;
 use super::state::AppState;
 use crate::config::RETRY_AFTER_S;
-use crate::engine::progress::CancelFlag;
+use crate::engine::progress::{CancelFlag, CancelOnDrop};
 use crate::engine::sweep::{self, Stopped, Sweep, SweepEnd, SweepPoint, SweepReport};
 use crate::wire::{evaluator, ndjson_line, raw_problem, SweepRequest, NDJSON};
 
@@ -72,16 +72,6 @@ pub(super) fn acquire(state: &AppState, wanted: usize) -> Result<(OwnedSemaphore
     }
     state.metrics.heavy_rejected();
     Err(ApiError::Overloaded { retry_after_s: RETRY_AFTER_S })
-}
-
-/// Raises the flag when dropped: the answer future or the stream went away (client gone,
-/// timeout), so the remaining points stop.
-pub(super) struct CancelOnDrop(pub(super) CancelFlag);
-
-impl Drop for CancelOnDrop {
-    fn drop(&mut self) {
-        self.0.cancel();
-    }
 }
 
 /// A sweep ready to run on its permits.

@@ -56,6 +56,17 @@ pub struct CancelFlag {
     parent: Option<Arc<AtomicBool>>,
 }
 
+/// Raises its flag when dropped: the future or the stream that owns a computation ended for
+/// any reason (done, timed out, its client gone), so the computation stops at its next check.
+#[derive(Debug)]
+pub struct CancelOnDrop(pub CancelFlag);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.cancel();
+    }
+}
+
 impl CancelFlag {
     pub fn new() -> Self {
         Self::default()
