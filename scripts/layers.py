@@ -162,19 +162,19 @@ def layout_differences():
 def main() -> int:
     crossings = layout_differences()
     for path in sorted(ROOT.rglob("*.rs")):
+        text = path.read_text()
+        count = len(text.splitlines())
+        if count > MAX_LINES:
+            crossings.append(f"{path.relative_to(ROOT.parent)}: {count} lines, over {MAX_LINES}")
         layer = layer_of(path)
         if layer not in ALLOWED:
             continue
-        for number, code in code_lines(path.read_text()):
+        for number, code in code_lines(text):
             for named in NAMED.findall(code):
                 if named != layer and named not in ALLOWED[layer]:
                     crossings.append(f"{path.relative_to(ROOT.parent)}:{number}: {layer} names crate::{named}")
             for crate in HTTP.findall(code):
                 crossings.append(f"{path.relative_to(ROOT.parent)}:{number}: {layer} names the HTTP crate {crate}")
-    for path in sorted(ROOT.rglob("*.rs")):
-        count = len(path.read_text().splitlines())
-        if count > MAX_LINES:
-            crossings.append(f"{path.relative_to(ROOT.parent)}: {count} lines, over {MAX_LINES}")
     found = set(circles(file_edges(module_files())))
     for circle in sorted(found):
         crossings.append("a circle between files: " + " ↔ ".join(circle))

@@ -31,8 +31,8 @@ fn block(b: usize, count: usize) -> Range<usize> {
 ///
 /// Blocks are independent (each starts its own cond(J_x) tracker), so with more than one block
 /// they are computed on up to [`MAX_THREADS`] threads, as many as [`progress::extra_threads`]
-/// grants (its owner keeps to the cores: the server, and the CLI's default; issue 18): thread `w` of `n` takes the blocks `b ≡ w (mod n)`
-/// and reduces each one itself when its turn comes, so the reduction of one block overlaps the
+/// grants (its owner keeps to the cores: the server, and the CLI's default; issue 18): thread
+/// `w` of `n` takes the blocks `b ≡ w (mod n)` and reduces each one itself when its turn comes, so the reduction of one block overlaps the
 /// computation of the next and at most one finished block per thread waits.
 /// The reduction runs in time order whatever the thread: the answer is the same bit for bit on
 /// any number of threads, and an error is the first block's in time order, as on one thread.
@@ -218,8 +218,8 @@ impl OutputSpec {
 mod tests {
     use super::*;
 
-    /// On four threads (whatever the cores) every block is computed once, reduced in time order, under the flag of
-    /// the computation (the workers see it raised) and with its work counted here.
+    /// On four threads (whatever the cores) every block is computed once, reduced in time order,
+    /// under the flag of the computation (the workers see it raised) and with its work counted here.
     #[test]
     fn threaded_blocks_are_reduced_in_order_under_the_callers_flag() {
         use crate::model::progress::{self, CancelFlag};

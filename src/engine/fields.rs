@@ -92,11 +92,6 @@ impl FieldSet {
         Self(self.0 | field.bit())
     }
 
-    /// This set without `field`.
-    pub const fn without(self, field: Field) -> Self {
-        Self(self.0 & !field.bit())
-    }
-
     pub const fn contains(self, field: Field) -> bool {
         self.0 & field.bit() != 0
     }
@@ -157,7 +152,8 @@ mod tests {
         for f in Field::ALL {
             assert_eq!(Field::from_name(f.name()), Some(f));
             assert!(FieldSet::ALL.contains(f) && !FieldSet::EMPTY.contains(f));
-            assert!(FieldSet::EMPTY.with(f).contains(f) && !FieldSet::ALL.without(f).contains(f));
+            assert!(FieldSet::EMPTY.with(f).contains(f));
+            assert!(Field::ALL.iter().filter(|&&g| g != f).all(|&g| !FieldSet::EMPTY.with(f).contains(g)));
         }
         assert_eq!(Field::from_name("tt"), None);
         for a in [Analysis::Kinematics, Analysis::Dynamics, Analysis::Cycle] {

@@ -56,17 +56,6 @@ pub struct CancelFlag {
     parent: Option<Arc<AtomicBool>>,
 }
 
-/// Raises its flag when dropped: the future or the stream that owns a computation ended for
-/// any reason (done, timed out, its client gone), so the computation stops at its next check.
-#[derive(Debug)]
-pub struct CancelOnDrop(pub CancelFlag);
-
-impl Drop for CancelOnDrop {
-    fn drop(&mut self) {
-        self.0.cancel();
-    }
-}
-
 impl CancelFlag {
     pub fn new() -> Self {
         Self::default()
@@ -83,6 +72,17 @@ impl CancelFlag {
 
     pub fn is_cancelled(&self) -> bool {
         self.own.load(Ordering::Relaxed) || self.parent.as_ref().is_some_and(|p| p.load(Ordering::Relaxed))
+    }
+}
+
+/// Raises its flag when dropped: the future or the stream that owns a computation ended for
+/// any reason (done, timed out, its client gone), so the computation stops at its next check.
+#[derive(Debug)]
+pub struct CancelOnDrop(pub CancelFlag);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.cancel();
     }
 }
 

@@ -15,7 +15,7 @@ pub struct FieldPath(Vec<Segment>);
 
 /// One step of a [`FieldPath`].
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Segment {
+enum Segment {
     /// A member of an object (`mass`).
     Name(Cow<'static, str>),
     /// An item of a list (`[2]`).
@@ -50,14 +50,6 @@ impl FieldPath {
         let mut segments = parent.0;
         segments.extend(self.0);
         Self(segments)
-    }
-
-    pub fn segments(&self) -> &[Segment] {
-        &self.0
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
     }
 
     /// Whether this path is `ancestor` or lies inside it, segment by segment.
@@ -234,7 +226,7 @@ mod tests {
         // Segments, not text: `tolerance` is not under `t`.
         assert!(!FieldPath::from("tolerance").is_under(&FieldPath::name("t")));
         assert_eq!(FieldPath::from("[1].z").to_string(), "[1].z");
-        assert!(FieldPath::from("").is_empty());
+        assert_eq!(FieldPath::from(""), FieldPath::default());
         assert_eq!(FieldPath::from("a[x]").to_string(), "a[x]");
     }
 

@@ -127,12 +127,12 @@ fn object<const N: usize>(parts: [(&str, Option<Value>); N]) -> Map<String, Valu
     parts.into_iter().filter_map(|(key, part)| part.map(|v| (key.to_string(), v))).collect()
 }
 
-/// A part of an answer as a JSON value, when the answer has it.
 /// The answer's request-level warnings, when it has any.
 fn warnings(warnings: &[Warning]) -> Result<Option<Value>, RequestError> {
     part(&Some(warnings).filter(|w| !w.is_empty()))
 }
 
+/// A part of an answer as a JSON value, when the answer has it.
 fn part<T: Serialize>(value: &Option<T>) -> Result<Option<Value>, RequestError> {
     value
         .as_ref()

@@ -155,3 +155,27 @@ impl Laws {
         Ok(self)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `row` indexes the table by the enum's order: each parameter's row is its own (its name
+    /// gives it back, and its slot is where `set` writes and `get` reads).
+    #[test]
+    fn every_parameter_has_its_own_row() {
+        let mut laws = Laws::default();
+        laws.breakage.t10 = Some(crate::model::comminution::breakage::T10Law { a: 0.5, b: 1.0 });
+        for (i, p) in Parameter::ALL.into_iter().enumerate() {
+            assert_eq!(p as usize, i);
+            assert_eq!(Parameter::from_name(p.name()), Some(p));
+            let value = 0.125 + i as f64;
+            p.set(&mut laws, value);
+            assert_eq!(p.get(&laws), value, "{}", p.name());
+        }
+        // Every slot is distinct: the last values written are all still there.
+        for (i, p) in Parameter::ALL.into_iter().enumerate() {
+            assert_eq!(p.get(&laws), 0.125 + i as f64, "{}", p.name());
+        }
+    }
+}
