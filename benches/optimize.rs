@@ -9,7 +9,6 @@ use std::time::{Duration, Instant};
 
 use crusher_cycle::api::routes::LOADED_EXAMPLE;
 use crusher_cycle::config::Limits;
-use crusher_cycle::engine::optimize;
 use crusher_cycle::engine::progress::CancelFlag;
 use crusher_cycle::wire::{evaluate_point, evaluator, OptimizeRequest};
 use serde_json::{json, Value};
@@ -37,7 +36,7 @@ fn main() {
     .expect("request parses");
     let problem = request.to_model(&limits).expect("request is valid");
     let flag = CancelFlag::new();
-    let optimised = || optimize::run(&problem, 1, &flag, evaluator(&limits, None), |_| true).expect("not stopped").0;
+    let optimised = || problem.run(1, &flag, evaluator(&limits, None), |_| true).expect("not stopped").0;
     let report = optimised();
     // The same points, built as the optimiser builds them.
     let points: Vec<Value> = report
@@ -76,7 +75,7 @@ fn main() {
     let mut own = Vec::new();
     for _ in 0..rounds * 20 {
         let t = Instant::now();
-        let replayed = optimize::run(&problem, 1, &flag, replay, |_| true).expect("not stopped").0;
+        let replayed = problem.run(1, &flag, replay, |_| true).expect("not stopped").0;
         own.push(t.elapsed());
         assert_eq!(replayed.evaluations, report.evaluations);
     }

@@ -9,7 +9,6 @@ use std::time::{Duration, Instant};
 use crusher_cycle::api::routes::LOADED_EXAMPLE;
 use crusher_cycle::config::Limits;
 use crusher_cycle::engine::progress::CancelFlag;
-use crusher_cycle::engine::sweep;
 use crusher_cycle::wire::{evaluate_point, evaluator, SweepRequest};
 use serde_json::{json, Value};
 
@@ -38,8 +37,7 @@ fn main() {
         }
     };
     let swept = || {
-        let (done, _) =
-            sweep::run(&study, &indices, threads, &flag, evaluator(&limits, None), |_| true).expect("not stopped");
+        let (done, _) = study.run(&indices, threads, &flag, evaluator(&limits, None), |_| true).expect("not stopped");
         assert!(done.iter().all(|p| p.status == 200));
     };
     sequential();

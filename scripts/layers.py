@@ -23,7 +23,7 @@ ALLOWED = {
     "keys": set(),
     "config": {"model", "engine", "keys"},
     "wire": {"model", "engine", "config"},
-    "shards": {"model", "engine"},
+    "shards": {"model", "engine", "wire"},
 }
 MAX_LINES = 800
 HTTP_CRATES = ("axum", "hyper", "tower", "tower_http", "http")

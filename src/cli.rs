@@ -14,9 +14,7 @@ use std::time::{Duration, Instant};
 use tokio::runtime::Runtime;
 
 use crate::config::{CycleRunArgs, RunArgs, SweepArgs};
-use crate::engine::optimize;
 use crate::engine::progress::CancelFlag;
-use crate::engine::sweep::{self, Shard, Sweep, SweepEnd, SweepPoint, SweepReport};
 use crate::shards::{self, Location, ShardObject, StoreError};
 use crate::wire::analysis;
 use crate::wire::output::to_json;
@@ -24,6 +22,7 @@ use crate::wire::output::Format;
 use crate::wire::table::render;
 use crate::wire::{evaluator, ndjson_line, ObjectiveDto, OptimizeRequest, SweepRequest};
 use crate::wire::{parse_json, CalibrateRequest, CycleRequest, RequestError};
+use crate::wire::{Shard, Sweep, SweepEnd, SweepPoint, SweepReport};
 
 /// Exit code: the input is invalid or cannot be analysed (problem JSON on standard error).
 pub const EXIT_INVALID: i32 = 2;
@@ -101,7 +100,8 @@ pub fn optimize_to_json(args: &RunArgs) -> Result<String, CliError> {
     let bytes = read_input(&args.input, limits.max_body_bytes)?;
     let optimization = parse_json::<OptimizeRequest>(&bytes)?.value.to_model(limits).map_err(RequestError::Invalid)?;
     let threads = limits.sweep_threads().min(optimization.start_count());
-    let (report, _) = optimize::run(&optimization, threads, &CancelFlag::new(), evaluator(limits, None), |_| true)
+    let (report, _) = optimization
+        .run(threads, &CancelFlag::new(), evaluator(limits, None), |_| true)
         .map_err(|_| RequestError::Internal("the optimisation stopped early".into()))?;
     let bytes = to_json(&report, args.pretty)?;
     String::from_utf8(bytes).map_err(|e| RequestError::Internal(format!("serialising the optimisation: {e}")).into())
@@ -224,7 +224,7 @@ fn run_shard(
             done.fetch_add(1, Ordering::Relaxed);
             written.is_ok()
         };
-        sweep::run(sweep, &indices, threads, &CancelFlag::new(), evaluator(limits, base_problem), on_point)
+        sweep.run(&indices, threads, &CancelFlag::new(), evaluator(limits, base_problem), on_point)
     });
     written.map_err(CliError::Output)?;
     // Nothing else stops a CLI sweep: every point ran.
@@ -374,8 +374,8 @@ fn merge_shards(sources: &[String], sweep: Option<&str>, runtime: &Runtime) -> R
             format!("shard {missing}/{of} is missing ({held}): run `crusher-cycle sweep --shard {missing}/{of}`");
         return Err(RequestError::Shape { field: "--merge".into(), reason }.into());
     }
-    let points =
-        sweep::merge(points, shard.total).map_err(|reason| RequestError::Shape { field: "--merge".into(), reason })?;
+    let points = crate::wire::merge(points, shard.total)
+        .map_err(|reason| RequestError::Shape { field: "--merge".into(), reason })?;
     let objective = match &shard.objective {
         Some(value) => Some(
             serde_json::from_value::<ObjectiveDto>(value.clone())

@@ -22,7 +22,7 @@ use sha2::{Digest, Sha256};
 use tokio::io::AsyncWriteExt;
 use tokio::runtime::Runtime;
 
-use crate::engine::sweep::{Shard, SweepEnd};
+use crate::wire::{Shard, SweepEnd};
 
 /// Most objects one `--merge` prefix may list: far above the shards of any sweep the limits
 /// allow (one per point at most), small enough to hold their names.

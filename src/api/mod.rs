@@ -10,6 +10,7 @@ pub mod monitor;
 pub mod openapi;
 pub mod optimize;
 pub mod routes;
+pub mod runner;
 pub mod state;
 pub mod sweep;
 pub mod ui;

@@ -6,7 +6,7 @@
 //! with the estimate of its samples; the estimator's state carries over, so the chunks give the
 //! batch answer. Bounded: message size, samples per chunk, idle time, send time (a client that
 //! does not read is dropped); each chunk takes an analysis permit while it computes
-//! ([`super::routes::run_blocking`]); the server's drain closes the socket with a close frame.
+//! ([`super::runner::run_blocking`]); the server's drain closes the socket with a close frame.
 
 use std::sync::{Arc, Mutex};
 
@@ -18,7 +18,8 @@ use axum::response::{IntoResponse, Response};
 
 use super::error::{ApiError, Problem};
 use super::extract::ApiJson;
-use super::routes::{run_blocking, AnalysisErrors};
+use super::routes::AnalysisErrors;
+use super::runner::run_blocking;
 use super::state::AppState;
 use crate::engine::monitor::{Monitor, MonitorReport};
 use crate::engine::EngineError;

@@ -1,25 +1,23 @@
 //! `POST /v1/optimize`: maps to `engine::optimize`, answering JSON or, with
 //! `Accept: application/x-ndjson`, one line per evaluation as it finishes and a final line.
-//! Bounded as a sweep (`api::sweep`'s permits, stream and cancel-on-drop): one `--max-concurrent`
-//! permit per thread (each runs starts), `--sweep-timeout-ms`, and a timeout, a disconnect or
-//! the end of the drain raise the run's flag, which stops every start at its next check.
+//! Bounded as a sweep (`runner`): one `--max-concurrent` slot per thread (each runs starts),
+//! `--sweep-timeout-ms`, and a timeout, a disconnect or the end of the drain raise the run's
+//! flag, which stops every start at its next check.
 
 use std::time::Instant;
 
-use axum::body::{Body, Bytes};
+use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::{header, HeaderMap};
 use axum::response::{IntoResponse, Response};
-use tokio::sync::{mpsc, OwnedSemaphorePermit};
 
 use super::error::{ApiError, Problem};
 use super::extract::ApiJson;
+use super::runner::{self, Deadline, Slots};
 use super::state::AppState;
-use super::sweep::{acquire, json_answer, send_unless_stopped, stop_problem, watchdog, Lines};
-use crate::engine::optimize::{self, Evaluation, Optimization, OptimizeEnd, OptimizeReport};
-use crate::engine::progress::{CancelFlag, CancelOnDrop};
+use super::sweep::wants_ndjson;
 use crate::engine::sweep::Stopped;
-use crate::wire::{evaluator, ndjson_line, raw_problem, OptimizeRequest, NDJSON};
+use crate::wire::{evaluator, ndjson_line, raw_problem, Evaluation, OptimizeEnd, OptimizeReport, OptimizeRequest};
 
 /// Choose numbers of a cycle request (design, trajectory) that minimise or maximise one
 /// result under constraints, with COBYLA on the variables scaled to their boxes. Each
@@ -43,80 +41,36 @@ pub async fn optimize(
     body: ApiJson<OptimizeRequest>,
 ) -> Result<Response, ApiError> {
     let optimization = body.value.to_model(&state.limits)?;
-    let wants_ndjson = headers
-        .get(header::ACCEPT)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.to_ascii_lowercase().contains(NDJSON));
-    let (permits, threads) = acquire(&state, state.limits.sweep_threads().min(optimization.start_count()))?;
-    // A child of the server's drain flag: the end of the drain stops the run too.
-    let run = Run { flag: state.shutdown.child(), state, optimization, threads, permits };
-    if wants_ndjson {
-        Ok(run.stream())
-    } else {
-        run.json().await
+    let slots = Slots::take(&state, state.limits.sweep_threads().min(optimization.start_count()))?;
+    let limits = state.limits.clone();
+    let metrics = state.metrics.clone();
+    let deadline = Deadline::sweep(&state);
+    if !wants_ndjson(&headers) {
+        let work = move |flag: &_, threads| {
+            let (report, samples) = optimization
+                .run(threads, flag, evaluator(&limits, None), |_| true)
+                .map_err(|Stopped| deadline.timeout())?;
+            metrics.add_samples(samples);
+            serde_json::to_vec(&report).map_err(|e| ApiError::internal(format!("serialising the optimisation: {e}")))
+        };
+        let bytes = runner::run(&state, slots, deadline, work).await?;
+        return Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response());
     }
-}
-
-/// An optimisation ready to run on its permits.
-struct Run {
-    state: AppState,
-    optimization: Optimization,
-    threads: usize,
-    permits: OwnedSemaphorePermit,
-    flag: CancelFlag,
-}
-
-impl Run {
-    /// Run on this (blocking) thread; the permits are held until every start has stopped.
-    fn run(self, on_evaluation: impl FnMut(&Evaluation) -> bool) -> (AppState, Result<OptimizeReport, Stopped>) {
-        let Run { state, optimization, threads, permits, flag } = self;
-        let result = optimize::run(&optimization, threads, &flag, evaluator(&state.limits, None), on_evaluation);
-        drop(permits);
-        let result = result.map(|(report, samples)| {
-            state.metrics.add_samples(samples);
-            report
+    Ok(runner::spawn(&state, slots, move |stream, threads| {
+        let started = Instant::now();
+        let mut count = 0;
+        let result = optimization.run(threads, stream.flag(), evaluator(&limits, None), |evaluation: &Evaluation| {
+            count += 1;
+            stream.send(Bytes::from(ndjson_line(evaluation)))
         });
-        (state, result)
-    }
-
-    /// The JSON answer; cut short (past `--sweep-timeout-ms`, drain) a 504.
-    async fn json(self) -> Result<Response, ApiError> {
-        let state = self.state.clone();
-        let _cancel_on_drop = CancelOnDrop(self.flag.clone());
-        let span = tracing::Span::current();
-        let task = tokio::task::spawn_blocking(move || {
-            let _span = span.enter();
-            self.run(|_| true).1.map(|report| serde_json::to_vec(&report))
-        });
-        json_answer(&state, task, "optimisation").await
-    }
-
-    /// The NDJSON stream: a line per evaluation as it finishes, then the final line.
-    fn stream(self) -> Response {
-        let (tx, rx) = mpsc::channel::<Bytes>(64);
-        let (watchdog, stop) = watchdog(&self.state, &self.flag);
-        let flag = self.flag.clone();
-        let lines = Lines { rx, _cancel_on_drop: CancelOnDrop(self.flag.clone()) };
-        let span = tracing::Span::current();
-        tokio::task::spawn_blocking(move || {
-            let _span = span.enter();
-            let started = Instant::now();
-            let mut count = 0;
-            let (state, result) = self.run(|evaluation| {
-                count += 1;
-                send_unless_stopped(&tx, Bytes::from(ndjson_line(evaluation)), &flag)
-            });
-            watchdog.abort();
-            let elapsed_s = started.elapsed().as_secs_f64();
-            let end = match result {
-                Ok(report) => OptimizeEnd::finished(elapsed_s, report),
-                Err(Stopped) => {
-                    let problem = stop_problem(&state, &stop);
-                    OptimizeEnd::cut_short(count, elapsed_s, raw_problem(&problem))
-                }
-            };
-            let _ = tx.blocking_send(Bytes::from(ndjson_line(&end)));
-        });
-        ([(header::CONTENT_TYPE, NDJSON)], Body::from_stream(lines)).into_response()
-    }
+        let elapsed_s = started.elapsed().as_secs_f64();
+        let end = match result {
+            Ok((report, samples)) => {
+                metrics.add_samples(samples);
+                OptimizeEnd::finished(elapsed_s, report)
+            }
+            Err(Stopped) => OptimizeEnd::cut_short(count, elapsed_s, raw_problem(&stream.stop_problem())),
+        };
+        Bytes::from(ndjson_line(&end))
+    }))
 }

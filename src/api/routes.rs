@@ -10,14 +10,13 @@ use utoipa::ToSchema;
 
 use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, JsonOrCsv};
+use super::runner::run_blocking;
 use super::state::AppState;
-use crate::config::RETRY_AFTER_S;
 use crate::engine::calibration::CalibrationReport;
-use crate::engine::progress::{self, CancelFlag, CancelOnDrop};
+use crate::engine::IgnoredFields;
 use crate::engine::{
     CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries, SizeReductionReport, WorkspaceReport,
 };
-use crate::engine::{EngineError, IgnoredFields};
 use crate::wire::analysis;
 use crate::wire::output::recycle;
 use crate::wire::output::Format;
@@ -364,63 +363,6 @@ fn json_bytes(bytes: Vec<u8>) -> Response {
     }
     let body = axum::body::Bytes::from_owner(Recycled(bytes));
     ([(header::CONTENT_TYPE, "application/json")], body).into_response()
-}
-
-/// Run one analysis off the async executor, keeping the current tracing span, under the
-/// service's limits. Every analysis handler goes through here, so each gets:
-/// - the concurrency bound: no free permit → 503 `Overloaded` with `Retry-After` at once (no
-///   queue); the permit is held by the computing thread until it really stops;
-/// - the compute timeout: past `Limits::timeout_ms` → 504, and the engine loop is cancelled at
-///   its next check (`engine::progress`); it is also cancelled when the client goes away;
-/// - the `crusher_samples_computed_total` count.
-pub async fn run_blocking<T, F>(state: &AppState, work: F) -> Result<T, ApiError>
-where
-    F: FnOnce() -> Result<T, ApiError> + Send + 'static,
-    T: Send + 'static,
-{
-    let overloaded = ApiError::Overloaded { retry_after_s: RETRY_AFTER_S };
-    let Ok(permit) = state.heavy.clone().try_acquire_owned() else {
-        state.metrics.heavy_rejected();
-        return Err(overloaded);
-    };
-    // A child of the server's drain flag: the end of the drain cancels every analysis at once.
-    let flag: CancelFlag = state.shutdown.child();
-    let _cancel_on_drop = CancelOnDrop(flag.clone());
-    let span = tracing::Span::current();
-    let metrics = state.metrics.clone();
-    let cancelled = flag.clone();
-    // A long grid may take more threads, each from the same slots (engine/blocks.rs), and no
-    // more than the other cores: more would only take slots from other requests.
-    let slots = state.heavy.clone();
-    let budget: progress::ThreadBudget = std::sync::Arc::new(move |wanted: usize| {
-        let free = slots.available_permits().min(wanted).min(progress::cores().saturating_sub(1));
-        match slots.clone().try_acquire_many_owned(free as u32) {
-            Ok(permits) if free > 0 => (free, Box::new(permits) as progress::ThreadGrant),
-            _ => (0, Box::new(())),
-        }
-    });
-    let task = tokio::task::spawn_blocking(move || {
-        let (result, counts) = progress::track_with_budget(flag, budget, || span.in_scope(work));
-        metrics.add_samples(counts.samples);
-        // The slot is held until the work has really stopped (every long loop checks the flag
-        // at bounded intervals, model/progress.rs), so abandoned work never oversubscribes the CPU.
-        drop(permit);
-        result
-    });
-    let limit_ms = state.limits.timeout_ms;
-    match tokio::time::timeout(state.limits.timeout(), task).await {
-        Ok(Ok(Err(ApiError::Request(RequestError::Unanalysable(EngineError::Cancelled { .. }))))) | Err(_) => {
-            state.metrics.heavy_timed_out();
-            Err(ApiError::Timeout { limit_ms })
-        }
-        // Whatever a loop made of its cancellation, a raised flag means the answer was cut short.
-        Ok(Ok(Err(_))) if cancelled.is_cancelled() => {
-            state.metrics.heavy_timed_out();
-            Err(ApiError::Timeout { limit_ms })
-        }
-        Ok(Ok(result)) => result,
-        Ok(Err(e)) => Err(ApiError::internal(format!("analysis task failed: {e}"))),
-    }
 }
 
 /// Unknown route: 404 problem+json.

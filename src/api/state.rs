@@ -13,10 +13,10 @@ use crate::model::progress::CancelFlag;
 #[derive(Debug, Clone)]
 pub struct AppState {
     pub limits: Arc<Limits>,
-    /// One permit per analysis computed at once (`Limits::max_concurrent`); see `routes::run_blocking`.
+    /// One permit per analysis computed at once (`Limits::max_concurrent`); see `runner`.
     pub heavy: Arc<Semaphore>,
     pub metrics: Arc<Metrics>,
-    /// Raised when the drain ends: every analysis in flight is cancelled (`routes::run_blocking`).
+    /// Raised when the drain ends: every analysis in flight is cancelled (`runner`).
     pub shutdown: CancelFlag,
     /// Raised when the drain starts: NDJSON streams end with their final line (`api::sweep`).
     pub draining: CancelFlag,

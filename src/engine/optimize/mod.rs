@@ -1,13 +1,16 @@
-//! Constrained optimisation of a cycle request's numbers (`POST /v1/optimize`).
+//! Constrained optimisation of numbers in boxes (`POST /v1/optimize` optimises a cycle
+//! request's).
 //!
-//! An [`Optimization`] is a base request (JSON) plus numeric variables, each a JSON Pointer
-//! with its box, and one goal with the sweep's constraints ([`Objective`]). [`run`] minimises
-//! it with COBYLA (Powell 1994, the NLopt 2.10 code in the `cobyla` crate) on the variables
-//! scaled to the unit box, from `starts` fixed start points that share the evaluations in a
-//! fixed split; the threads only schedule the starts, so the answer does not depend on them.
-//! How a point is evaluated is the caller's (`wire::evaluator`, the `/v1/cycle` path), as for
-//! the sweep: this module never parses a request. Each start runs under [`progress::track`]
-//! with the run's flag, so a timeout, a disconnect or the drain stops it at its next check.
+//! An [`Optimization`] is numeric variables, each with its box, one goal's [`Sense`] and a
+//! number of constraint margins. [`run`] minimises it with COBYLA (Powell 1994, the NLopt 2.10
+//! code in the `cobyla` crate) on the variables scaled to the unit box, from `starts` fixed start
+//! points that share the evaluations in a fixed split; the threads only schedule the starts, so
+//! the answer does not depend on them. What a point is worth is the caller's: `evaluate` gets the
+//! variables' values and returns a [`Measured`] (the goal, the margins, whether it is feasible,
+//! and what to keep of it); `wire::optimize` sets them in a cycle request, evaluates it on the
+//! `/v1/cycle` path and reads the result, so this module never sees JSON. Each start runs under
+//! [`progress::track`] with the run's flag, so a timeout, a disconnect or the drain stops it at
+//! its next check.
 
 mod report;
 #[cfg(test)]
@@ -19,13 +22,9 @@ use std::cell::RefCell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 
-use serde_json::value::RawValue;
-use serde_json::Value;
-
 use super::progress::{self, CancelFlag};
-use super::sweep::{pointer, AxisValues, Constraint, Objective, PointOutcome, Sense, Stopped};
-use super::{Warning, WarningCode};
-use crate::model::validation::ValidationError;
+use super::sweep::{Sense, Stopped};
+use crate::model::validation::{FieldPath, ValidationError};
 
 /// Most variables of one optimisation.
 pub const MAX_VARIABLES: usize = 16;
@@ -40,14 +39,31 @@ pub const RHO_BEGIN: f64 = 0.25;
 /// Final step (RHOEND) in the unit box: stop once the method resolves 1e-4 of each range.
 pub const RHO_END: f64 = 1e-4;
 
-/// One optimised request field: a number in `[lower, upper]`, starting at `start`.
-#[derive(Debug, Clone, PartialEq)]
+/// One optimised number in `[lower, upper]`, starting at `start`.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Variable {
-    pub path: String,
     pub lower: f64,
     pub upper: f64,
     /// Default: the middle of the box.
     pub start: Option<f64>,
+}
+
+impl Variable {
+    /// A finite box with lower < upper, and a start within it. Field paths: `bounds`, `start`.
+    pub fn check(&self) -> Result<(), ValidationError> {
+        let (lower, upper) = (self.lower, self.upper);
+        if !(lower.is_finite() && upper.is_finite()) {
+            return Err(ValidationError::new("bounds", "must be two finite numbers [lower, upper]"));
+        }
+        if lower >= upper {
+            return Err(ValidationError::new("bounds", format!("must have lower < upper, got [{lower}, {upper}]")));
+        }
+        if self.start.is_some_and(|s| !(s.is_finite() && lower <= s && s <= upper)) {
+            let reason = format!("must be a finite number within the bounds [{lower}, {upper}]");
+            return Err(ValidationError::new("start", reason));
+        }
+        Ok(())
+    }
 }
 
 /// Bounds on one optimisation (`config::Limits`).
@@ -57,14 +73,14 @@ pub struct OptimizeLimits {
     pub max_evaluations: usize,
 }
 
-/// A validated optimisation: the variables' parents exist, the boxes are proper, the budget
-/// fits the limit and gives every start its initial simplex.
+/// A validated optimisation: the boxes are proper, the budget fits the limit and gives every
+/// start its initial simplex.
 #[derive(Debug, Clone)]
 pub struct Optimization {
-    base: Value,
     variables: Vec<Variable>,
-    tokens: Vec<Vec<String>>,
-    objective: Objective,
+    sense: Sense,
+    /// Margins `evaluate` returns for each point.
+    margins: usize,
     /// Start points in the unit box, in order.
     starts: Vec<Vec<f64>>,
     /// Evaluations of each start (the fixed split of `max_evaluations`).
@@ -72,44 +88,21 @@ pub struct Optimization {
 }
 
 impl Optimization {
-    /// Check the request. Field paths: `variables[k].path|bounds|start`, `variables`,
-    /// `objective.minimize`, `max_evaluations`, `starts`.
+    /// Check the problem. Field paths: `variables`, `variables[k].bounds|start`,
+    /// `max_evaluations`, `starts`.
     pub fn new(
-        base: Value,
         variables: Vec<Variable>,
-        objective: Objective,
+        sense: Sense,
+        margins: usize,
         max_evaluations: usize,
         starts: usize,
         limits: OptimizeLimits,
     ) -> Result<Self, ValidationError> {
-        if !base.is_object() {
-            return Err(ValidationError::new("base", "must be a cycle request (a JSON object)"));
-        }
         if variables.is_empty() || variables.len() > MAX_VARIABLES {
             return Err(ValidationError::new("variables", format!("give 1 to {MAX_VARIABLES} variables")));
         }
-        let mut tokens = Vec::with_capacity(variables.len());
         for (k, v) in variables.iter().enumerate() {
-            let at = |field: &str, reason: String| ValidationError::new(format!("variables[{k}].{field}"), reason);
-            tokens.push(pointer::parse(&v.path).map_err(|r| at("path", r))?);
-            if variables[..k].iter().any(|w| w.path == v.path) {
-                return Err(at("path", format!("`{}` is an earlier variable", v.path)));
-            }
-            if !(v.lower.is_finite() && v.upper.is_finite()) {
-                return Err(at("bounds", "must be two finite numbers [lower, upper]".into()));
-            }
-            if v.lower >= v.upper {
-                return Err(at("bounds", format!("must have lower < upper, got [{}, {}]", v.lower, v.upper)));
-            }
-            if v.start.is_some_and(|s| !(s.is_finite() && v.lower <= s && s <= v.upper)) {
-                return Err(at(
-                    "start",
-                    format!("must be a finite number within the bounds [{}, {}]", v.lower, v.upper),
-                ));
-            }
-        }
-        if objective.goals.len() != 1 {
-            return Err(ValidationError::new("objective.minimize", "give one goal: `minimize` or `maximize`"));
+            v.check().map_err(|e| e.at(FieldPath::name("variables").item(k)))?;
         }
         if max_evaluations > limits.max_evaluations {
             return Err(ValidationError::new(
@@ -141,24 +134,17 @@ impl Optimization {
             std::iter::once(first).chain((1..starts).map(|s| halton(s, variables.len()))).collect();
         let budgets =
             (0..starts).map(|s| max_evaluations / starts + usize::from(s < max_evaluations % starts)).collect();
-        let optimization = Self { base, variables, tokens, objective, starts: starts_at, budgets };
-        // Every parent must exist (set in order: an earlier variable may add a later one's parent).
-        optimization.request(&optimization.unscale(&optimization.starts[0]))?;
-        Ok(optimization)
+        Ok(Self { variables, sense, margins, starts: starts_at, budgets })
     }
 
-    pub fn objective(&self) -> &Objective {
-        &self.objective
-    }
-
-    /// The variables' JSON Pointers, in order.
-    pub fn paths(&self) -> impl Iterator<Item = &str> {
-        self.variables.iter().map(|v| v.path.as_str())
-    }
-
-    /// The first start point in the request's units (its `start`s, else the middle of each box).
+    /// The first start point in the variables' units (their `start`s, else the middle of each box).
     pub fn first_start(&self) -> Vec<f64> {
-        self.unscale(&self.starts[0])
+        self.start_point(0)
+    }
+
+    /// Start point `start` in the variables' units.
+    pub fn start_point(&self, start: usize) -> Vec<f64> {
+        self.unscale(&self.starts[start])
     }
 
     /// Evaluations in all (the sum of the starts' shares).
@@ -171,19 +157,9 @@ impl Optimization {
         self.starts.len()
     }
 
-    /// The cycle request at `values` (in the variables' units): the base with them set in order.
-    pub fn request(&self, values: &[f64]) -> Result<Value, ValidationError> {
-        let mut request = self.base.clone();
-        for (k, (tokens, &x)) in self.tokens.iter().zip(values).enumerate() {
-            pointer::set(&mut request, tokens, Value::from(x))
-                .map_err(|reason| ValidationError::new(format!("variables[{k}].path"), reason))?;
-        }
-        Ok(request)
-    }
-
-    /// `{pointer: value}` of a point, in variable order.
-    pub fn values(&self, values: &[f64]) -> AxisValues {
-        AxisValues(self.variables.iter().zip(values).map(|(v, &x)| (v.path.clone(), Value::from(x))).collect())
+    /// Constraints the method sees: the margins plus "the point answered a goal".
+    fn constraint_count(&self) -> usize {
+        self.margins + 1
     }
 
     /// From the unit box to the variables' units; the ends map exactly to the bounds.
@@ -218,83 +194,37 @@ fn halton(index: usize, dims: usize) -> Vec<f64> {
         .collect()
 }
 
-/// What the method sees of one point: the goal (to minimise, scaled) and the constraints
-/// (≥ 0 where they hold, each relative to its bound), the last one "the point answered".
-struct Measured {
-    goal: Option<f64>,
-    constraints: Vec<f64>,
-    feasible: bool,
-}
-
-/// Scale of a bound: the margin `bound − value` is divided by it (1 for a zero bound).
-fn scale(bound: f64) -> f64 {
-    if bound != 0.0 {
-        bound.abs()
-    } else {
-        1.0
-    }
-}
-
-/// The margins of constraint `c` in `result` (≥ 0 where it holds): one per numeric bound, and
-/// for `equals` 0 when it holds, −[`FAILED_VIOLATION`] when not (a hard feasibility test).
-fn margins(c: &Constraint, result: &Value, out: &mut Vec<f64>) {
-    let number = result.pointer(&c.pointer).and_then(Value::as_f64).filter(|x| x.is_finite());
-    for (bound, sign) in [(c.min, 1.0), (c.max, -1.0)] {
-        if let Some(b) = bound {
-            out.push(number.map_or(-FAILED_VIOLATION, |x| sign * (x - b) / scale(b)));
-        }
-    }
-    if c.equals.is_some() {
-        let only_equals = Constraint { min: None, max: None, ..c.clone() };
-        out.push(if only_equals.holds(result) { 0.0 } else { -FAILED_VIOLATION });
-    }
-}
-
-impl Objective {
-    /// Constraints the method sees for this objective (margins plus the "answered" one).
-    fn constraint_count(&self) -> usize {
-        let per = |c: &Constraint| {
-            usize::from(c.min.is_some()) + usize::from(c.max.is_some()) + usize::from(c.equals.is_some())
-        };
-        self.subject_to.iter().map(per).sum::<usize>() + 1
-    }
-
-    fn measure(&self, outcome: &PointOutcome) -> (Measured, Option<f64>) {
-        let failed =
-            || Measured { goal: None, constraints: vec![-FAILED_VIOLATION; self.constraint_count()], feasible: false };
-        if outcome.status != 200 {
-            return (failed(), None);
-        }
-        let Ok(result) = serde_json::from_str::<Value>(outcome.body.get()) else { return (failed(), None) };
-        let goal = &self.goals[0];
-        let value = result.pointer(&goal.pointer).and_then(Value::as_f64).filter(|x| x.is_finite());
-        let mut constraints = Vec::with_capacity(self.constraint_count());
-        for c in &self.subject_to {
-            margins(c, &result, &mut constraints);
-        }
-        constraints.push(if value.is_some() { 0.0 } else { -FAILED_VIOLATION });
-        let feasible = value.is_some() && self.subject_to.iter().all(|c| c.holds(&result));
-        let minimised = value.map(|x| if goal.sense == Sense::Maximize { -x } else { x });
-        (Measured { goal: minimised, constraints, feasible }, value)
-    }
+/// What one point is worth, as the caller's `evaluate` measured it.
+#[derive(Debug, Clone)]
+pub struct Measured<R, F> {
+    /// The goal's value (its unit), when the point answered a finite number.
+    pub objective: Option<f64>,
+    /// The constraints' margins (≥ 0 where they hold, each relative to its bound; every one
+    /// −[`FAILED_VIOLATION`] for a point that failed), as many as the optimisation's `margins`.
+    pub margins: Vec<f64>,
+    /// Every constraint holds exactly and the goal is a number.
+    pub feasible: bool,
+    /// What to keep: the answer (kept for the best point of each start) or why it failed (kept
+    /// in the history).
+    pub outcome: Result<R, F>,
 }
 
 /// What one start produced.
-struct StartRun {
-    history: Vec<Evaluation>,
-    /// The best feasible point of this start: (minimised goal, evaluation, raw result).
-    best: Option<(f64, usize, Box<RawValue>)>,
+struct StartRun<R, F> {
+    history: Vec<Trial<F>>,
+    /// The best feasible point of this start: (minimised goal, evaluation, its answer).
+    best: Option<(f64, usize, R)>,
     termination: Termination,
     samples: u64,
 }
 
 /// The method's view of one start: evaluates a point once (the objective call) and answers the
 /// constraint calls at the same point from the cache.
-struct StartState<'a, E, F> {
+struct StartState<'a, E, S, R, F> {
     optimization: &'a Optimization,
     start: usize,
     evaluate: &'a E,
-    send: F,
+    send: S,
     cancel: &'a CancelFlag,
     /// The last point evaluated (unit box) and what the method is fed there.
     last: Option<(Vec<f64>, f64, Vec<f64>)>,
@@ -302,13 +232,13 @@ struct StartState<'a, E, F> {
     goal_scale: Option<f64>,
     /// Largest scaled goal so far: what a failed point is fed.
     worst: f64,
-    run: StartRun,
+    run: StartRun<R, F>,
 }
 
-impl<E, F> StartState<'_, E, F>
+impl<E, S, R, F> StartState<'_, E, S, R, F>
 where
-    E: Fn(Result<Value, ValidationError>) -> Option<PointOutcome>,
-    F: FnMut(&Evaluation) -> bool,
+    E: Fn(&[f64]) -> Option<Measured<R, F>>,
+    S: FnMut(&Trial<F>) -> bool,
 {
     /// The scaled goal and the constraints at `u` (unit box), evaluating the point unless it is
     /// the last one. After a stop, nothing more is computed: the method is fed the last values
@@ -328,39 +258,42 @@ where
     fn evaluate_point(&mut self, u: &[f64]) -> (f64, Vec<f64>) {
         let opt = self.optimization;
         let values = opt.unscale(u);
-        let outcome = (self.evaluate)(opt.request(&values));
-        let Some(outcome) = outcome.filter(|_| !self.cancel.is_cancelled()) else {
+        let measured = (self.evaluate)(&values);
+        let Some(measured) = measured.filter(|_| !self.cancel.is_cancelled()) else {
             self.cancel.cancel();
-            return (self.worst, vec![-FAILED_VIOLATION; opt.objective.constraint_count()]);
+            return (self.worst, vec![-FAILED_VIOLATION; opt.constraint_count()]);
         };
-        let (measured, value) = opt.objective.measure(&outcome);
+        let Measured { objective, mut margins, feasible, outcome } = measured;
+        margins.resize(opt.margins, -FAILED_VIOLATION);
+        margins.push(if objective.is_some() { 0.0 } else { -FAILED_VIOLATION });
         let evaluation = self.run.history.len();
-        let violation = measured.constraints.iter().fold(0.0_f64, |v, &c| v.max(-c));
-        let (status, problem) = match outcome.status {
-            200 => (None, None),
-            s => (Some(s), Some(outcome.body.clone())),
+        let violation = margins.iter().fold(0.0_f64, |v, &c| v.max(-c));
+        let feasible = feasible && objective.is_some();
+        let (answer, failure) = match outcome {
+            Ok(answer) => (Some(answer), None),
+            Err(failure) => (None, Some(failure)),
         };
-        let entry = Evaluation {
+        let trial = Trial {
             start: self.start,
             evaluation,
-            values: opt.values(&values),
-            objective: value,
-            feasible: measured.feasible,
-            violation: if measured.feasible { 0.0 } else { violation },
-            status,
-            problem,
+            values,
+            objective,
+            feasible,
+            violation: if feasible { 0.0 } else { violation },
+            failure,
         };
-        if !(self.send)(&entry) {
+        if !(self.send)(&trial) {
             self.cancel.cancel();
         }
-        self.run.history.push(entry);
-        if let (true, Some(g)) = (measured.feasible, measured.goal) {
+        self.run.history.push(trial);
+        let goal = objective.map(|x| self.optimization.sense.minimised(x));
+        if let (true, Some(g), Some(answer)) = (feasible, goal, answer) {
             if self.run.best.as_ref().is_none_or(|(b, _, _)| g < *b) {
-                self.run.best = Some((g, evaluation, outcome.body));
+                self.run.best = Some((g, evaluation, answer));
             }
         }
         // The goal scaled by its first value keeps it commensurate with the constraints.
-        let fed = match measured.goal {
+        let fed = match goal {
             Some(g) => {
                 let s = *self.goal_scale.get_or_insert(if g != 0.0 { g.abs() } else { 1.0 });
                 g / s
@@ -368,15 +301,21 @@ where
             None => self.worst,
         };
         self.worst = self.worst.max(fed);
-        (fed, measured.constraints)
+        (fed, margins)
     }
 }
 
 /// Run start `start` of `optimization` to its budget or tolerance.
-fn run_start<E, F>(optimization: &Optimization, start: usize, cancel: &CancelFlag, evaluate: &E, send: F) -> StartRun
+fn run_start<E, S, R, F>(
+    optimization: &Optimization,
+    start: usize,
+    cancel: &CancelFlag,
+    evaluate: &E,
+    send: S,
+) -> StartRun<R, F>
 where
-    E: Fn(Result<Value, ValidationError>) -> Option<PointOutcome>,
-    F: FnMut(&Evaluation) -> bool,
+    E: Fn(&[f64]) -> Option<Measured<R, F>>,
+    S: FnMut(&Trial<F>) -> bool,
 {
     let state = RefCell::new(StartState {
         optimization,
@@ -390,8 +329,7 @@ where
         run: StartRun { history: Vec::new(), best: None, termination: Termination::Failure, samples: 0 },
     });
     let objective = |u: &[f64], _: &mut ()| state.borrow_mut().at(u).0;
-    let constraint_count = optimization.objective.constraint_count();
-    let constraints: Vec<_> = (0..constraint_count)
+    let constraints: Vec<_> = (0..optimization.constraint_count())
         .map(|i| {
             let state = &state;
             move |u: &[f64], _: &mut ()| state.borrow_mut().at(u).1.get(i).copied().unwrap_or(-FAILED_VIOLATION)
@@ -422,26 +360,27 @@ where
 }
 
 /// Optimise on `threads` threads (the starts are shared out; the answer does not depend on
-/// how), calling `on_evaluation` on this thread for each evaluation as it finishes (returning
-/// `false` stops the run). [`Stopped`] once `cancel` is raised. `evaluate` gets a point's
-/// request (or why it could not be built) and returns `None` when it was cancelled. Returns the
-/// report and the time samples computed.
-pub fn run<E, F>(
+/// how), calling `on_trial` on this thread for each evaluation as it finishes (returning
+/// `false` stops the run). [`Stopped`] once `cancel` is raised. `evaluate` returns `None` when
+/// it was cancelled. Returns the outcome and the time samples computed.
+pub fn run<R, F, E, S>(
     optimization: &Optimization,
     threads: usize,
     cancel: &CancelFlag,
     evaluate: E,
-    mut on_evaluation: F,
-) -> Result<(OptimizeReport, u64), Stopped>
+    mut on_trial: S,
+) -> Result<(Optimum<R, F>, u64), Stopped>
 where
-    E: Fn(Result<Value, ValidationError>) -> Option<PointOutcome> + Sync,
-    F: FnMut(&Evaluation) -> bool,
+    R: Send,
+    F: Clone + Send,
+    E: Fn(&[f64]) -> Option<Measured<R, F>> + Sync,
+    S: FnMut(&Trial<F>) -> bool,
 {
     let count = optimization.start_count();
     let next = AtomicUsize::new(0);
-    let mut runs: Vec<Option<StartRun>> = (0..count).map(|_| None).collect();
+    let mut runs: Vec<Option<StartRun<R, F>>> = (0..count).map(|_| None).collect();
     std::thread::scope(|scope| {
-        let (tx, rx) = mpsc::channel::<Result<(usize, StartRun), Evaluation>>();
+        let (tx, rx) = mpsc::channel::<Result<(usize, StartRun<R, F>), Trial<F>>>();
         let (next, evaluate) = (&next, &evaluate);
         for _ in 0..threads.clamp(1, count) {
             let tx = tx.clone();
@@ -451,7 +390,7 @@ where
                     if start >= count {
                         break;
                     }
-                    let send = |e: &Evaluation| tx.send(Err(e.clone())).is_ok();
+                    let send = |trial: &Trial<F>| tx.send(Err(trial.clone())).is_ok();
                     let (mut run, counts) =
                         progress::track(cancel.clone(), || run_start(optimization, start, cancel, evaluate, send));
                     run.samples = counts.samples;
@@ -467,8 +406,8 @@ where
         let mut listening = true;
         for message in rx {
             match message {
-                Err(evaluation) => {
-                    if listening && !cancel.is_cancelled() && !on_evaluation(&evaluation) {
+                Err(trial) => {
+                    if listening && !cancel.is_cancelled() && !on_trial(&trial) {
                         listening = false;
                         cancel.cancel();
                     }
@@ -480,12 +419,12 @@ where
     if cancel.is_cancelled() {
         return Err(Stopped);
     }
-    let runs: Vec<StartRun> = runs.into_iter().collect::<Option<_>>().ok_or(Stopped)?;
-    Ok(report(optimization, runs))
+    let runs: Vec<StartRun<R, F>> = runs.into_iter().collect::<Option<_>>().ok_or(Stopped)?;
+    Ok(join(optimization, runs))
 }
 
 /// Join the starts: `best` is the lowest minimised goal, the earlier (start, evaluation) on a tie.
-fn report(optimization: &Optimization, runs: Vec<StartRun>) -> (OptimizeReport, u64) {
+fn join<R, F>(optimization: &Optimization, runs: Vec<StartRun<R, F>>) -> (Optimum<R, F>, u64) {
     let samples = runs.iter().map(|r| r.samples).sum();
     let best_start = runs
         .iter()
@@ -499,9 +438,9 @@ fn report(optimization: &Optimization, runs: Vec<StartRun>) -> (OptimizeReport, 
     let starts = runs
         .iter()
         .enumerate()
-        .map(|(s, r)| StartReport {
+        .map(|(s, r)| StartEnd {
             start: s,
-            values: optimization.values(&optimization.unscale(&optimization.starts[s])),
+            values: optimization.start_point(s),
             evaluations: r.history.len(),
             termination: r.termination,
         })
@@ -510,51 +449,18 @@ fn report(optimization: &Optimization, runs: Vec<StartRun>) -> (OptimizeReport, 
     let mut history = Vec::with_capacity(runs.iter().map(|r| r.history.len()).sum());
     for (s, run) in runs.into_iter().enumerate() {
         if Some(s) == best_start {
-            if let Some((_, evaluation, result)) = run.best {
-                let entry = &run.history[evaluation];
-                best = Some(OptimumPoint {
-                    values: entry.values.clone(),
-                    objective: entry.objective.unwrap_or_default(),
-                    feasible: true,
+            if let Some((_, evaluation, answer)) = run.best {
+                let trial = &run.history[evaluation];
+                best = Some(BestTrial {
+                    values: trial.values.clone(),
+                    objective: trial.objective.unwrap_or_default(),
                     start: s,
                     evaluation,
-                    result,
+                    answer,
                 });
             }
         }
         history.extend(run.history);
     }
-    let mut warnings = Vec::new();
-    if best.is_none() {
-        warnings.push(no_feasible_point(&history));
-    }
-    let report = OptimizeReport {
-        best,
-        evaluations: history.len(),
-        converged,
-        termination,
-        start_objective,
-        starts,
-        warnings,
-        history,
-    };
-    (report, samples)
-}
-
-/// The `no_feasible_point` warning, naming the least-violating point (the first on a tie).
-fn no_feasible_point(history: &[Evaluation]) -> Warning {
-    let least = history.iter().min_by(|a, b| a.violation.total_cmp(&b.violation));
-    let message = match least {
-        Some(e) => format!(
-            "no evaluated point is feasible; the least violating is start {} evaluation {} (violation {:.3e}, relative to the bounds) at {}",
-            e.start,
-            e.evaluation,
-            e.violation,
-            serde_json::to_string(&e.values).unwrap_or_default()
-        ),
-        None => "no point was evaluated".to_string(),
-    };
-    let items =
-        least.map(|e| e.values.0.iter().map(|(p, v)| format!("{p}={v}")).collect::<Vec<_>>()).unwrap_or_default();
-    Warning::remark(WarningCode::NoFeasiblePoint, message).about(items)
+    (Optimum { best, converged, termination, start_objective, starts, history }, samples)
 }

@@ -1,6 +1,13 @@
 //! `POST /v1/optimize` (and `crusher-cycle optimize`): the request (a base cycle request,
-//! numeric variables with their boxes, the sweep's objective with one goal), its conversion to
-//! `engine::optimize::Optimization`. A point is evaluated as a sweep point (`evaluator`).
+//! numeric variables with their boxes, the sweep's objective with one goal) and its conversion
+//! to a [`CycleOptimization`] over the JSON base ([`study`]); the answer ([`report`]). A point is
+//! evaluated as a sweep point (`evaluator`); the method is `engine::optimize`, which sees no JSON.
+
+mod report;
+mod study;
+
+pub use report::{Evaluation, OptimizeEnd, OptimizeReport, OptimumPoint, StartReport};
+pub use study::{CycleOptimization, PathVariable};
 
 use serde::Deserialize;
 use serde_json::Value;
@@ -9,7 +16,7 @@ use utoipa::ToSchema;
 use super::sweep::{check_answer_size, summary_output};
 use super::{CycleRequest, ObjectiveDto, TimeDto};
 use crate::config::Limits;
-use crate::engine::optimize::{Optimization, OptimizeLimits, Variable};
+use crate::engine::optimize::{OptimizeLimits, Variable};
 use crate::model::validation::ValidationError;
 
 /// Evaluations when the request does not say.
@@ -59,16 +66,19 @@ pub struct VariableDto {
 impl OptimizeRequest {
     /// Validate into the engine's optimisation under the limits; field paths relative to the
     /// request (`variables[k].path`, `variables[k].bounds`, `objective.…`, `max_evaluations`).
-    pub fn to_model(&self, limits: &Limits) -> Result<Optimization, ValidationError> {
+    pub fn to_model(&self, limits: &Limits) -> Result<CycleOptimization, ValidationError> {
         let objective = self.objective.to_model().map_err(|e| e.at("objective"))?;
         let variables = self
             .variables
             .iter()
-            .map(|v| Variable { path: v.path.clone(), lower: v.bounds[0], upper: v.bounds[1], start: v.start })
+            .map(|v| PathVariable {
+                path: v.path.clone(),
+                variable: Variable { lower: v.bounds[0], upper: v.bounds[1], start: v.start },
+            })
             .collect();
         let max_evaluations = self.max_evaluations.unwrap_or(DEFAULT_MAX_EVALUATIONS);
         let base = summary_output(&self.base);
-        let optimization = Optimization::new(
+        let optimization = CycleOptimization::new(
             base.clone(),
             variables,
             objective,
@@ -107,7 +117,7 @@ mod tests {
     use super::*;
     use serde_json::json;
 
-    fn request(body: Value) -> Result<Optimization, ValidationError> {
+    fn request(body: Value) -> Result<CycleOptimization, ValidationError> {
         serde_json::from_value::<OptimizeRequest>(body).unwrap().to_model(&Limits::default())
     }
 

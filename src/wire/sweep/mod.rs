@@ -1,19 +1,31 @@
 //! `POST /v1/sweep` (and `crusher-cycle sweep`): the request (a base cycle request, axes, an
-//! optional objective), its conversion to `engine::sweep::Sweep`, and [`evaluate_point`], the one
-//! place a point meets the cycle analysis (shared by the HTTP handler, the CLI and the bench).
+//! optional objective) and its conversion to a [`Sweep`] over the JSON base ([`study`]); the
+//! objective read from the points' results ([`objective`]); the answer ([`report`]); and
+//! [`evaluate_point`], the one place a point meets the cycle analysis ([`point`]). The pool that
+//! runs the points and ranks them is `engine::sweep`, which sees no JSON.
 
-use serde::{Deserialize, Serialize};
+mod objective;
+mod point;
+pub(super) mod pointer;
+mod report;
+mod study;
+
+pub use objective::{Constraint, Goal, Objective};
+pub use point::{evaluate_point, evaluator, ndjson_line, raw_problem, PointOutcome};
+pub use report::{choose, merge, AxisValues, Best, Shard, SweepEnd, SweepPoint, SweepReport};
+pub use study::{Axis, Sweep};
+
+use serde::Deserialize;
 use serde_json::value::RawValue;
 use serde_json::Value;
 use utoipa::ToSchema;
 
-use super::analysis;
-use super::output::{answer_bytes, to_json, FIXED_ANSWER_BYTES};
-use super::problem::{Problem, RequestError};
+use super::output::{answer_bytes, FIXED_ANSWER_BYTES};
+use super::problem::RequestError;
 use super::{parse_json, CycleRequest, OutputDto};
 use crate::config::Limits;
-use crate::engine::sweep::{Axis, Combine, Constraint, Goal, Objective, PointOutcome, Sense, Sweep};
-use crate::engine::{Analysis, EngineError};
+use crate::engine::sweep::{self, Combine, Sense};
+use crate::engine::Analysis;
 use crate::model::validation::{FieldPath, ValidationError};
 
 /// A design study: the base cycle request evaluated at every point of the axes.
@@ -279,7 +291,10 @@ impl AxisDto {
                 ),
             )),
             (Some(values), None) => Ok(Axis { path: self.path.clone(), values: values.clone() }),
-            (None, Some(r)) => Axis::range(self.path.clone(), r.start, r.end, r.count, max_values),
+            (None, Some(r)) => {
+                let values = sweep::range(r.start, r.end, r.count, max_values)?;
+                Ok(Axis { path: self.path.clone(), values: values.into_iter().map(Value::from).collect() })
+            }
             _ => Err(ValidationError::new("values", "give the axis `values` or a `range`, one of the two")),
         }
     }
@@ -340,70 +355,4 @@ fn check_pointer(pointer: &str) -> Result<(), String> {
     } else {
         Err(format!("`{pointer}` is not a JSON Pointer (RFC 6901) into the result, e.g. `/summary/energy`"))
     }
-}
-
-/// One point: exactly what `POST /v1/cycle` answers for `request` (status and body bytes);
-/// `None` once the computation was cancelled (the caller runs it under `progress::track`). The
-/// request is serialised and parsed as the endpoint parses a body (size limit, unknown-field
-/// warnings), analysed by `analysis::cycle` and serialised as the endpoint does.
-pub fn evaluate_point(request: &Value, limits: &Limits) -> Option<PointOutcome> {
-    let cycle = || -> Result<Vec<u8>, RequestError> {
-        let bytes = serde_json::to_vec(request).map_err(|e| RequestError::Internal(format!("point request: {e}")))?;
-        if bytes.len() > limits.max_body_bytes {
-            return Err(RequestError::PayloadTooLarge { limit: limits.max_body_bytes });
-        }
-        let body = parse_json::<CycleRequest>(&bytes)?;
-        let response = analysis::cycle(&body.value, &body.ignored_fields, limits)?;
-        to_json(&response, false)
-    };
-    // A panic in one point is that point's 500, not the sweep's.
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(cycle))
-        .unwrap_or_else(|_| Err(RequestError::Internal("a sweep point panicked".into())));
-    match result {
-        Err(RequestError::Unanalysable(EngineError::Cancelled { .. })) => None,
-        Ok(bytes) => Some(outcome(bytes)),
-        Err(e) => Some(problem_outcome(&e)),
-    }
-}
-
-/// The evaluator `engine::sweep::run` takes: a point whose request could not be built (an
-/// axis' parent missing at that point) is its 422 naming the axis; with `base_problem`
-/// ([`SweepRequest::base_problem`]) every point is that problem, as its `/v1/cycle` call would be.
-pub fn evaluator(
-    limits: &Limits,
-    base_problem: Option<RequestError>,
-) -> impl Fn(Result<Value, ValidationError>) -> Option<PointOutcome> + Sync + '_ {
-    let every_point = base_problem.map(|e| problem_outcome(&e));
-    move |request| match (&every_point, request) {
-        (Some(outcome), _) => Some(outcome.clone()),
-        (None, Ok(request)) => evaluate_point(&request, limits),
-        (None, Err(e)) => Some(problem_outcome(&RequestError::Invalid(e))),
-    }
-}
-
-fn outcome(bytes: Vec<u8>) -> PointOutcome {
-    let body = String::from_utf8(bytes).ok().and_then(|s| RawValue::from_string(s).ok());
-    match body {
-        Some(body) => PointOutcome { status: 200, body },
-        None => problem_outcome(&RequestError::Internal("a sweep point's answer is not JSON".into())),
-    }
-}
-
-fn problem_outcome(e: &RequestError) -> PointOutcome {
-    if let RequestError::Internal(msg) = e {
-        tracing::error!(error = %msg, "internal error in a sweep point");
-    }
-    PointOutcome { status: e.status(), body: raw_problem(&e.problem()) }
-}
-
-/// A problem body as raw JSON (the bytes an error answer carries).
-pub fn raw_problem(problem: &Problem) -> Box<RawValue> {
-    serde_json::value::to_raw_value(problem).unwrap_or_default()
-}
-
-/// One NDJSON line (with its newline).
-pub fn ndjson_line<T: Serialize>(value: &T) -> Vec<u8> {
-    let mut line = serde_json::to_vec(value).unwrap_or_default();
-    line.push(b'\n');
-    line
 }
