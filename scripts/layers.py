@@ -2,7 +2,8 @@
 """The layer boundary of ../shared/ARCHITECTURE.md, checked on the source (issue #27):
 model ← engine ← wire ← api, with config and keys beside wire, and the CLI, the server and
 telemetry on top. A module may name (`crate::…`) only the layers below it, and nothing below
-`api` may name an HTTP crate. Files may not name each other in a circle (`crate::…` and
+`api` may name an HTTP crate, and neither `model` nor `engine` names `serde_json` (tests
+included: JSON documents are the wire's). Files may not name each other in a circle (`crate::…` and
 `super::…` paths outside `#[cfg(test)]`): the files of a folder form a stack.
 The layout of CONTRIBUTING.md is the map of src/: every file of src/ is named there (by its
 path, or by a folder that holds it) and every name there is a file or folder of src/.
@@ -27,6 +28,9 @@ ALLOWED = {
 }
 MAX_LINES = 800
 HTTP_CRATES = ("axum", "hyper", "tower", "tower_http", "http")
+# The layers that see no JSON document: JSON (serde_json's Value, RawValue, pointers) is the wire's.
+NO_JSON = ("model", "engine")
+JSON = re.compile(r"(?<![:\w])serde_json::")
 NAMED = re.compile(r"\bcrate::([a-z_]+)")
 HTTP = re.compile(r"(?<![:\w])(" + "|".join(HTTP_CRATES) + r")::")
 
@@ -175,6 +179,8 @@ def main() -> int:
                     crossings.append(f"{path.relative_to(ROOT.parent)}:{number}: {layer} names crate::{named}")
             for crate in HTTP.findall(code):
                 crossings.append(f"{path.relative_to(ROOT.parent)}:{number}: {layer} names the HTTP crate {crate}")
+            if layer in NO_JSON and JSON.search(code):
+                crossings.append(f"{path.relative_to(ROOT.parent)}:{number}: {layer} names serde_json (JSON is the wire's)")
     found = set(circles(file_edges(module_files())))
     for circle in sorted(found):
         crossings.append("a circle between files: " + " ↔ ".join(circle))
@@ -183,7 +189,7 @@ def main() -> int:
     if crossings:
         print(f"layers: {len(crossings)} problem(s)")
         return 1
-    print(f"layers: every module names only the layers below it, no circle between files, no file over {MAX_LINES} lines, src/ is on the map")
+    print(f"layers: every module names only the layers below it, no JSON below wire, no circle between files, no file over {MAX_LINES} lines, src/ is on the map")
     return 0
 
 
