@@ -17,7 +17,7 @@ use crate::wire::*;
         description = "Cycle analysis of a 6-DOF robotic crusher: a cone-crusher mantle on a Stewart platform of six hydraulic actuators. All quantities are SI (m, kg, s, rad, N, Pa, J, W); time series are columnar, one array per quantity. Errors are RFC 9457 application/problem+json.",
         license(name = "MIT OR Apache-2.0")
     ),
-    modifiers(&PaperExample, &BearerScheme),
+    modifiers(&PaperExample, &OutputFieldsPerRoute, &BearerScheme),
     paths(routes::healthz, routes::readyz, routes::paper_example, routes::loaded_example, routes::kinematics, routes::dynamics,
         routes::cycle, routes::workspace, routes::trajectory_fit, routes::forward_kinematics, routes::size_reduction,
         routes::calibrate, super::sweep::sweep, super::optimize::optimize, super::monitor::monitor,
@@ -59,6 +59,61 @@ impl Modify for PaperExample {
                     if is_cycle {
                         content.example = Some(example.clone());
                     }
+                }
+            }
+        }
+    }
+}
+
+/// Each cycle route's request names the fields its answer has: `/v1/kinematics` takes a
+/// `KinematicsRequest` whose `output` is a `KinematicsOutput` (`fields` an enum of
+/// `engine::Analysis::Kinematics.fields()`), likewise `Dynamics…` and `Cycle…` (the sweep's and
+/// the optimiser's `base` are cycle requests). One Rust type, `CycleRequest`, parses all three:
+/// the per-route schemas are copies of its schema that differ only in `output`.
+struct OutputFieldsPerRoute;
+
+const OUTPUT_ROUTES: [(engine::Analysis, &str, &str); 3] = [
+    (engine::Analysis::Kinematics, "/v1/kinematics", "Kinematics"),
+    (engine::Analysis::Dynamics, "/v1/dynamics", "Dynamics"),
+    (engine::Analysis::Cycle, "/v1/cycle", "Cycle"),
+];
+
+impl Modify for OutputFieldsPerRoute {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use serde_json::{json, Value};
+        // The schemas round-trip through JSON (utoipa's maps there are ordered by name, so
+        // nothing else moves); editing them there keeps this short.
+        let Some(components) = openapi.components.as_mut() else { return };
+        let Ok(Value::Object(mut schemas)) = serde_json::to_value(&components.schemas) else { return };
+        let (Some(request), Some(output)) = (schemas.get("CycleRequest").cloned(), schemas.remove("Output")) else {
+            return;
+        };
+        for (analysis, _, name) in OUTPUT_ROUTES {
+            let names: Vec<&str> = analysis.fields().iter().map(|f| f.name()).collect();
+            let mut route_output = output.clone();
+            route_output["properties"]["fields"]["items"] = json!({"type": "string", "enum": names});
+            schemas.insert(format!("{name}Output"), route_output);
+            let mut route_request = request.clone();
+            if let Some(Value::Array(choices)) = route_request.pointer_mut("/properties/output/oneOf") {
+                for choice in choices.iter_mut().filter(|c| c.get("$ref").is_some()) {
+                    choice["$ref"] = json!(format!("#/components/schemas/{name}Output"));
+                }
+            }
+            schemas.insert(format!("{name}Request"), route_request);
+        }
+        let Ok(edited) = serde_json::from_value(Value::Object(schemas)) else { return };
+        components.schemas = edited;
+        for (_, path, name) in OUTPUT_ROUTES {
+            let body = openapi
+                .paths
+                .paths
+                .get_mut(path)
+                .and_then(|item| item.post.as_mut())
+                .and_then(|op| op.request_body.as_mut());
+            let Some(RefOr::T(body)) = body else { continue };
+            for content in body.content.values_mut() {
+                if let RefOr::T(content) = content {
+                    content.schema = Some(RefOr::Ref(utoipa::openapi::Ref::from_schema_name(format!("{name}Request"))));
                 }
             }
         }

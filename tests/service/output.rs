@@ -134,3 +134,44 @@ async fn unknown_fields_are_reported_at_the_top_whatever_the_fields() {
     let reply = post_json("/v1/cycle", &paper_example()).await;
     assert!(reply.body.get("warnings").is_none());
 }
+
+/// Each route's OpenAPI document names the fields its answer has (followed from the route's
+/// request body to its `output.fields` enum): the route returns each of them alone, and refuses
+/// with a 422 a field only another route has.
+#[tokio::test]
+async fn each_route_documents_exactly_the_fields_it_returns() {
+    let doc: serde_json::Value = serde_json::from_str(&crusher_cycle::api::openapi::openapi_json()).unwrap();
+    let resolve = |reference: &serde_json::Value| {
+        let name = reference.as_str().unwrap().rsplit('/').next().unwrap().to_string();
+        doc["components"]["schemas"][&name].clone()
+    };
+    let enum_of = |route: &str| -> Vec<String> {
+        let pointer =
+            format!("/paths/{}/post/requestBody/content/application~1json/schema/$ref", route.replace('/', "~1"));
+        let request = resolve(doc.pointer(&pointer).unwrap_or_else(|| panic!("{route} has a request schema")));
+        let output =
+            request["properties"]["output"]["oneOf"].as_array().unwrap().iter().find_map(|c| c.get("$ref")).cloned();
+        let output = resolve(&output.unwrap());
+        let names =
+            output["properties"]["fields"]["items"]["enum"].as_array().unwrap_or_else(|| panic!("{route}: {output}"));
+        names.iter().map(|n| n.as_str().unwrap().to_string()).collect()
+    };
+    let every: Vec<String> = enum_of("/v1/cycle");
+    let loaded: serde_json::Value = serde_json::from_str(crusher_cycle::api::routes::LOADED_EXAMPLE).unwrap();
+    for route in ["/v1/kinematics", "/v1/dynamics", "/v1/cycle"] {
+        let names = enum_of(route);
+        assert!(!names.is_empty() && names.iter().all(|n| every.contains(n)), "{route}: {names:?}");
+        for name in &every {
+            let mut request = loaded.clone();
+            request["output"] = json!({"fields": [name]});
+            let reply = post_json(route, &request).await;
+            if names.contains(name) {
+                assert_eq!(reply.status, 200, "{route} {name}: {}", reply.short());
+                let keys: Vec<&String> = reply.body.as_object().unwrap().keys().collect();
+                assert_eq!(keys, vec![name], "{route} returns {name} alone");
+            } else {
+                assert_problem(&reply, 422, Some("output.fields[0]"));
+            }
+        }
+    }
+}
