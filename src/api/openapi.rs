@@ -23,7 +23,7 @@ use crate::wire::*;
         routes::calibrate, super::sweep::sweep, super::optimize::optimize, super::monitor::monitor,
         super::monitor::monitor_ws, super::monitor::monitor_example, super::routes::metrics),
     components(schemas(Problem, CycleRequest, engine::KinematicsSeries, engine::DynamicsSeries, engine::CycleReport,
-        Warning, engine::WorkspaceReport, FitRequest, FitResponse, ForwardKinematicsRequest,
+        Warning, engine::WorkspaceReport, FitRequest, engine::TrajectoryFitReport, ForwardKinematicsRequest,
         engine::ForwardKinematicsReport, SizeReductionRequest, engine::SizeReductionReport, CalibrateRequest,
         crate::engine::calibration::CalibrationReport, SweepRequest, crate::wire::SweepReport,
         crate::wire::SweepPoint, crate::wire::SweepEnd, OptimizeRequest,

@@ -15,7 +15,8 @@ use super::state::AppState;
 use crate::engine::calibration::CalibrationReport;
 use crate::engine::IgnoredFields;
 use crate::engine::{
-    CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries, SizeReductionReport, WorkspaceReport,
+    CycleReport, DynamicsSeries, ForwardKinematicsReport, KinematicsSeries, SizeReductionReport, TrajectoryFitReport,
+    WorkspaceReport,
 };
 use crate::wire::analysis;
 use crate::wire::output::recycle;
@@ -23,7 +24,7 @@ use crate::wire::output::Format;
 use crate::wire::table::{render, Table};
 use crate::wire::RequestError;
 use crate::wire::{
-    CalibrateRequest, CycleRequest, FitQuery, FitRequest, FitResponse, ForwardKinematicsRequest, SizeReductionRequest,
+    CalibrateRequest, CycleRequest, FitQuery, FitRequest, ForwardKinematicsRequest, SizeReductionRequest,
 };
 
 /// The paper example request, embedded at build time (`data/paper_example.json`).
@@ -129,7 +130,7 @@ pub async fn workspace(
         content((FitRequest = "application/json"), (String = "text/csv"))),
     params(FitQuery),
     responses(
-        (status = 200, description = "Harmonic coefficients (paste as trajectory.harmonic), residuals, R²", body = FitResponse),
+        (status = 200, description = "Harmonic coefficients (paste as trajectory.harmonic), residuals, R²", body = TrajectoryFitReport),
         (status = 422, description = "Invalid samples, option or query parameter; ω not determined", body = Problem, content_type = "application/problem+json"),
         AnalysisErrors,
     ))]
@@ -137,7 +138,7 @@ pub async fn trajectory_fit(
     State(state): State<AppState>,
     query: Result<Query<FitQuery>, QueryRejection>,
     body: JsonOrCsv<FitRequest>,
-) -> Result<Json<FitResponse>, ApiError> {
+) -> Result<Json<TrajectoryFitReport>, ApiError> {
     let limits = state.limits.clone();
     let (request, ignored) = match body {
         JsonOrCsv::Json(json) => (json.value, json.ignored_fields),

@@ -1,23 +1,67 @@
 //! The use cases on measured data: a harmonic trajectory fitted to sampled poses (MODEL.md §2)
 //! and poses from measured leg lengths (forward kinematics, warm-started sample to sample).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::{check_finite, EngineError, PoseSeries, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::forward_kinematics::{forward_kinematics_series, FkError, FkOptions};
 use crate::model::math::Vec6;
-use crate::model::trajectory::{fit_harmonic, HarmonicFit, OmegaChoice};
+use crate::model::trajectory::{fit_harmonic, Harmonic, OmegaChoice};
 
-/// A harmonic fit and what to say about it.
-#[derive(Debug, Clone)]
+/// Fourier series per pose coordinate (MODEL.md §2; seed eq. 51 is first order):
+/// `q_j(t) = mean_j + Σ_k cos[k][j]·cos((k+1)ωt) + sin[k][j]·sin((k+1)ωt)`.
+/// Pose order x, y, z (m), α, β, γ (rad); absolute, not relative to `home`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Harmonic)]
+pub struct HarmonicCoefficients {
+    /// Fundamental angular frequency ω (rad/s), ≥ 0.
+    pub omega: f64,
+    /// Mean pose [x, y, z, α, β, γ] (m, m, m, rad, rad, rad).
+    pub mean: [f64; 6],
+    /// Cosine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
+    #[serde(default)]
+    pub cos: Vec<[f64; 6]>,
+    /// Sine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
+    #[serde(default)]
+    pub sin: Vec<[f64; 6]>,
+}
+
+/// A pose vector as its six numbers.
+fn numbers(v: &Vec6) -> [f64; 6] {
+    std::array::from_fn(|j| v[j])
+}
+
+impl From<&Harmonic> for HarmonicCoefficients {
+    fn from(h: &Harmonic) -> Self {
+        Self {
+            omega: h.omega,
+            mean: numbers(&h.mean),
+            cos: h.cos.iter().map(numbers).collect(),
+            sin: h.sin.iter().map(numbers).collect(),
+        }
+    }
+}
+
+/// The fitted harmonic, ready to paste as `trajectory.harmonic` of a cycle request.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = FitResponse)]
 pub struct TrajectoryFitReport {
-    pub fit: HarmonicFit,
-    /// Samples fitted.
+    pub harmonic: HarmonicCoefficients,
+    /// True when ω was estimated from the samples (bounded periodogram search + golden-section refinement).
+    pub omega_estimated: bool,
+    /// Root-mean-square residual per coordinate [x, y, z, α, β, γ] (m, m, m, rad, rad, rad).
+    pub residual_rms: [f64; 6],
+    /// Largest absolute residual per coordinate (m, m, m, rad, rad, rad).
+    pub residual_max_abs: [f64; 6],
+    /// Coefficient of determination R² = 1 − RSS/TSS per coordinate (dimensionless); 1 for a constant coordinate the fit reproduces.
+    pub r_squared: [f64; 6],
+    /// Number of samples fitted (count).
     pub samples: usize,
-    /// The poses were displacements from home (no `home` given).
+    /// True when the positions are displacements about home (relative samples, no `home` given): add home to `mean` before use.
     pub relative_to_home: bool,
+    /// Request warnings (unknown fields, relative positions).
     pub warnings: Vec<Warning>,
 }
 
@@ -42,7 +86,16 @@ pub fn fit_trajectory(
                 .to_string(),
         ));
     }
-    Ok(TrajectoryFitReport { fit, samples: t.len(), relative_to_home, warnings })
+    Ok(TrajectoryFitReport {
+        harmonic: HarmonicCoefficients::from(&fit.harmonic),
+        omega_estimated: fit.omega_estimated,
+        residual_rms: numbers(&fit.residual_rms),
+        residual_max_abs: numbers(&fit.residual_max_abs),
+        r_squared: numbers(&fit.r_squared),
+        samples: t.len(),
+        relative_to_home,
+        warnings,
+    })
 }
 
 /// Poses found from the leg lengths, columnar (one value per set of lengths): the answer of

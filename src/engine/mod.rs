@@ -44,7 +44,8 @@ pub use kinematics::{
     WorkspaceLeg, WorkspaceReport,
 };
 pub use measured::{
-    fit_trajectory, forward_kinematics, ForwardKinematicsError, ForwardKinematicsReport, TrajectoryFitReport,
+    fit_trajectory, forward_kinematics, ForwardKinematicsError, ForwardKinematicsReport, HarmonicCoefficients,
+    TrajectoryFitReport,
 };
 pub use warning::{IgnoredFields, Warning, WarningCode, MAX_LISTED_FIELDS};
 

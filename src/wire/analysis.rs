@@ -4,7 +4,7 @@
 use super::output::Format;
 use super::output::{check_answer_size, output_spec};
 use super::problem::RequestError;
-use super::{CycleRequest, FitRequest, FitResponse, ForwardKinematicsRequest, LegLengthsDto, SizeReductionRequest};
+use super::{CycleRequest, FitRequest, ForwardKinematicsRequest, LegLengthsDto, SizeReductionRequest};
 use crate::config::Limits;
 use crate::engine::{self, fit_trajectory, run_cycle, run_dynamics, run_kinematics};
 use crate::engine::{Analysis, SizeReductionReport, WorkspaceReport};
@@ -59,7 +59,7 @@ pub fn trajectory_fit(
     request: &FitRequest,
     ignored_fields: &IgnoredFields,
     limits: &Limits,
-) -> Result<FitResponse, RequestError> {
+) -> Result<engine::TrajectoryFitReport, RequestError> {
     let home = match &request.home {
         Some(h) => {
             finite_slice("home", h)?;
@@ -78,13 +78,12 @@ pub fn trajectory_fit(
             return Err(ValidationError::new("omega_range", "give `omega` or `omega_range`, not both").into())
         }
     };
-    let report = fit_trajectory(&t, &pose, request.order, choice, relative).map_err(|e| match e {
+    let mut report = fit_trajectory(&t, &pose, request.order, choice, relative).map_err(|e| match e {
         EngineError::Invalid(v) if v.field.is_under(&FieldPath::name("t")) => RequestError::Invalid(v.at("samples")),
         other => other.into(),
     })?;
-    let mut response = FitResponse::new(report);
-    response.warnings.extend(Warning::unknown_fields(ignored_fields));
-    Ok(response)
+    report.warnings.extend(Warning::unknown_fields(ignored_fields));
+    Ok(report)
 }
 
 /// `POST /v1/forward-kinematics`: poses from measured leg lengths, warm-started sample to sample.

@@ -12,7 +12,8 @@ use crate::model::trajectory::{Harmonic, TimeGrid, Trajectory};
 use crate::model::validation::{finite_slice, positive, ValidationError};
 
 use super::crushing::CrushingDto;
-use super::trajectory::{GyrationDto, HarmonicDto, SamplesDto};
+use super::trajectory::{GyrationDto, SamplesDto};
+use crate::engine::HarmonicCoefficients;
 
 /// A cycle analysis request. The example `GET /v1/examples/paper` is a complete one.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -152,7 +153,7 @@ pub struct ActuatorDto {
 #[schema(as = Trajectory)]
 pub struct TrajectoryDto {
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub harmonic: Option<HarmonicDto>,
+    pub harmonic: Option<HarmonicCoefficients>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub samples: Option<SamplesDto>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -3,8 +3,6 @@
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use crate::engine::TrajectoryFitReport;
-use crate::engine::Warning;
 use crate::model::csv::parse_sample_table;
 use crate::model::math::{Vec3, Vec6};
 use crate::model::trajectory::{Gyration, Periodicity, SampleConversion, Sampled};
@@ -282,65 +280,4 @@ impl FitQuery {
     }
 }
 
-/// The fitted harmonic, ready to paste as `trajectory.harmonic` of a cycle request.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct FitResponse {
-    pub harmonic: HarmonicDto,
-    /// True when ω was estimated from the samples (bounded periodogram search + golden-section refinement).
-    pub omega_estimated: bool,
-    /// Root-mean-square residual per coordinate [x, y, z, α, β, γ] (m, m, m, rad, rad, rad).
-    pub residual_rms: [f64; 6],
-    /// Largest absolute residual per coordinate (m, m, m, rad, rad, rad).
-    pub residual_max_abs: [f64; 6],
-    /// Coefficient of determination R² = 1 − RSS/TSS per coordinate (dimensionless); 1 for a constant coordinate the fit reproduces.
-    pub r_squared: [f64; 6],
-    /// Number of samples fitted (count).
-    pub samples: usize,
-    /// True when the positions are displacements about home (relative samples, no `home` given): add home to `mean` before use.
-    pub relative_to_home: bool,
-    /// Request warnings (unknown fields, relative positions).
-    pub warnings: Vec<Warning>,
-}
-
-impl FitResponse {
-    pub fn new(report: TrajectoryFitReport) -> Self {
-        let TrajectoryFitReport { fit, samples, relative_to_home, warnings } = report;
-        let h = &fit.harmonic;
-        let arr = |v: &Vec6| -> [f64; 6] { std::array::from_fn(|j| v[j]) };
-        Self {
-            harmonic: HarmonicDto {
-                omega: h.omega,
-                mean: arr(&h.mean),
-                cos: h.cos.iter().map(arr).collect(),
-                sin: h.sin.iter().map(arr).collect(),
-            },
-            omega_estimated: fit.omega_estimated,
-            residual_rms: arr(&fit.residual_rms),
-            residual_max_abs: arr(&fit.residual_max_abs),
-            r_squared: arr(&fit.r_squared),
-            samples,
-            relative_to_home,
-            warnings,
-        }
-    }
-}
-
 // ---------------------------------------------------------------- POST /v1/forward-kinematics
-
-/// Fourier series per pose coordinate (MODEL.md §2; seed eq. 51 is first order):
-/// `q_j(t) = mean_j + Σ_k cos[k][j]·cos((k+1)ωt) + sin[k][j]·sin((k+1)ωt)`.
-/// Pose order x, y, z (m), α, β, γ (rad); absolute, not relative to `home`.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-#[schema(as = Harmonic)]
-pub struct HarmonicDto {
-    /// Fundamental angular frequency ω (rad/s), ≥ 0.
-    pub omega: f64,
-    /// Mean pose [x, y, z, α, β, γ] (m, m, m, rad, rad, rad).
-    pub mean: [f64; 6],
-    /// Cosine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
-    #[serde(default)]
-    pub cos: Vec<[f64; 6]>,
-    /// Sine coefficients, row k = harmonic k+1, columns x, y, z (m), α, β, γ (rad). At most 64 rows.
-    #[serde(default)]
-    pub sin: Vec<[f64; 6]>,
-}

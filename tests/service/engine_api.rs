@@ -150,10 +150,11 @@ fn a_fit_through_the_engine_gives_back_the_harmonic_of_its_samples() {
     let t: Vec<f64> = (0..400).map(|k| k as f64 * 1e-3).collect();
     let pose: Vec<Vec6> = t.iter().map(|&tk| harmonic.state(tk).q).collect();
     let report = fit_trajectory(&t, &pose, 2, OmegaChoice::Given(30.0), false).unwrap();
-    let fitted = &report.fit.harmonic;
-    assert!((fitted.mean - mean).amax() < 1e-12, "mean {:?}", fitted.mean);
+    let fitted = &report.harmonic;
+    let off = |got: &[f64; 6], want: &Vec6| (Vec6::from_column_slice(got) - want).amax();
+    assert!(off(&fitted.mean, &mean) < 1e-12, "mean {:?}", fitted.mean);
     for k in 0..2 {
-        assert!((fitted.cos[k] - cos[k]).amax() < 1e-12 && (fitted.sin[k] - sin[k]).amax() < 1e-12, "harmonic {k}");
+        assert!(off(&fitted.cos[k], &cos[k]) < 1e-12 && off(&fitted.sin[k], &sin[k]) < 1e-12, "harmonic {k}");
     }
     assert_eq!(report.samples, t.len());
     assert!(report.warnings.is_empty());
