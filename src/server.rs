@@ -224,7 +224,7 @@ async fn serve_connection(
             }
             () = tokio::time::sleep(wait.max(Duration::from_millis(10))) => {
                 // A client that reads nothing of its answer: drop the connection, and with it the
-                // answer's buffers and the stream that holds permits (api/sweep.rs).
+                // answer's buffers and the stream that holds permits (api/runner.rs).
                 if activity.write_blocked_for() >= write_timeout {
                     tracing::info!(write_timeout_ms = write_timeout.as_millis() as u64, "dropping a connection whose client reads nothing");
                     return;

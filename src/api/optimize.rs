@@ -1,4 +1,4 @@
-//! `POST /v1/optimize`: maps to `engine::optimize`, answering JSON or, with
+//! `POST /v1/optimize`: maps to `wire::CycleOptimization` on `engine::optimize`, answering JSON or, with
 //! `Accept: application/x-ndjson`, one line per evaluation as it finishes and a final line.
 //! Bounded as a sweep (`runner`): one `--max-concurrent` slot per thread (each runs starts),
 //! `--sweep-timeout-ms`, and a timeout, a disconnect or the end of the drain raise the run's

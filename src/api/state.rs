@@ -18,7 +18,7 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// Raised when the drain ends: every analysis in flight is cancelled (`runner`).
     pub shutdown: CancelFlag,
-    /// Raised when the drain starts: NDJSON streams end with their final line (`api::sweep`).
+    /// Raised when the drain starts: NDJSON streams end with their final line (`api::runner`).
     pub draining: CancelFlag,
     /// Accepted API keys (`--api-keys-file`); `None`: every route is open.
     pub api_keys: Option<Arc<ApiKeys>>,
