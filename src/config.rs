@@ -484,14 +484,6 @@ pub const DEFAULT_MAX_OPTIMIZE_EVALUATIONS: usize = 1000;
 pub const DEFAULT_DRAIN_TIMEOUT_S: u64 = 20;
 
 impl Limits {
-    pub fn timeout(&self) -> Duration {
-        Duration::from_millis(self.timeout_ms)
-    }
-
-    pub fn sweep_timeout(&self) -> Duration {
-        Duration::from_millis(self.sweep_timeout_ms)
-    }
-
     /// The sweep bounds of the engine.
     pub fn sweep(&self) -> crate::engine::sweep::SweepLimits {
         crate::engine::sweep::SweepLimits { max_points: self.max_sweep_points, max_samples: self.max_sweep_samples }

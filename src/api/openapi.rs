@@ -38,7 +38,7 @@ use crate::wire::*;
 )]
 pub struct ApiDoc;
 
-/// Every `CycleRequest` request body carries the paper example as its example: Swagger UI's
+/// Every cycle request body (`CycleRequest` and its per-route copies) carries the paper example as its example: Swagger UI's
 /// "Try it out" starts from a valid request, and contract fuzzers (scripts/fuzz.sh) send it,
 /// so the 200 response schema of every cycle endpoint is checked, not only the errors.
 struct PaperExample;
@@ -54,8 +54,9 @@ impl Modify for PaperExample {
                 });
             for content in bodies.flat_map(|body| body.content.values_mut()) {
                 if let RefOr::T(content) = content {
-                    let is_cycle =
-                        matches!(&content.schema, Some(RefOr::Ref(r)) if r.ref_location.ends_with("/CycleRequest"));
+                    // `CycleRequest` or, once `OutputFieldsPerRoute` has run, its per-route copies.
+                    let is_cycle = matches!(&content.schema, Some(RefOr::Ref(r))
+                        if OUTPUT_ROUTES.iter().any(|(_, _, name)| r.ref_location.ends_with(&format!("/{name}Request"))));
                     if is_cycle {
                         content.example = Some(example.clone());
                     }

@@ -51,22 +51,25 @@ impl Slots {
     }
 }
 
-/// A run's time limit and the figure its 504 names (`--timeout-ms` or `--sweep-timeout-ms`).
+/// A run's time limit (ms), the figure its 504 names (`--timeout-ms` or `--sweep-timeout-ms`).
 #[derive(Debug, Clone, Copy)]
 pub struct Deadline {
-    pub limit: Duration,
-    pub limit_ms: u64,
+    limit_ms: u64,
 }
 
 impl Deadline {
     /// One analysis: `--timeout-ms`.
     pub fn analysis(state: &AppState) -> Self {
-        Self { limit: state.limits.timeout(), limit_ms: state.limits.timeout_ms }
+        Self { limit_ms: state.limits.timeout_ms }
     }
 
     /// A sweep or an optimisation: `--sweep-timeout-ms`.
     pub fn sweep(state: &AppState) -> Self {
-        Self { limit: state.limits.sweep_timeout(), limit_ms: state.limits.sweep_timeout_ms }
+        Self { limit_ms: state.limits.sweep_timeout_ms }
+    }
+
+    fn limit(self) -> Duration {
+        Duration::from_millis(self.limit_ms)
     }
 
     /// The 504 of a run cut short by this deadline.
@@ -116,7 +119,7 @@ where
     let cancelled = slots.flag.clone();
     let _cancel_on_drop = CancelOnDrop(cancelled.clone());
     let task = start(state, slots, work);
-    match tokio::time::timeout(deadline.limit, task).await {
+    match tokio::time::timeout(deadline.limit(), task).await {
         Ok(Ok(Err(ApiError::Request(RequestError::Unanalysable(EngineError::Cancelled { .. }))))) | Err(_) => {
             state.metrics.heavy_timed_out();
             Err(deadline.timeout())
@@ -221,7 +224,7 @@ const STREAM_POLL: Duration = Duration::from_millis(50);
 /// saying which in the value; abort the handle when the run ends.
 fn watchdog(state: &AppState, flag: &CancelFlag) -> (tokio::task::JoinHandle<()>, Arc<AtomicU8>) {
     let stop = Arc::new(AtomicU8::new(RUNNING));
-    let limit = state.limits.sweep_timeout();
+    let limit = Deadline::sweep(state).limit();
     let handle = tokio::spawn(watch_stream(flag.clone(), state.draining.clone(), stop.clone(), limit));
     (handle, stop)
 }

@@ -28,18 +28,13 @@ pub struct HarmonicCoefficients {
     pub sin: Vec<[f64; 6]>,
 }
 
-/// A pose vector as its six numbers.
-fn numbers(v: &Vec6) -> [f64; 6] {
-    std::array::from_fn(|j| v[j])
-}
-
 impl From<&Harmonic> for HarmonicCoefficients {
     fn from(h: &Harmonic) -> Self {
         Self {
             omega: h.omega,
-            mean: numbers(&h.mean),
-            cos: h.cos.iter().map(numbers).collect(),
-            sin: h.sin.iter().map(numbers).collect(),
+            mean: h.mean.into(),
+            cos: h.cos.iter().map(|&c| c.into()).collect(),
+            sin: h.sin.iter().map(|&s| s.into()).collect(),
         }
     }
 }
@@ -89,9 +84,9 @@ pub fn fit_trajectory(
     Ok(TrajectoryFitReport {
         harmonic: HarmonicCoefficients::from(&fit.harmonic),
         omega_estimated: fit.omega_estimated,
-        residual_rms: numbers(&fit.residual_rms),
-        residual_max_abs: numbers(&fit.residual_max_abs),
-        r_squared: numbers(&fit.r_squared),
+        residual_rms: fit.residual_rms.into(),
+        residual_max_abs: fit.residual_max_abs.into(),
+        r_squared: fit.r_squared.into(),
         samples: t.len(),
         relative_to_home,
         warnings,

@@ -202,7 +202,7 @@ pub struct Measured<R, F> {
     /// The constraints' margins (≥ 0 where they hold, each relative to its bound; every one
     /// −[`FAILED_VIOLATION`] for a point that failed), as many as the optimisation's `margins`.
     pub margins: Vec<f64>,
-    /// Every constraint holds exactly and the goal is a number.
+    /// Every constraint holds exactly (the point is feasible when, besides, `objective` is a number).
     pub feasible: bool,
     /// What to keep: the answer (kept for the best point of each start) or why it failed (kept
     /// in the history).
