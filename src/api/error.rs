@@ -254,7 +254,7 @@ mod tests {
     /// A kind's body says the status it is answered with.
     #[test]
     fn every_kind_is_answered_with_the_status_its_body_says() {
-        for kind in ProblemKind::ALL {
+        for kind in ProblemKind::all() {
             assert_eq!(status_code(kind).as_u16(), kind.status(), "{kind:?}");
         }
     }

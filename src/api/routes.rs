@@ -92,27 +92,49 @@ pub async fn loaded_example() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], LOADED_EXAMPLE)
 }
 
-/// Inverse kinematics over the cycle: leg lengths, velocities, accelerations, cond(J_x).
-#[utoipa::path(post, path = "/v1/kinematics", tag = "analysis", request_body = KinematicsRequestSchema,
-    responses(
-        KinematicsAnswers,
-        (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
-        AnalysisErrors,
-    ))]
-pub async fn kinematics(state: State<AppState>, headers: HeaderMap, body: ApiJson<CycleRequest>) -> SeriesAnswer {
-    series::<KinematicsRoute>(state, headers, body).await
+/// The analysis routes, one row each: `series` answers route `R`'s shaped series (JSON, CSV or
+/// Arrow per `Accept`, [`SeriesAnswers`]), `json` the JSON of an analysis of the body. Each row
+/// gives the path, the request schema, the 422 reasons and the handler's doc (the operation's
+/// summary); the answers every analysis shares are [`AnalysisErrors`].
+macro_rules! analysis_route {
+    ($(#[doc = $doc:tt])* series $name:ident: $path:tt, $schema:ident, $answers:ident, invalid = $invalid:tt, $route:ty) => {
+        $(#[doc = $doc])*
+        #[utoipa::path(post, path = $path, tag = "analysis", request_body = $schema,
+            responses(
+                $answers,
+                (status = 422, description = $invalid, body = Problem, content_type = "application/problem+json"),
+                AnalysisErrors,
+            ))]
+        pub async fn $name(state: State<AppState>, headers: HeaderMap, body: ApiJson<CycleRequest>) -> SeriesAnswer {
+            series::<$route>(state, headers, body).await
+        }
+    };
+    ($(#[doc = $doc:tt])* json $name:ident: $path:tt, $schema:ident($request:ty) => $report:ident, ok = $ok:tt, invalid = $invalid:tt, $analyse:expr) => {
+        $(#[doc = $doc])*
+        #[utoipa::path(post, path = $path, tag = "analysis", request_body = $schema,
+            responses(
+                (status = 200, description = $ok, body = $report),
+                (status = 422, description = $invalid, body = Problem, content_type = "application/problem+json"),
+                AnalysisErrors,
+            ))]
+        pub async fn $name(state: State<AppState>, body: ApiJson<$request>) -> JsonAnswer<$report> {
+            json_answer(state, body, $analyse).await
+        }
+    };
 }
 
-/// Workspace check of a cycle: every leg's length range against its stroke, the worst
-/// cond(J_x) and where, and `feasible` with reasons.
-#[utoipa::path(post, path = "/v1/workspace", tag = "analysis", request_body = CycleRequestSchema,
-    responses(
-        (status = 200, description = "Leg ranges, worst condition number, feasibility", body = WorkspaceReport),
-        (status = 422, description = "Invalid field or unanalysable pose", body = Problem, content_type = "application/problem+json"),
-        AnalysisErrors,
-    ))]
-pub async fn workspace(state: State<AppState>, body: ApiJson<CycleRequest>) -> JsonAnswer<WorkspaceReport> {
-    json_answer(state, body, analysis::workspace).await
+analysis_route! {
+    /// Inverse kinematics over the cycle: leg lengths, velocities, accelerations, cond(J_x).
+    series kinematics: "/v1/kinematics", KinematicsRequestSchema, KinematicsAnswers,
+    invalid = "Invalid field or unanalysable pose", KinematicsRoute
+}
+
+analysis_route! {
+    /// Workspace check of a cycle: every leg's length range against its stroke, the worst
+    /// cond(J_x) and where, and `feasible` with reasons.
+    json workspace: "/v1/workspace", CycleRequestSchema(CycleRequest) => WorkspaceReport,
+    ok = "Leg ranges, worst condition number, feasibility",
+    invalid = "Invalid field or unanalysable pose", analysis::workspace
 }
 
 /// Least-squares harmonic fit (seed eq. 51 form) of sampled poses; ω given or estimated.
@@ -142,75 +164,47 @@ pub async fn trajectory_fit(
     json_answer(state, body, analysis::trajectory_fit).await
 }
 
-/// Forward kinematics: mantle pose(s) from measured leg lengths (Newton–Raphson on SO(3)).
-#[utoipa::path(post, path = "/v1/forward-kinematics", tag = "analysis", request_body = ForwardKinematicsRequest,
-    responses(
-        (status = 200, description = "Poses, iterations and residuals per set of lengths", body = ForwardKinematicsReport),
-        (status = 422, description = "Invalid field, lengths not reachable (no convergence) or singular pose", body = Problem, content_type = "application/problem+json"),
-        AnalysisErrors,
-    ))]
-pub async fn forward_kinematics(
-    state: State<AppState>,
-    body: ApiJson<ForwardKinematicsRequest>,
-) -> JsonAnswer<ForwardKinematicsReport> {
-    json_answer(state, body, analysis::forward_kinematics).await
+analysis_route! {
+    /// Forward kinematics: mantle pose(s) from measured leg lengths (Newton–Raphson on SO(3)).
+    json forward_kinematics: "/v1/forward-kinematics", ForwardKinematicsRequest(ForwardKinematicsRequest) => ForwardKinematicsReport,
+    ok = "Poses, iterations and residuals per set of lengths",
+    invalid = "Invalid field, lengths not reachable (no convergence) or singular pose", analysis::forward_kinematics
 }
 
-/// Size reduction over n crushing zones and the crushing energy (MODEL.md §6–7).
-#[utoipa::path(post, path = "/v1/size-reduction", tag = "analysis", request_body = SizeReductionRequest,
-    responses(
-        (status = 200, description = "Product and zone distributions, F80/P80, energy", body = SizeReductionReport),
-        (status = 422, description = "Invalid field: sieves, fractions, zones or law parameters", body = Problem, content_type = "application/problem+json"),
-        AnalysisErrors,
-    ))]
-pub async fn size_reduction(
-    state: State<AppState>,
-    body: ApiJson<SizeReductionRequest>,
-) -> JsonAnswer<SizeReductionReport> {
-    json_answer(state, body, |request, ignored, limits| {
-        analysis::size_reduction(request, ignored, limits.max_response_bytes)
-    })
-    .await
+analysis_route! {
+    /// Size reduction over n crushing zones and the crushing energy (MODEL.md §6–7).
+    json size_reduction: "/v1/size-reduction", SizeReductionRequest(SizeReductionRequest) => SizeReductionReport,
+    ok = "Product and zone distributions, F80/P80, energy",
+    invalid = "Invalid field: sieves, fractions, zones or law parameters",
+    |request, ignored, limits| analysis::size_reduction(request, ignored, limits.max_response_bytes)
 }
 
-/// Calibration: fit the selection, breakage and pressure parameters to plant surveys by
-/// weighted least squares (Levenberg–Marquardt with bounds), with standard errors, 95 %
-/// intervals, correlations, identifiability, and the surveys measured against predicted.
-#[utoipa::path(post, path = "/v1/calibrate", tag = "analysis", request_body = CalibrateRequest,
-    responses(
-        (status = 200, description = "Fitted parameters (paste into a size-reduction request), statistics, surveys measured vs predicted", body = CalibrationReport),
-        (status = 422, description = "Invalid field: surveys, product on other sieves, no compressing zone, unknown parameter, bound outside the law's validity", body = Problem, content_type = "application/problem+json"),
-        AnalysisErrors,
-    ))]
-pub async fn calibrate(state: State<AppState>, body: ApiJson<CalibrateRequest>) -> JsonAnswer<CalibrationReport> {
-    json_answer(state, body, analysis::calibrate).await
+analysis_route! {
+    /// Calibration: fit the selection, breakage and pressure parameters to plant surveys by
+    /// weighted least squares (Levenberg–Marquardt with bounds), with standard errors, 95 %
+    /// intervals, correlations, identifiability, and the surveys measured against predicted.
+    json calibrate: "/v1/calibrate", CalibrateRequest(CalibrateRequest) => CalibrationReport,
+    ok = "Fitted parameters (paste into a size-reduction request), statistics, surveys measured vs predicted",
+    invalid = "Invalid field: surveys, product on other sieves, no compressing zone, unknown parameter, bound outside the law's validity",
+    analysis::calibrate
 }
 
-/// Driving forces of the six actuators over the cycle (leg model per `leg_model`), per-leg and
-/// total power, no-load energy; includes every column of `/v1/kinematics`.
-#[utoipa::path(post, path = "/v1/dynamics", tag = "analysis", request_body = DynamicsRequestSchema,
-    responses(
-        DynamicsAnswers,
-        (status = 422, description = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
-        AnalysisErrors,
-    ))]
-pub async fn dynamics(state: State<AppState>, headers: HeaderMap, body: ApiJson<CycleRequest>) -> SeriesAnswer {
-    series::<DynamicsRoute>(state, headers, body).await
+analysis_route! {
+    /// Driving forces of the six actuators over the cycle (leg model per `leg_model`), per-leg and
+    /// total power, no-load energy; includes every column of `/v1/kinematics`.
+    series dynamics: "/v1/dynamics", DynamicsRequestSchema, DynamicsAnswers,
+    invalid = "Invalid field, or unanalysable pose (degenerate leg, every sample singular)", DynamicsRoute
 }
 
-/// Everything about one cycle, for dashboards: the kinematics, driving forces, power and
-/// no-load energy; with a `crushing` section also the size reduction and the energy per cycle
-/// (E1, E0 per cycle, total), and with `crushing.chamber` the zones from the liner geometry,
-/// the crushing wrench and the loaded forces next to the no-load ones. `crusher-cycle run`
-/// prints the same JSON.
-#[utoipa::path(post, path = "/v1/cycle", tag = "analysis", request_body = CycleRequestSchema,
-    responses(
-        CycleAnswers,
-        (status = 422, description = "Invalid field (inside the crushing section: `crushing.<field>`; liners that touch or cross, empty chamber, non-periodic trajectory with crushing), or unanalysable pose (degenerate leg, every sample singular)", body = Problem, content_type = "application/problem+json"),
-        AnalysisErrors,
-    ))]
-pub async fn cycle(state: State<AppState>, headers: HeaderMap, body: ApiJson<CycleRequest>) -> SeriesAnswer {
-    series::<CycleRoute>(state, headers, body).await
+analysis_route! {
+    /// Everything about one cycle, for dashboards: the kinematics, driving forces, power and
+    /// no-load energy; with a `crushing` section also the size reduction and the energy per cycle
+    /// (E1, E0 per cycle, total), and with `crushing.chamber` the zones from the liner geometry,
+    /// the crushing wrench and the loaded forces next to the no-load ones. `crusher-cycle run`
+    /// prints the same JSON.
+    series cycle: "/v1/cycle", CycleRequestSchema, CycleAnswers,
+    invalid = "Invalid field (inside the crushing section: `crushing.<field>`; liners that touch or cross, empty chamber, non-periodic trajectory with crushing), or unanalysable pose (degenerate leg, every sample singular)",
+    CycleRoute
 }
 
 /// A series answer as CSV (RFC 4180): a header row of the flattened JSON names (`t`, `x` …

@@ -12,8 +12,8 @@ use super::size_reduction::{size_reduction, SizeReductionReport};
 use super::{
     check_finite, geometry_zone_error, geometry_zones_fed, half_sector_wrenches, period, quarter_sector_wrenches,
     run_dynamics, run_loaded_dynamics_with_reference, wrenches, CycleEnergy, CycleInput, DynamicsSeries,
-    DynamicsSummary, EngineError, ForceColumns, GeometryZones, LegDynamics, LoadError, OutputSpec, ThroughputBasis,
-    Warning, WarningCode,
+    DynamicsSummary, EngineError, ForceColumns, GeometryZones, LegDynamics, LoadError, NoLoadEnergy, OutputSpec,
+    ThroughputBasis, Warning, WarningCode,
 };
 use crate::model::chamber::{Chamber, CrushingLoad, PressureLaw};
 use crate::model::comminution::zones::pressed_bed_share;
@@ -219,6 +219,7 @@ impl CycleReport {
             Some(n) => (Some(n.columns.legs), n.columns.power, energy, n.energy),
             None => (None, Vec::new(), None, energy),
         };
+        let no_load_energy = no_load_energy.map(NoLoadEnergy::from);
         let mut extra = legs_no_load.map(Vec::into_iter);
         let legs = (columns.legs.into_iter())
             .map(|l| {

@@ -5,6 +5,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::NoLoadEnergy;
+use crate::model::energy::ActuatorEnergy;
 
 /// Energy of a cycle (MODEL.md §5, §7; seed eq. 53 E = E1 + E0). The `no_load_*` fields are
 /// integrals over the analysed interval of the no-load forces; `no_load_per_cycle`, `crushing`
@@ -100,25 +101,24 @@ pub enum ThroughputBasis {
 impl CycleEnergy {
     /// The no-load energy `no_load` and, beside loaded forces, the `loaded` one over the analysed
     /// interval, with their per-cycle values for a period `period` (s).
-    pub(super) fn new(no_load: NoLoadEnergy, loaded: Option<NoLoadEnergy>, period: Option<f64>) -> Self {
-        let per_cycle =
-            |e: &NoLoadEnergy| period.filter(|_| e.integrated_time > 0.0).map(|t| e.no_load * t / e.integrated_time);
+    pub(super) fn new(no_load: NoLoadEnergy, loaded: Option<ActuatorEnergy>, period: Option<f64>) -> Self {
+        let per_cycle = |drawn: f64, time: f64| period.filter(|_| time > 0.0).map(|t| drawn * t / time);
         Self {
             period,
-            no_load_per_cycle: per_cycle(&no_load),
+            no_load_per_cycle: per_cycle(no_load.no_load, no_load.integrated_time),
             crushing: None,
             total: None,
             total_basis: None,
             crushing_plus_no_load: None,
-            loaded_per_cycle: loaded.as_ref().and_then(per_cycle),
+            loaded_per_cycle: loaded.and_then(|e| per_cycle(e.drawn, e.integrated_time)),
             crushing_power: None,
             total_power: None,
             specific_energy: None,
             throughput_basis: None,
-            loaded_net: loaded.map(|e| e.no_load_net),
-            loaded_motoring: loaded.map(|e| e.no_load_motoring),
-            loaded_braking: loaded.map(|e| e.no_load_braking),
-            loaded: loaded.map(|e| e.no_load),
+            loaded_net: loaded.map(|e| e.net),
+            loaded_motoring: loaded.map(|e| e.motoring),
+            loaded_braking: loaded.map(|e| e.braking),
+            loaded: loaded.map(|e| e.drawn),
             no_load,
         }
     }

@@ -59,11 +59,16 @@ impl From<ActuatorEnergy> for NoLoadEnergy {
             no_load_net: e.net,
             no_load_motoring: e.motoring,
             no_load_braking: e.braking,
-            no_load: e.no_load,
+            no_load: e.drawn,
             regeneration_efficiency: e.regeneration_efficiency,
             integrated_time: e.integrated_time,
         }
     }
+}
+
+/// `energy` of a run without load under its answer names.
+fn as_no_load<S: serde::Serializer>(energy: &Option<ActuatorEnergy>, serializer: S) -> Result<S::Ok, S::Error> {
+    energy.map(NoLoadEnergy::from).serialize(serializer)
 }
 
 /// Kinematic extremes and warnings plus force and power extremes (arrays of six, leg 1 first),
@@ -128,9 +133,12 @@ pub struct ForceColumns<L> {
 pub struct DynamicsSeries {
     #[serde(flatten)]
     pub columns: ForceColumns<LegDynamics>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(nullable = false)]
-    pub energy: Option<NoLoadEnergy>,
+    // The actuators' work under the run's load (not a schema description): `/v1/dynamics` runs
+    // without one and answers it as the no-load energy; a crushing cycle's loaded run carries its
+    // loaded energy here.
+    #[serde(skip_serializing_if = "Option::is_none", serialize_with = "as_no_load")]
+    #[schema(nullable = false, value_type = Option<NoLoadEnergy>)]
+    pub energy: Option<ActuatorEnergy>,
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub summary: Option<DynamicsSummary>,
@@ -349,8 +357,8 @@ impl<'d> ForceReducer<'d> {
         if let Some(e) = self.non_finite {
             return Err(e);
         }
-        let energy = NoLoadEnergy::from(self.energy.finish(self.regeneration_efficiency));
-        let integrals = [energy.no_load_net, energy.no_load_motoring, energy.no_load_braking, energy.no_load];
+        let energy = self.energy.finish(self.regeneration_efficiency);
+        let integrals = [energy.net, energy.motoring, energy.braking, energy.drawn];
         check_finite("energy", &integrals, &[self.last_time])?;
         // The largest |f| over all legs, at its earliest sample (on ties there, the lowest leg).
         let force_peak = self.force_peak();

@@ -9,7 +9,7 @@ use super::batches::for_each_batch;
 use super::blocks::{for_each_block, OutputSpec};
 use super::columns::{self, ColumnPool, Steps};
 use super::fields::Field;
-use super::{check_finite, CycleInput, EngineError, Warning, WarningCode};
+use super::{check_finite, CycleInput, EngineError, PoseSeries, Warning, WarningCode};
 use crate::model::design::{Design, LEG_COUNT};
 use crate::model::kinematics::Kinematics;
 use crate::model::lane::{with_widest_lanes, F64x4, BATCH};
@@ -78,40 +78,6 @@ pub struct LegSeries {
     pub velocity: Vec<f64>,
     /// Extension acceleration l̈_i (m/s²).
     pub acceleration: Vec<f64>,
-}
-
-/// Pose columns, one value per sample.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, ToSchema)]
-pub struct PoseSeries {
-    /// Position x of O1, base frame (m).
-    pub x: Vec<f64>,
-    /// Position y of O1, base frame (m).
-    pub y: Vec<f64>,
-    /// Position z of O1, base frame (m).
-    pub z: Vec<f64>,
-    /// Euler angle α about X (rad), R = Rz(γ) Ry(β) Rx(α).
-    pub alpha: Vec<f64>,
-    /// Euler angle β about Y (rad).
-    pub beta: Vec<f64>,
-    /// Euler angle γ about Z (rad).
-    pub gamma: Vec<f64>,
-}
-
-impl PoseSeries {
-    /// From the columns x, y, z, α, β, γ.
-    pub fn from_columns([x, y, z, alpha, beta, gamma]: [Vec<f64>; 6]) -> Self {
-        Self { x, y, z, alpha, beta, gamma }
-    }
-
-    /// The columns x, y, z, α, β, γ.
-    pub fn columns(&self) -> [&[f64]; 6] {
-        [&self.x, &self.y, &self.z, &self.alpha, &self.beta, &self.gamma]
-    }
-
-    /// Not returned (no samples kept).
-    pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
-    }
 }
 
 /// Per-leg extremes (arrays of six, leg 1 first) and warnings, over all samples.

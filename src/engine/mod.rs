@@ -18,6 +18,7 @@ mod kinematics;
 mod measured;
 pub mod monitor;
 pub mod optimize;
+mod pose_series;
 mod size_reduction;
 pub mod sweep;
 mod warning;
@@ -45,11 +46,12 @@ pub use dynamics::{
     run_dynamics, run_loaded_dynamics, run_loaded_dynamics_with_reference, DynamicsSeries, DynamicsSummary,
     ForceColumns, LegDynamics, NoLoadEnergy,
 };
-pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries, PoseSeries};
+pub use kinematics::{run_kinematics, KinematicsCollector, KinematicsSeries, KinematicsSummary, LegSeries};
 pub use measured::{
     fit_trajectory, forward_kinematics, ForwardKinematicsError, ForwardKinematicsReport, HarmonicCoefficients,
     TrajectoryFitReport,
 };
+pub use pose_series::{PoseAccelerationSeries, PoseColumns, PoseQuantity, PoseSeries, PoseVelocitySeries};
 pub use warning::{IgnoredFields, Warning, WarningCode, MAX_LISTED_FIELDS};
 pub use workspace::{workspace, WorkspaceLeg, WorkspaceReport};
 

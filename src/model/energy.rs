@@ -18,18 +18,19 @@ pub fn regeneration_efficiency(eta: f64) -> Result<f64, ValidationError> {
     }
 }
 
-/// No-load energy over the analysed interval (J), MODEL.md §5.
+/// The actuators' work over the analysed interval (J), MODEL.md §5: without a load (the
+/// no-load energy E0 and its parts) or under one (the loaded energy of a crushing cycle).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActuatorEnergy {
-    /// `E0_net = ∫ Σ P_i dt` (J): ≈ 0 over whole periods (the no-load system is conservative).
+    /// `∫ Σ P_i dt` (J): without load ≈ 0 over whole periods (the no-load system is conservative).
     pub net: f64,
     /// `E0_motoring = ∫ Σ max(P_i, 0) dt` (J): what actuators that cannot regenerate spend.
     pub motoring: f64,
     /// `∫ Σ max(−P_i, 0) dt` (J): what the actuators absorb; `net = motoring − braking`.
     pub braking: f64,
-    /// `E0 = ∫ Σ (P_i⁺ − η P_i⁻) dt = motoring − η·braking` (J).
-    pub no_load: f64,
-    /// η used for `no_load` (dimensionless).
+    /// What the actuators draw, `∫ Σ (P_i⁺ − η P_i⁻) dt = motoring − η·braking` (J): E0 without load.
+    pub drawn: f64,
+    /// η used for `drawn` (dimensionless).
     pub regeneration_efficiency: f64,
     /// Time actually integrated (s): the span minus intervals touching a sample without forces.
     pub integrated_time: f64,
@@ -89,7 +90,7 @@ impl EnergyIntegrator {
             net,
             motoring,
             braking,
-            no_load: motoring - eta * braking,
+            drawn: motoring - eta * braking,
             regeneration_efficiency: eta,
             integrated_time,
         }
@@ -133,7 +134,7 @@ mod tests {
         assert!(e.net.abs() < QUADRATURE_TOL);
         assert_relative_eq!(e.motoring, 1.0 / std::f64::consts::PI, epsilon = QUADRATURE_TOL);
         assert_relative_eq!(e.net, e.motoring - e.braking, epsilon = 1e-12);
-        assert_relative_eq!(e.no_load, e.motoring - 0.25 * e.braking, epsilon = 1e-12);
+        assert_relative_eq!(e.drawn, e.motoring - 0.25 * e.braking, epsilon = 1e-12);
     }
 
     #[test]

@@ -17,7 +17,7 @@ use crate::engine::calibration::{
 };
 use crate::engine::{Warning, WarningCode};
 use crate::model::chamber::pressure::PressureLaw;
-use crate::model::comminution::{Distribution, FractionUnit, SizeClasses};
+use crate::model::comminution::{Breakage, Distribution, FractionUnit, SizeClasses};
 use crate::model::validation::{positive, FieldPath, ValidationError};
 
 /// A calibration: surveys to fit, optional surveys to validate, start values and the names of
@@ -389,9 +389,9 @@ impl CalibrateRequest {
                 .map(|(i, n)| Parameter::from_name(n).ok_or_else(|| unknown_parameter(format!("fit[{i}]"), n)))
                 .collect::<Result<Vec<_>, _>>()?,
             None => {
-                let mut fit = match start.breakage.t10 {
-                    Some(_) => vec![Parameter::T10A, Parameter::T10B],
-                    None => vec![Parameter::A1, Parameter::A2, Parameter::A3, Parameter::A4],
+                let mut fit = match start.breakage {
+                    Breakage::Seed(_) => vec![Parameter::A1, Parameter::A2, Parameter::A3, Parameter::A4],
+                    Breakage::T10(_) => vec![Parameter::T10A, Parameter::T10B],
                 };
                 if surveys.iter().any(|s| s.energy.is_some()) {
                     fit.push(Parameter::K2);

@@ -92,7 +92,14 @@ impl ChamberDto {
         let concave = LinerProfile::new(&points(&self.concave)).map_err(|e| e.at("concave"))?;
         let mantle = LinerProfile::new(&points(&self.mantle)).map_err(|e| e.at("mantle"))?;
         crate::model::validation::positive("bulk_density", self.bulk_density)?;
-        Chamber::new(concave, mantle, self.feed_level, self.sectors, self.bands_per_zone)
+        Chamber {
+            concave,
+            mantle,
+            feed_level: self.feed_level,
+            sectors: self.sectors,
+            bands_per_zone: self.bands_per_zone,
+        }
+        .validated()
     }
 
     /// The chamber with the settings of its zone stacking and capacity; field paths as [`Self::to_model`].

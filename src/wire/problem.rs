@@ -47,64 +47,60 @@ pub enum ProblemKind {
     UpgradeRequired,
     ShuttingDown,
     Overloaded,
+    /// The last kind (the `KINDS` check counts on it).
     Timeout,
 }
 
 impl ProblemKind {
-    pub const ALL: [ProblemKind; 16] = {
-        use ProblemKind::*;
-        [
-            MalformedJson,
-            InvalidShape,
-            Validation,
-            Unanalysable,
-            PayloadTooLarge,
-            NotAcceptable,
-            Internal,
-            UnsupportedMediaType,
-            NotFound,
-            MethodNotAllowed,
-            Unauthorized,
-            BodyTimeout,
-            UpgradeRequired,
-            ShuttingDown,
-            Overloaded,
-            Timeout,
-        ]
-    };
-
     /// The problem type is `urn:crusher-cycle:problem:<slug>`.
     pub const fn slug(self) -> &'static str {
-        self.slug_and_status().0
+        KINDS[self as usize].1
     }
 
     /// The HTTP status a problem of this kind is answered with.
     pub const fn status(self) -> u16 {
-        self.slug_and_status().1
+        KINDS[self as usize].2
     }
 
-    const fn slug_and_status(self) -> (&'static str, u16) {
-        use ProblemKind::*;
-        match self {
-            MalformedJson => ("malformed-json", 400),
-            InvalidShape => ("invalid-shape", 422),
-            Validation => ("validation", 422),
-            Unanalysable => ("unanalysable", 422),
-            PayloadTooLarge => ("payload-too-large", 413),
-            NotAcceptable => ("not-acceptable", 406),
-            Internal => ("internal", 500),
-            UnsupportedMediaType => ("unsupported-media-type", 415),
-            NotFound => ("not-found", 404),
-            MethodNotAllowed => ("method-not-allowed", 405),
-            Unauthorized => ("unauthorized", 401),
-            BodyTimeout => ("body-timeout", 408),
-            UpgradeRequired => ("upgrade-required", 426),
-            ShuttingDown => ("shutting-down", 503),
-            Overloaded => ("overloaded", 503),
-            Timeout => ("timeout", 504),
-        }
+    /// Every kind, in the order of the enum.
+    pub fn all() -> impl Iterator<Item = ProblemKind> {
+        KINDS.iter().map(|k| k.0)
     }
 }
+
+/// Each kind's slug and status, in the order of the enum (checked when compiling).
+const KINDS: [(ProblemKind, &str, u16); 16] = {
+    use ProblemKind::*;
+    [
+        (MalformedJson, "malformed-json", 400),
+        (InvalidShape, "invalid-shape", 422),
+        (Validation, "validation", 422),
+        (Unanalysable, "unanalysable", 422),
+        (PayloadTooLarge, "payload-too-large", 413),
+        (NotAcceptable, "not-acceptable", 406),
+        (Internal, "internal", 500),
+        (UnsupportedMediaType, "unsupported-media-type", 415),
+        (NotFound, "not-found", 404),
+        (MethodNotAllowed, "method-not-allowed", 405),
+        (Unauthorized, "unauthorized", 401),
+        (BodyTimeout, "body-timeout", 408),
+        (UpgradeRequired, "upgrade-required", 426),
+        (ShuttingDown, "shutting-down", 503),
+        (Overloaded, "overloaded", 503),
+        (Timeout, "timeout", 504),
+    ]
+};
+
+// Row i is kind i and `Timeout`, the last kind, has the last row: rows out of order, or a kind
+// inserted without its row, do not compile (a new kind goes before `Timeout`).
+const _: () = {
+    let mut i = 0;
+    while i < KINDS.len() {
+        assert!(KINDS[i].0 as usize == i, "KINDS is in the order of ProblemKind");
+        i += 1;
+    }
+    assert!(ProblemKind::Timeout as usize + 1 == KINDS.len(), "every ProblemKind has its row in KINDS");
+};
 
 impl Problem {
     /// A problem of `kind` (type `urn:crusher-cycle:problem:<slug>`, its status); an empty field

@@ -46,35 +46,25 @@ pub struct DynamicsRoute;
 /// optimisation's `base`).
 pub struct CycleRoute;
 
-impl SeriesRoute for KinematicsRoute {
-    const ANALYSIS: Analysis = Analysis::Kinematics;
-    const REQUEST: &'static str = "KinematicsRequest";
-    const OUTPUT: &'static str = "KinematicsOutput";
-    type Report = KinematicsSeries;
-    fn analyse(r: &CycleRequest, i: &IgnoredFields, l: &Limits, f: Format) -> Result<KinematicsSeries, RequestError> {
-        analysis::kinematics_as(r, i, l, f)
-    }
+/// The route `$route` answers `Analysis::$analysis` with `$report` from `$analyse`; its schemas
+/// are `<$analysis>Request` and `<$analysis>Output`. One row a route.
+macro_rules! series_route {
+    ($route:ident: $analysis:ident => $report:ty, $analyse:path) => {
+        impl SeriesRoute for $route {
+            const ANALYSIS: Analysis = Analysis::$analysis;
+            const REQUEST: &'static str = concat!(stringify!($analysis), "Request");
+            const OUTPUT: &'static str = concat!(stringify!($analysis), "Output");
+            type Report = $report;
+            fn analyse(r: &CycleRequest, i: &IgnoredFields, l: &Limits, f: Format) -> Result<$report, RequestError> {
+                $analyse(r, i, l, f)
+            }
+        }
+    };
 }
 
-impl SeriesRoute for DynamicsRoute {
-    const ANALYSIS: Analysis = Analysis::Dynamics;
-    const REQUEST: &'static str = "DynamicsRequest";
-    const OUTPUT: &'static str = "DynamicsOutput";
-    type Report = DynamicsSeries;
-    fn analyse(r: &CycleRequest, i: &IgnoredFields, l: &Limits, f: Format) -> Result<DynamicsSeries, RequestError> {
-        analysis::dynamics_as(r, i, l, f)
-    }
-}
-
-impl SeriesRoute for CycleRoute {
-    const ANALYSIS: Analysis = Analysis::Cycle;
-    const REQUEST: &'static str = "CycleRequest";
-    const OUTPUT: &'static str = "CycleOutput";
-    type Report = CycleReport;
-    fn analyse(r: &CycleRequest, i: &IgnoredFields, l: &Limits, f: Format) -> Result<CycleReport, RequestError> {
-        analysis::cycle_as(r, i, l, f)
-    }
-}
+series_route!(KinematicsRoute: Kinematics => KinematicsSeries, analysis::kinematics_as);
+series_route!(DynamicsRoute: Dynamics => DynamicsSeries, analysis::dynamics_as);
+series_route!(CycleRoute: Cycle => CycleReport, analysis::cycle_as);
 
 /// The request schemas of the three routes (for `#[utoipa::path]` and `#[schema(value_type)]`).
 pub type KinematicsRequestSchema = RouteRequest<KinematicsRoute>;

@@ -9,7 +9,8 @@ use crate::model::chamber::pressure::PressureLaw;
 use crate::model::chamber::DEFAULT_BULK_DENSITY;
 use crate::model::comminution::selection::Compression;
 use crate::model::comminution::{
-    sqrt2_series, Breakage, Distribution, FractionUnit, Selection, SizeClasses, SizeLaw, SizeReduction, Zone, MAX_ZONES,
+    sqrt2_series, Breakage, Distribution, FractionUnit, SeedLaw, Selection, SizeClasses, SizeLaw, SizeReduction, Zone,
+    MAX_ZONES,
 };
 use crate::model::validation::{positive, FieldPath, ValidationError};
 
@@ -249,7 +250,7 @@ impl SelectionDto {
 impl Default for BreakageDto {
     /// Seed eq. 49 with the default a1..a4 (the calibration's start values when absent).
     fn default() -> Self {
-        let b = Breakage::default();
+        let b = SeedLaw::default();
         Self { a1: Some(b.a1), a2: Some(b.a2), a3: Some(b.a3), a4: Some(b.a4), t10: None }
     }
 }
@@ -270,7 +271,7 @@ impl BreakageDto {
             )),
             (Some(t), false) => Breakage::t10(t.a, t.b),
             (None, true) => {
-                let d = Breakage::default();
+                let d = SeedLaw::default();
                 Breakage::new(
                     self.a1.unwrap_or(d.a1),
                     self.a2.unwrap_or(d.a2),

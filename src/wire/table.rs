@@ -15,7 +15,7 @@ use serde_json::{Map, Value};
 
 use super::output::Format;
 use super::problem::RequestError;
-use crate::engine::{CycleLeg, CycleReport, DynamicsSeries, ForceColumns, KinematicsSeries, LegDynamics};
+use crate::engine::{CycleLeg, CycleReport, DynamicsSeries, ForceColumns, KinematicsSeries, LegDynamics, NoLoadEnergy};
 use crate::engine::{LegSeries, PoseSeries, Warning};
 
 /// Key of the Arrow schema's custom metadata holding the answer's parts that are not series.
@@ -165,7 +165,7 @@ impl Table for DynamicsSeries {
 
     fn scalars(&self) -> Result<Map<String, Value>, RequestError> {
         Ok(object([
-            ("energy", part(&self.energy)?),
+            ("energy", part(&self.energy.map(NoLoadEnergy::from))?),
             ("summary", part(&self.summary)?),
             ("warnings", warnings(&self.warnings)?),
         ]))

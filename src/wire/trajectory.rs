@@ -185,14 +185,15 @@ pub struct GyrationDto {
 
 impl GyrationDto {
     pub fn to_model(&self, home: Vec3) -> Result<Gyration, ValidationError> {
-        Gyration::new(
-            self.omega,
-            self.eccentric_angle,
-            Vec3::from_column_slice(&self.pivot),
+        Gyration {
+            omega: self.omega,
+            eccentric_angle: self.eccentric_angle,
+            pivot: Vec3::from_column_slice(&self.pivot),
             home,
-            self.phase,
-            self.spin,
-        )
+            phase: self.phase,
+            spin: self.spin,
+        }
+        .validated()
     }
 }
 

@@ -7,7 +7,7 @@ use crusher_cycle::engine::progress::{self, CancelFlag};
 use crusher_cycle::engine::EngineError;
 use crusher_cycle::model::chamber::pressure::PressureLaw;
 use crusher_cycle::model::comminution::{
-    sqrt2_series, Breakage, Distribution, FractionUnit, Selection, SizeClasses, SizeLaw, SizeReduction, Zone,
+    sqrt2_series, Breakage, Distribution, FractionUnit, SeedLaw, Selection, SizeClasses, SizeLaw, SizeReduction, Zone,
 };
 
 /// The recovery tolerance: noise-free data give the parameters back to 1e-6 relative.
@@ -157,7 +157,10 @@ fn ninety_five_percent_intervals_cover_the_truth_ninety_five_percent_of_the_time
     const FIT: [Parameter; 2] = [Parameter::A1, Parameter::A3];
     let t = truth_with_default_selection();
     let start = Laws {
-        breakage: Breakage::new(Breakage::default().a1, t.breakage.a2, Breakage::default().a3, t.breakage.a4).unwrap(),
+        breakage: {
+            let (default, truth) = (SeedLaw::default(), t.breakage.seed().copied().unwrap());
+            Breakage::new(default.a1, truth.a2, default.a3, truth.a4).unwrap()
+        },
         ..Laws::default()
     };
     let mut covered = [0u32; 2];
@@ -224,7 +227,7 @@ fn the_profile_interval_ends_where_the_refit_objective_rises_by_t_squared() {
             let breakage = Breakage::new(a(b.a1), a(b.a2), a(b.a3), a(b.a4)).unwrap();
             let mut start = Laws { breakage, ..Laws::default() };
             let other = fit[1 - k];
-            let b = &mut start.breakage;
+            let Breakage::Seed(b) = &mut start.breakage else { unreachable!("the seed law was fitted") };
             match fit[k] {
                 Parameter::A1 => b.a1 = end,
                 _ => b.a3 = end,

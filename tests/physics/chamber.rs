@@ -62,14 +62,14 @@ fn gyration_cycle(omega: f64, theta: f64, m: usize) -> CycleMotion {
 fn cone_chamber(sectors: usize, bands: usize) -> Chamber {
     let concave = LinerProfile::new(&[(0.42, 0.33), (0.62, 0.26), (0.82, 0.19)]).unwrap();
     let mantle = LinerProfile::new(&[(-0.05, 0.29), (0.40, 0.11)]).unwrap();
-    Chamber::new(concave, mantle, 0.80, sectors, bands).unwrap()
+    Chamber { concave, mantle, feed_level: 0.80, sectors, bands_per_zone: bands }.validated().unwrap()
 }
 
 /// Two coaxial cylinders at home: concave r = 0.35 m, mantle r = 0.30 m.
 fn cylinder_chamber(sectors: usize) -> Chamber {
     let concave = LinerProfile::new(&[(0.30, 0.35), (0.90, 0.35)]).unwrap();
     let mantle = LinerProfile::new(&[(-0.20, 0.30), (0.50, 0.30)]).unwrap();
-    Chamber::new(concave, mantle, 0.85, sectors, 4).unwrap()
+    Chamber { concave, mantle, feed_level: 0.85, sectors, bands_per_zone: 4 }.validated().unwrap()
 }
 
 /// Horizontal distance from the base axis to a cylinder of radius `r` whose axis passes through
@@ -447,7 +447,7 @@ fn capacity_grows_with_the_closed_side_setting() {
     let cone = |shift: f64| {
         let concave = LinerProfile::new(&[(0.42, 0.33 + shift), (0.62, 0.26 + shift), (0.82, 0.19 + shift)]).unwrap();
         let mantle = LinerProfile::new(&[(-0.05, 0.29), (0.40, 0.11)]).unwrap();
-        Chamber::new(concave, mantle, 0.80, 12, 2).unwrap()
+        Chamber { concave, mantle, feed_level: 0.80, sectors: 12, bands_per_zone: 2 }.validated().unwrap()
     };
     let runs: Vec<(f64, f64)> = [0.0, 0.004, 0.008]
         .iter()
@@ -466,20 +466,35 @@ fn bad_chambers_name_the_field() {
     let concave = LinerProfile::new(&[(0.42, 0.33), (0.82, 0.19)]).unwrap();
     let mantle = LinerProfile::new(&[(-0.05, 0.29), (0.40, 0.11)]).unwrap();
     // Penetration: an eccentric angle whose throw exceeds the gap.
-    let chamber = Chamber::new(concave.clone(), mantle.clone(), 0.80, 12, 2).unwrap();
+    let chamber =
+        Chamber { concave: concave.clone(), mantle: mantle.clone(), feed_level: 0.80, sectors: 12, bands_per_zone: 2 }
+            .validated()
+            .unwrap();
     let e = ChamberCycle::new(&chamber, &gyration_cycle(30.0, 0.08, 24), STANDARD_GRAVITY, 5).unwrap_err();
     assert_eq!(e.field, "mantle");
     assert!(e.reason.contains("touches or crosses") && e.reason.contains("t = ") && e.reason.contains("z = "), "{e}");
     // Feed below the discharge; feed above the liners.
     // (a mantle starting at ζ = 0 puts the discharge at its rim, ≈ 0.45 m, above the concave bottom)
     let short_mantle = LinerProfile::new(&[(0.0, 0.27), (0.40, 0.11)]).unwrap();
-    let low = Chamber::new(concave.clone(), short_mantle, 0.44, 12, 2).unwrap();
+    let low =
+        Chamber { concave: concave.clone(), mantle: short_mantle, feed_level: 0.44, sectors: 12, bands_per_zone: 2 }
+            .validated()
+            .unwrap();
     assert_eq!(
         ChamberCycle::new(&low, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field,
         "feed_level"
     );
-    assert_eq!(Chamber::new(concave.clone(), mantle.clone(), 0.30, 12, 2).unwrap_err().field, "feed_level");
-    let high = Chamber::new(concave.clone(), mantle.clone(), 0.95, 12, 2).unwrap();
+    assert_eq!(
+        Chamber { concave: concave.clone(), mantle: mantle.clone(), feed_level: 0.30, sectors: 12, bands_per_zone: 2 }
+            .validated()
+            .unwrap_err()
+            .field,
+        "feed_level"
+    );
+    let high =
+        Chamber { concave: concave.clone(), mantle: mantle.clone(), feed_level: 0.95, sectors: 12, bands_per_zone: 2 }
+            .validated()
+            .unwrap();
     assert_eq!(
         ChamberCycle::new(&high, &gyration_cycle(30.0, 0.01, 24), STANDARD_GRAVITY, 5).unwrap_err().field,
         "feed_level"
@@ -491,8 +506,17 @@ fn bad_chambers_name_the_field() {
     assert!(nothing.warnings.contains(&ChamberWarning::NothingCompressed), "{:?}", nothing.warnings);
     assert!(nothing.zones.iter().all(|z| z.epsilon == 0.0 && z.strokes == 0.0 && z.open_volume > 0.0));
     // Sector bounds, motion shape, spreads.
-    assert_eq!(Chamber::new(concave.clone(), mantle.clone(), 0.8, 0, 2).unwrap_err().field, "sectors");
-    assert_eq!(Chamber::new(concave, mantle, 0.8, 721, 2).unwrap_err().field, "sectors");
+    assert_eq!(
+        Chamber { concave: concave.clone(), mantle: mantle.clone(), feed_level: 0.8, sectors: 0, bands_per_zone: 2 }
+            .validated()
+            .unwrap_err()
+            .field,
+        "sectors"
+    );
+    assert_eq!(
+        Chamber { concave, mantle, feed_level: 0.8, sectors: 721, bands_per_zone: 2 }.validated().unwrap_err().field,
+        "sectors"
+    );
     assert_eq!(CycleMotion::new(&[0.0, 0.1], &[rest; 2], 0.1).unwrap_err().field, "times");
     assert_eq!(CycleMotion::new(&[0.0, 0.1, 0.1], &[rest; 3], 0.1).unwrap_err().field, "times[2]");
     assert_eq!(CycleMotion::new(&[0.0, 0.1, 0.2], &[rest; 3], 1.0).unwrap_err().field, "times");
@@ -591,7 +615,7 @@ fn conical_chamber_normal_gap_is_the_closed_form() {
     let r_m = |zeta: f64| 0.28 - tan_phi * (zeta + 0.03);
     let concave = LinerProfile::new(&[(0.42, r_c(0.42)), (0.62, r_c(0.62)), (0.82, r_c(0.82))]).unwrap();
     let mantle = LinerProfile::new(&[(-0.10, r_m(-0.10)), (0.45, r_m(0.45))]).unwrap();
-    let chamber = Chamber::new(concave, mantle, 0.80, 36, 4).unwrap();
+    let chamber = Chamber { concave, mantle, feed_level: 0.80, sectors: 36, bands_per_zone: 4 }.validated().unwrap();
     let (delta, delta_h) = (0.005, 0.05);
     let motion = circle_cycle(30.0, delta, 72);
     for i in [0, 9, 40] {

@@ -396,12 +396,9 @@ fn no_load_energy_is_the_change_of_mechanical_energy() {
     let delta = full_energy(&input.design, &traj.state(t1), &G) - full_energy(&input.design, &traj.state(t0), &G);
     // Trapezoid error ≈ (Δt²/12)·T·max|P̈| ≈ 8e-6 s²·20 s·ω²·0.06 W ≈ 2e-5 J.
     const TRAPEZOID_TOL_J: f64 = 1e-4;
-    assert!((energy.no_load_net - delta).abs() < TRAPEZOID_TOL_J, "net {} J vs ΔE {delta} J", energy.no_load_net);
-    assert!(energy.no_load_motoring > 100.0 * energy.no_load_net.abs(), "motoring {} J", energy.no_load_motoring);
-    assert!(
-        (energy.no_load_net - (energy.no_load_motoring - energy.no_load_braking)).abs()
-            < 1e-9 * energy.no_load_motoring
-    );
+    assert!((energy.net - delta).abs() < TRAPEZOID_TOL_J, "net {} J vs ΔE {delta} J", energy.net);
+    assert!(energy.motoring > 100.0 * energy.net.abs(), "motoring {} J", energy.motoring);
+    assert!((energy.net - (energy.motoring - energy.braking)).abs() < 1e-9 * energy.motoring);
 }
 
 #[test]
@@ -416,8 +413,8 @@ fn no_load_net_energy_vanishes_over_whole_periods() {
         let energy = d.energy.expect("the energy");
         // The trapezoid rule is spectrally accurate for a smooth periodic integrand over whole
         // periods, and the exact value is 0 (conservative system): only round-off remains.
-        assert!(energy.no_load_net.abs() < 1e-9 * energy.no_load_motoring, "{model:?}: net {} J", energy.no_load_net);
-        assert!(energy.no_load_motoring > 0.0);
+        assert!(energy.net.abs() < 1e-9 * energy.motoring, "{model:?}: net {} J", energy.net);
+        assert!(energy.motoring > 0.0);
     }
 }
 

@@ -217,7 +217,10 @@ async fn sampled_input_errors_name_the_field() {
 // ------------------------------------------------------------------------------ gyration
 
 fn gyration(spin: f64) -> Gyration {
-    Gyration::new(1.483, 0.035, Vec3::new(0.01, -0.02, 0.9), Vec3::new(0.0, 0.0, 0.45), 0.4, spin).unwrap()
+    let pivot = Vec3::new(0.01, -0.02, 0.9);
+    Gyration { omega: 1.483, eccentric_angle: 0.035, pivot, home: Vec3::new(0.0, 0.0, 0.45), phase: 0.4, spin }
+        .validated()
+        .unwrap()
 }
 
 /// Rotation axis (times sin of the angle) of R: `(R − Rᵀ)/2` as a vector.

@@ -49,8 +49,16 @@ fn loaded_example() -> (CycleInput, CrushingInput) {
     let design =
         Design::new(joints("base_joints"), joints("platform_joints"), vec3(&d["home"]), mantle, actuator).unwrap();
     let g = &r["trajectory"]["gyration"];
-    let gyration =
-        Gyration::new(num(&g["omega"]), num(&g["eccentric_angle"]), vec3(&g["pivot"]), design.home, 0.0, 0.0).unwrap();
+    let gyration = Gyration {
+        omega: num(&g["omega"]),
+        eccentric_angle: num(&g["eccentric_angle"]),
+        pivot: vec3(&g["pivot"]),
+        home: design.home,
+        phase: 0.0,
+        spin: 0.0,
+    }
+    .validated()
+    .unwrap();
     let t = &r["time"];
     let time = TimeGrid::new(num(&t["start"]), num(&t["end"]), num(&t["step"]), 1_000_000).unwrap();
     let input = CycleInput {
@@ -69,13 +77,14 @@ fn loaded_example() -> (CycleInput, CrushingInput) {
     let rr = &c["feed"]["rosin_rammler"];
     let feed = SizeLaw::rosin_rammler(num(&rr["d63"]), num(&rr["exponent"])).unwrap().sample(&classes).unwrap();
     let ch = &c["chamber"];
-    let chamber = Chamber::new(
-        LinerProfile::new(&points(&ch["concave"])).unwrap(),
-        LinerProfile::new(&points(&ch["mantle"])).unwrap(),
-        num(&ch["feed_level"]),
-        ch["sectors"].as_u64().unwrap() as usize,
-        ch["bands_per_zone"].as_u64().unwrap() as usize,
-    )
+    let chamber = Chamber {
+        concave: LinerProfile::new(&points(&ch["concave"])).unwrap(),
+        mantle: LinerProfile::new(&points(&ch["mantle"])).unwrap(),
+        feed_level: num(&ch["feed_level"]),
+        sectors: ch["sectors"].as_u64().unwrap() as usize,
+        bands_per_zone: ch["bands_per_zone"].as_u64().unwrap() as usize,
+    }
+    .validated()
     .unwrap();
     let p = &c["pressure"];
     let crushing = CrushingInput {

@@ -44,7 +44,7 @@ pub use report::{
 pub use surveys::{MeasuredEnergy, SieveModel, Survey, SurveyChamber, SurveyZones};
 
 use report::{check_report_finite, survey_fits};
-use solver::validity_edges;
+use solver::{validity_edges, EDGE_TOL};
 use statistics::{fit, profile_interval, r_squared, statistics, NORMAL_975};
 
 use statrs::distribution::{ContinuousCDF, StudentsT};
@@ -58,55 +58,9 @@ pub const DEFAULT_MAX_ITERATIONS: usize = 200;
 /// Most iterations a request may ask for: each costs 2p + 1 model runs or more, so 1000 bounds
 /// the work at about 25 000 runs of the surveys.
 pub const MAX_ITERATIONS: usize = 1000;
-/// Trials per iteration with a growing damping before the search gives up (λ grows ×4 each).
-const MAX_TRIALS: usize = 40;
-/// Relative reduction of the objective below which the fit has converged (actual and
-/// predicted both; MINPACK's ftol at ~70 ε, so rounding stops it rather than iterations).
-const FTOL: f64 = 1e-14;
-/// Relative scaled step below which the fit has converged (MINPACK's xtol).
-const XTOL: f64 = 1e-12;
-/// Cosine between the residual vector and any free Jacobian column below which the fit has
-/// converged (MINPACK's gtol).
-const GTOL: f64 = 1e-12;
-/// Margin below which a point is on an edge of the laws' validity (the margins m, κ, 1 − κ and
-/// α2 − α1 are dimensionless and of order one).
-const EDGE_TOL: f64 = 1e-7;
-/// Fraction of the way to an edge a step stops short of it: a point on an edge keeps the strict
-/// m > 0 and α1 < α2.
-const EDGE_BACKOFF: f64 = 1e-9;
-/// Initial damping λ relative to the scaled curvature (Marquardt's diag(JᵀJ) scaling).
-const LAMBDA_START: f64 = 1e-3;
-/// Relative finite-difference step `η^{1/3}` (η = f64 epsilon): the step that balances the
-/// O(h²) truncation of a central difference against rounding O(η/h).
-const FD_STEP: f64 = 6.055_454_452_393_343e-6;
-/// Eigenvalue of the scaled JᵀJ (unit diagonal, trace p) below which it counts as rank
-/// deficient: a scaled singular value of 1e-5, well above the ~1e-10 error of the central
-/// differences and below any combination a survey resolves.
-const RANK_TOLERANCE: f64 = 1e-10;
-/// A parameter with a component above this in a null-space eigenvector of the scaled JᵀJ
-/// takes part in the deficiency and is reported not identifiable.
-const NULL_COMPONENT: f64 = 0.1;
 /// Correlation beyond which a pair is named in the `correlated_parameters` warning (issue #31);
 /// both keep their intervals.
 pub const MAX_CORRELATION: f64 = 0.95;
-/// Rounds of reweighting (variance components, multinomial weights) before the fit stops with
-/// the latest weights (feasible GLS usually settles in a few).
-const MAX_ROUNDS: usize = 30;
-/// Relative change of every weight below which the reweighting has converged.
-const ROUND_TOL: f64 = 1e-6;
-/// Smallest variance component (a standard deviation of 1e-12 of a fraction, or relative):
-/// noise-free data keep finite weights.
-const VARIANCE_FLOOR: f64 = 1e-24;
-/// Smallest predicted retained fraction π of a class in the multinomial weights 1/π: a class the
-/// model empties but the sieve did not keeps a finite weight (expected counts below 1 in 10⁴).
-const PI_FLOOR: f64 = 1e-4;
-/// Largest residual (a fraction, or relative for an energy) that counts as zero when telling
-/// residuals that carry no information: 1 − Σ f of a passing of 100 % rounds to ~1e-16.
-const ZERO_RESIDUAL: f64 = 1e-12;
-/// Profile evaluations per interval end before the Wald end is kept for it.
-const PROFILE_EVALUATIONS: usize = 12;
-/// Relative tolerance on the profile's signed root τ at an interval end.
-const PROFILE_TOL: f64 = 1e-4;
 /// Operating work indices outside this range (kWh/t) are remarked: real ores lie at about
 /// 7–25 kWh/t (Bond 1961), so 3–40 leaves a wide margin.
 pub const WORK_INDEX_RANGE: (f64, f64) = (3.0, 40.0);

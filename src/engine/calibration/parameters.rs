@@ -3,7 +3,7 @@
 
 use crate::model::chamber::pressure::PressureLaw;
 use crate::model::comminution::selection::{COMPRESSION_EXPONENT_RANGE, COMPRESSION_SCALE_RANGE};
-use crate::model::comminution::{Breakage, Selection};
+use crate::model::comminution::{Breakage, SeedLaw, Selection, T10Law};
 use crate::model::validation::ValidationError;
 
 /// A parameter that can be fitted, by its request name.
@@ -54,17 +54,17 @@ const TABLE: [ParameterRow; 14] = [
     ParameterRow { name: "selection.alpha1", bounds: (0.5, 0.95), validity: Some((0.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.alpha1) },
     ParameterRow { name: "selection.alpha2", bounds: (1.7, 3.5), validity: Some((0.0, false)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.alpha2) },
     ParameterRow { name: "selection.k3", bounds: (1.0, 3.0), validity: Some((0.0, false)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.k3) },
-    ParameterRow { name: "breakage.a1", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a1) },
-    ParameterRow { name: "breakage.a2", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a2) },
-    ParameterRow { name: "breakage.a3", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a3) },
-    ParameterRow { name: "breakage.a4", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| Some(&mut l.breakage.a4) },
+    ParameterRow { name: "breakage.a1", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| seed(l).map(|s| &mut s.a1) },
+    ParameterRow { name: "breakage.a2", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| seed(l).map(|s| &mut s.a2) },
+    ParameterRow { name: "breakage.a3", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| seed(l).map(|s| &mut s.a3) },
+    ParameterRow { name: "breakage.a4", bounds: NONE, validity: None, typical_when_no_default: 0.0, slot: |l| seed(l).map(|s| &mut s.a4) },
     ParameterRow { name: "pressure.k1", bounds: NON_NEGATIVE, validity: Some((0.0, true)), typical_when_no_default: 5e7, slot: |l| Some(&mut l.pressure.k1) },
     ParameterRow { name: "pressure.k2", bounds: NON_NEGATIVE, validity: Some((0.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.pressure.k2) },
     ParameterRow { name: "pressure.k_sigma", bounds: NON_NEGATIVE, validity: Some((0.0, true)), typical_when_no_default: 1.0, slot: |l| Some(&mut l.pressure.k_sigma) },
     ParameterRow { name: "selection.compression_scale", bounds: COMPRESSION_SCALE_RANGE, validity: Some((COMPRESSION_SCALE_RANGE.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.compression_scale) },
     ParameterRow { name: "selection.compression_exponent", bounds: COMPRESSION_EXPONENT_RANGE, validity: Some((COMPRESSION_EXPONENT_RANGE.0, true)), typical_when_no_default: 0.0, slot: |l| Some(&mut l.selection.compression_exponent) },
-    ParameterRow { name: "breakage.t10.a", bounds: (0.0, 1.0), validity: Some((0.0, false)), typical_when_no_default: 0.5, slot: |l| l.breakage.t10.as_mut().map(|t| &mut t.a) },
-    ParameterRow { name: "breakage.t10.b", bounds: NON_NEGATIVE, validity: Some((0.0, false)), typical_when_no_default: 1.0, slot: |l| l.breakage.t10.as_mut().map(|t| &mut t.b) },
+    ParameterRow { name: "breakage.t10.a", bounds: (0.0, 1.0), validity: Some((0.0, false)), typical_when_no_default: 0.5, slot: |l| t10(l).map(|t| &mut t.a) },
+    ParameterRow { name: "breakage.t10.b", bounds: NON_NEGATIVE, validity: Some((0.0, false)), typical_when_no_default: 1.0, slot: |l| t10(l).map(|t| &mut t.b) },
 ];
 
 impl Parameter {
@@ -123,8 +123,8 @@ impl Parameter {
         }
     }
 
-    /// The parameter's value in `laws` (NaN without the t10 law: `Calibration::new` rejects
-    /// fitting it then).
+    /// The parameter's value in `laws` (NaN when `laws` has the other breakage law:
+    /// `Calibration::new` rejects fitting it then).
     pub fn get(self, laws: &Laws) -> f64 {
         let mut copy = *laws;
         (self.row().slot)(&mut copy).map_or(f64::NAN, |v| *v)
@@ -134,6 +134,22 @@ impl Parameter {
         if let Some(slot) = (self.row().slot)(laws) {
             *slot = value;
         }
+    }
+}
+
+/// The seed law's parameters in `laws` (the slots of a1..a4), `None` with the t10 law.
+fn seed(laws: &mut Laws) -> Option<&mut SeedLaw> {
+    match &mut laws.breakage {
+        Breakage::Seed(s) => Some(s),
+        Breakage::T10(_) => None,
+    }
+}
+
+/// The t10 law's parameters in `laws` (the slots of A, b), `None` with the seed law.
+fn t10(laws: &mut Laws) -> Option<&mut T10Law> {
+    match &mut laws.breakage {
+        Breakage::T10(t) => Some(t),
+        Breakage::Seed(_) => None,
     }
 }
 
@@ -161,21 +177,27 @@ mod tests {
     use super::*;
 
     /// `row` indexes the table by the enum's order: each parameter's row is its own (its name
-    /// gives it back, and its slot is where `set` writes and `get` reads).
+    /// gives it back, and its slot is where `set` writes and `get` reads), in the laws with the
+    /// seed breakage law and in those with the t10 law.
     #[test]
     fn every_parameter_has_its_own_row() {
-        let mut laws = Laws::default();
-        laws.breakage.t10 = Some(crate::model::comminution::breakage::T10Law { a: 0.5, b: 1.0 });
-        for (i, p) in Parameter::ALL.into_iter().enumerate() {
-            assert_eq!(p as usize, i);
-            assert_eq!(Parameter::from_name(p.name()), Some(p));
-            let value = 0.125 + i as f64;
-            p.set(&mut laws, value);
-            assert_eq!(p.get(&laws), value, "{}", p.name());
-        }
-        // Every slot is distinct: the last values written are all still there.
-        for (i, p) in Parameter::ALL.into_iter().enumerate() {
-            assert_eq!(p.get(&laws), 0.125 + i as f64, "{}", p.name());
+        let t10_law = Laws { breakage: Breakage::t10(0.5, 1.0).unwrap(), ..Laws::default() };
+        for mut laws in [Laws::default(), t10_law] {
+            let has = |p: Parameter, laws: &Laws| !p.get(laws).is_nan();
+            let held: Vec<Parameter> = Parameter::ALL.into_iter().filter(|&p| has(p, &laws)).collect();
+            for (i, p) in Parameter::ALL.into_iter().enumerate() {
+                assert_eq!(p as usize, i);
+                assert_eq!(Parameter::from_name(p.name()), Some(p));
+                p.set(&mut laws, 0.125 + i as f64);
+            }
+            // Every slot is distinct: the last values written are all still there.
+            for &p in &held {
+                assert_eq!(p.get(&laws), 0.125 + p as usize as f64, "{}", p.name());
+            }
+            // The other breakage law's parameters are absent; all the rest are held.
+            let seed = matches!(laws.breakage, Breakage::Seed(_));
+            let absent = if seed { 2 } else { 4 }; // t10.a, t10.b or a1..a4
+            assert_eq!(held.len(), Parameter::ALL.len() - absent);
         }
     }
 }

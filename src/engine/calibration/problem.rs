@@ -5,11 +5,21 @@ use nalgebra::{DMatrix, DVector};
 
 use super::parameters::{Laws, Parameter};
 use super::surveys::{SieveModel, Survey};
-use super::{FD_STEP, MAX_ITERATIONS, MAX_SURVEYS, PI_FLOOR, ZERO_RESIDUAL};
+use super::{MAX_ITERATIONS, MAX_SURVEYS};
 use crate::engine::progress;
 use crate::engine::EngineError;
 use crate::model::comminution::Distribution;
 use crate::model::validation::{FieldPath, ValidationError};
+
+/// Relative finite-difference step `η^{1/3}` (η = f64 epsilon): the step that balances the
+/// O(h²) truncation of a central difference against rounding O(η/h).
+const FD_STEP: f64 = 6.055_454_452_393_343e-6;
+/// Smallest predicted retained fraction π of a class in the multinomial weights 1/π: a class the
+/// model empties but the sieve did not keeps a finite weight (expected counts below 1 in 10⁴).
+const PI_FLOOR: f64 = 1e-4;
+/// Largest residual (a fraction, or relative for an energy) that counts as zero when telling
+/// residuals that carry no information: 1 − Σ f of a passing of 100 % rounds to ~1e-16.
+pub(super) const ZERO_RESIDUAL: f64 = 1e-12;
 
 /// A validated calibration problem.
 #[derive(Debug, Clone)]
@@ -99,7 +109,7 @@ impl Calibration {
         for (&p, &(low, high)) in fit.iter().zip(&bounds) {
             let t10 = matches!(p, Parameter::T10A | Parameter::T10B);
             let seed = matches!(p, Parameter::A1 | Parameter::A2 | Parameter::A3 | Parameter::A4);
-            if (t10 && start.breakage.t10.is_none()) || (seed && start.breakage.t10.is_some()) {
+            if (t10 && start.breakage.seed().is_some()) || (seed && start.breakage.seed().is_none()) {
                 return Err(ValidationError::new(
                     p.name(),
                     format!("`{}` is not a parameter of the breakage law given in `breakage`", p.name()),

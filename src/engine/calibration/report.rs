@@ -11,6 +11,7 @@ use super::WORK_INDEX_RANGE;
 use crate::engine::progress;
 use crate::engine::{EngineError, SizeDistribution, Warning, WarningCode};
 use crate::model::comminution::selection::Compression;
+use crate::model::comminution::Breakage;
 
 /// The fitted laws, ready to paste as `selection`, `breakage`, `pressure` of a size-reduction
 /// or cycle request.
@@ -99,17 +100,17 @@ impl From<&Laws> for CalibratedParameters {
                 compression_scale: s.compression_scale,
                 compression_exponent: s.compression_exponent,
             },
-            breakage: match b.t10 {
-                Some(t) => CalibratedBreakage {
+            breakage: match b {
+                Breakage::Seed(s) => {
+                    CalibratedBreakage { a1: Some(s.a1), a2: Some(s.a2), a3: Some(s.a3), a4: Some(s.a4), t10: None }
+                }
+                Breakage::T10(t) => CalibratedBreakage {
                     a1: None,
                     a2: None,
                     a3: None,
                     a4: None,
                     t10: Some(CalibratedT10 { a: t.a, b: t.b }),
                 },
-                None => {
-                    CalibratedBreakage { a1: Some(b.a1), a2: Some(b.a2), a3: Some(b.a3), a4: Some(b.a4), t10: None }
-                }
             },
             pressure: CalibratedPressure { k1: p.k1, k2: p.k2, k_sigma: p.k_sigma },
         }

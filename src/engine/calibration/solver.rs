@@ -5,9 +5,27 @@ use nalgebra::{DMatrix, DVector};
 
 use super::parameters::Parameter;
 use super::problem::{jacobian, trial, Calibration, Prediction, Trial, Whitening};
-use super::{EDGE_BACKOFF, EDGE_TOL, FTOL, GTOL, LAMBDA_START, MAX_TRIALS, XTOL};
 use crate::engine::EngineError;
 use crate::model::validation::ValidationError;
+
+/// Trials per iteration with a growing damping before the search gives up (λ grows ×4 each).
+const MAX_TRIALS: usize = 40;
+/// Relative reduction of the objective below which the fit has converged (actual and
+/// predicted both; MINPACK's ftol at ~70 ε, so rounding stops it rather than iterations).
+const FTOL: f64 = 1e-14;
+/// Relative scaled step below which the fit has converged (MINPACK's xtol).
+const XTOL: f64 = 1e-12;
+/// Cosine between the residual vector and any free Jacobian column below which the fit has
+/// converged (MINPACK's gtol).
+const GTOL: f64 = 1e-12;
+/// Margin below which a point is on an edge of the laws' validity (the margins m, κ, 1 − κ and
+/// α2 − α1 are dimensionless and of order one).
+pub(super) const EDGE_TOL: f64 = 1e-7;
+/// Fraction of the way to an edge a step stops short of it: a point on an edge keeps the strict
+/// m > 0 and α1 < α2.
+const EDGE_BACKOFF: f64 = 1e-9;
+/// Initial damping λ relative to the scaled curvature (Marquardt's diag(JᵀJ) scaling).
+const LAMBDA_START: f64 = 1e-3;
 
 /// How the search ended.
 #[derive(Debug, Clone)]
@@ -160,8 +178,7 @@ pub(super) fn validity_edges(problem: &Calibration, theta: &DVector<f64>) -> Vec
     };
     let s = laws.selection;
     push(s.alpha2 - s.alpha1, &[(Parameter::Alpha2, 1.0), (Parameter::Alpha1, -1.0)], EdgeCondition::SelectionOrder);
-    let b = laws.breakage;
-    if b.t10.is_none() {
+    if let Some(b) = laws.breakage.seed() {
         let (least, most) = (problem.surveys.iter().chain(&problem.validate))
             .filter_map(|survey| survey.compression_ratios(&laws.pressure))
             .flatten()

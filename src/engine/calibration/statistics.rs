@@ -6,8 +6,27 @@ use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use super::problem::{jacobian, layout, trial, Calibration, Kind, Row, Trial, Whitening};
 use super::solver::{levenberg_marquardt, Outcome};
 use super::surveys::SieveModel;
-use super::{MAX_ROUNDS, NULL_COMPONENT, PROFILE_EVALUATIONS, PROFILE_TOL, RANK_TOLERANCE, ROUND_TOL, VARIANCE_FLOOR};
 use crate::engine::EngineError;
+
+/// Eigenvalue of the scaled JᵀJ (unit diagonal, trace p) below which it counts as rank
+/// deficient: a scaled singular value of 1e-5, well above the ~1e-10 error of the central
+/// differences and below any combination a survey resolves.
+const RANK_TOLERANCE: f64 = 1e-10;
+/// A parameter with a component above this in a null-space eigenvector of the scaled JᵀJ
+/// takes part in the deficiency and is reported not identifiable.
+const NULL_COMPONENT: f64 = 0.1;
+/// Rounds of reweighting (variance components, multinomial weights) before the fit stops with
+/// the latest weights (feasible GLS usually settles in a few).
+const MAX_ROUNDS: usize = 30;
+/// Relative change of every weight below which the reweighting has converged.
+const ROUND_TOL: f64 = 1e-6;
+/// Smallest variance component (a standard deviation of 1e-12 of a fraction, or relative):
+/// noise-free data keep finite weights.
+const VARIANCE_FLOOR: f64 = 1e-24;
+/// Profile evaluations per interval end before the Wald end is kept for it.
+const PROFILE_EVALUATIONS: usize = 12;
+/// Relative tolerance on the profile's signed root τ at an interval end.
+const PROFILE_TOL: f64 = 1e-4;
 
 /// The fit at its final weights: the search's outcome, the whitening it used, the Jacobian at
 /// the optimum and which residuals count.
@@ -15,7 +34,7 @@ pub(super) struct Fit {
     pub(super) outcome: Outcome,
     pub(super) white: Whitening,
     pub(super) jac: DMatrix<f64>,
-    /// False for a residual that is zero (within [`ZERO_RESIDUAL`]) at the optimum and in every
+    /// False for a residual that is zero (within [`ZERO_RESIDUAL`](super::problem::ZERO_RESIDUAL)) at the optimum and in every
     /// Jacobian trial (a sieve above the feed's top size: passing 1 whatever the parameters): it
     /// does not count in m.
     pub(super) informative: Vec<bool>,

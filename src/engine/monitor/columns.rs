@@ -1,9 +1,8 @@
 //! A chunk's columns while it is estimated, and the answer they become.
 
-use super::report::{
-    MonitorEvent, MonitorLeg, MonitorReport, MonitorSummary, PoseAccelerationSeries, PoseVelocitySeries,
-};
-use crate::engine::{check_finite, EngineError, PoseSeries, Warning, WrenchSeries};
+use super::report::{MonitorEvent, MonitorLeg, MonitorReport, MonitorSummary};
+use crate::engine::{check_finite, EngineError, PoseAccelerationSeries, PoseSeries, PoseVelocitySeries};
+use crate::engine::{Warning, WrenchSeries};
 use crate::model::design::LEG_COUNT;
 use crate::model::math::Vec6;
 
@@ -69,16 +68,14 @@ impl Columns {
         }
         check_finite("css", &self.css, t)?;
         check_finite("oss", &self.oss, t)?;
-        let [vx, vy, vz, va, vb, vg] = self.velocity;
-        let [ax, ay, az, aa, ab, ag] = self.acceleration;
         let [fx, fy, fz, nx, ny, nz] = self.wrench;
         let ReportShape { forces, chamber } = shape;
         Ok(MonitorReport {
             t: t.to_vec(),
             pose: PoseSeries::from_columns(self.pose),
             valid: self.valid,
-            pose_velocity: PoseVelocitySeries { x: vx, y: vy, z: vz, alpha: va, beta: vb, gamma: vg },
-            pose_acceleration: PoseAccelerationSeries { x: ax, y: ay, z: az, alpha: aa, beta: ab, gamma: ag },
+            pose_velocity: PoseVelocitySeries::from_columns(self.velocity),
+            pose_acceleration: PoseAccelerationSeries::from_columns(self.acceleration),
             legs: if forces {
                 self.no_load.into_iter().map(|force_no_load| MonitorLeg { force_no_load }).collect()
             } else {

@@ -29,10 +29,7 @@ mod warnings;
 pub use chunk::MeasuredChunk;
 pub use estimator::{Monitor, MonitorSetup, MAX_FOLLOWING_STEPS};
 pub use options::*;
-pub use report::{
-    EventKind, LegResidualStats, MonitorEvent, MonitorLeg, MonitorReport, MonitorSummary, PoseAccelerationSeries,
-    PoseVelocitySeries, SettingStats,
-};
+pub use report::{EventKind, LegResidualStats, MonitorEvent, MonitorLeg, MonitorReport, MonitorSummary, SettingStats};
 
 use super::EngineError;
 

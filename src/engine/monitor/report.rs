@@ -4,41 +4,7 @@
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use crate::engine::{PoseSeries, Warning, WrenchSeries};
-
-/// Pose velocity per sample, columnar.
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
-pub struct PoseVelocitySeries {
-    /// ẋ of O1, base frame (m/s).
-    pub x: Vec<f64>,
-    /// ẏ of O1, base frame (m/s).
-    pub y: Vec<f64>,
-    /// ż of O1, base frame (m/s).
-    pub z: Vec<f64>,
-    /// α̇ (rad/s).
-    pub alpha: Vec<f64>,
-    /// β̇ (rad/s).
-    pub beta: Vec<f64>,
-    /// γ̇ (rad/s).
-    pub gamma: Vec<f64>,
-}
-
-/// Pose acceleration per sample, columnar.
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
-pub struct PoseAccelerationSeries {
-    /// ẍ of O1, base frame (m/s²).
-    pub x: Vec<f64>,
-    /// ÿ of O1, base frame (m/s²).
-    pub y: Vec<f64>,
-    /// z̈ of O1, base frame (m/s²).
-    pub z: Vec<f64>,
-    /// α̈ (rad/s²).
-    pub alpha: Vec<f64>,
-    /// β̈ (rad/s²).
-    pub beta: Vec<f64>,
-    /// γ̈ (rad/s²).
-    pub gamma: Vec<f64>,
-}
+use crate::engine::{PoseAccelerationSeries, PoseSeries, PoseVelocitySeries, Warning, WrenchSeries};
 
 /// One leg's estimated columns (with measured forces).
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]

@@ -53,15 +53,11 @@ pub struct Chamber {
 }
 
 impl Chamber {
-    /// Field paths: `feed_level`, `sectors`, `bands_per_zone` (profiles are validated by
+    /// The chamber if its feed level is inside the concave and its resolution in range. Field
+    /// paths: `feed_level`, `sectors`, `bands_per_zone` (profiles are validated by
     /// [`LinerProfile::new`]; the caller prefixes those with `concave` / `mantle`).
-    pub fn new(
-        concave: LinerProfile,
-        mantle: LinerProfile,
-        feed_level: f64,
-        sectors: usize,
-        bands_per_zone: usize,
-    ) -> Result<Self, ValidationError> {
+    pub fn validated(self) -> Result<Self, ValidationError> {
+        let Self { ref concave, feed_level, sectors, bands_per_zone, .. } = self;
         finite("feed_level", feed_level)?;
         if !(1..=MAX_SECTORS).contains(&sectors) {
             return Err(ValidationError::new("sectors", format!("must be in 1..={MAX_SECTORS}, got {sectors}")));
@@ -81,7 +77,7 @@ impl Chamber {
                 ),
             ));
         }
-        Ok(Self { concave, mantle, feed_level, sectors, bands_per_zone })
+        Ok(self)
     }
 
     /// Angular width of a sector (rad).

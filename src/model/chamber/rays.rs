@@ -315,7 +315,8 @@ mod tests {
     fn lockstep_gaps_and_cell_states_match_the_scalar_ones() {
         let concave = LinerProfile::new(&[(0.0, 0.42), (0.3, 0.33), (0.6, 0.22)]).unwrap();
         let mantle = LinerProfile::new(&[(-0.2, 0.36), (0.05, 0.30), (0.2, 0.24), (0.7, 0.05)]).unwrap();
-        let chamber = Chamber::new(concave, mantle, 0.55, 12, 6).unwrap();
+        let chamber =
+            Chamber { concave, mantle, feed_level: 0.55, sectors: 12, bands_per_zone: 6 }.validated().unwrap();
         let n = 203;
         let times: Vec<f64> = (0..n).map(|i| i as f64 / (n - 1) as f64).collect();
         let poses: Vec<PoseState> = times

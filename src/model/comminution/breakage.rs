@@ -60,21 +60,33 @@ impl T10Law {
     }
 }
 
-/// The breakage law: the seed's a1..a4 (eq. 49), or the JK t10 law when `t10` is given (then
-/// a1..a4 are not used).
+/// Seed eq. 49's parameters: `m = a1 + a2 ε`, `κ = a3 + a4 ε` (dimensionless).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Breakage {
+pub struct SeedLaw {
     pub a1: f64,
     pub a2: f64,
     pub a3: f64,
     pub a4: f64,
-    /// The t10 law; `None`: seed eq. 49 with a1..a4.
-    pub t10: Option<T10Law>,
+}
+
+impl Default for SeedLaw {
+    fn default() -> Self {
+        Self { a1: DEFAULT_A1, a2: DEFAULT_A2, a3: DEFAULT_A3, a4: DEFAULT_A4 }
+    }
+}
+
+/// The breakage law (MODEL.md §6): the seed's eq. 49 or the JK t10 law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Breakage {
+    /// Seed eq. 49, its shape from each zone's ε.
+    Seed(SeedLaw),
+    /// The JK t10 law, its shape from each stroke's specific energy.
+    T10(T10Law),
 }
 
 impl Default for Breakage {
     fn default() -> Self {
-        Self { a1: DEFAULT_A1, a2: DEFAULT_A2, a3: DEFAULT_A3, a4: DEFAULT_A4, t10: None }
+        Self::Seed(SeedLaw::default())
     }
 }
 
@@ -127,41 +139,52 @@ pub fn t_family_at(t10: f64) -> [f64; 6] {
 }
 
 impl Breakage {
-    /// Finite a1..a4; whether they are admissible depends on each zone's ε ([`Breakage::shape`]).
+    /// Seed eq. 49 with finite a1..a4 (field paths `a1`…`a4`); whether they are admissible
+    /// depends on each zone's ε ([`SeedLaw::shape`]).
     pub fn new(a1: f64, a2: f64, a3: f64, a4: f64) -> Result<Self, ValidationError> {
         finite("a1", a1)?;
         finite("a2", a2)?;
         finite("a3", a3)?;
         finite("a4", a4)?;
-        Ok(Self { a1, a2, a3, a4, t10: None })
+        Ok(Self::Seed(SeedLaw { a1, a2, a3, a4 }))
     }
 
-    /// The t10 law ([`T10Law::new`], field paths `t10.a`, `t10.b`); a1..a4 keep their defaults.
+    /// The t10 law ([`T10Law::new`], field paths `t10.a`, `t10.b`).
     pub fn t10(a: f64, b: f64) -> Result<Self, ValidationError> {
-        Ok(Self { t10: Some(T10Law::new(a, b).map_err(|e| e.at("t10"))?), ..Self::default() })
+        Ok(Self::T10(T10Law::new(a, b).map_err(|e| e.at("t10"))?))
     }
 
     /// Every invariant of [`Self::new`] and [`Self::t10`] (calibration's check).
     pub fn validated(self) -> Result<Self, ValidationError> {
-        match self.t10 {
-            Some(t) => Self::t10(t.a, t.b).map(|b| Self { t10: b.t10, ..self }),
-            None => Self::new(self.a1, self.a2, self.a3, self.a4),
+        match self {
+            Self::Seed(s) => Self::new(s.a1, s.a2, s.a3, s.a4),
+            Self::T10(t) => Self::t10(t.a, t.b),
+        }
+    }
+
+    /// The seed law's parameters, `None` with the t10 law.
+    pub fn seed(&self) -> Option<&SeedLaw> {
+        match self {
+            Self::Seed(s) => Some(s),
+            Self::T10(_) => None,
         }
     }
 
     /// The shape in a zone compressed by ε whose strokes take the specific energy `ecs` (kWh/t):
-    /// seed eq. 49 from ε ([`Self::seed_shape`]), the t-family from `ecs`.
+    /// seed eq. 49 from ε ([`SeedLaw::shape`]), the t-family from `ecs`.
     pub fn shape_at(&self, epsilon: f64, ecs: f64) -> Result<BreakageShape, ValidationError> {
-        match self.t10 {
-            Some(law) => Ok(BreakageShape::TFamily { t: t_family_at(law.t10(ecs)) }),
-            None => self.seed_shape(epsilon),
+        match self {
+            Self::Seed(s) => s.shape(epsilon),
+            Self::T10(law) => Ok(BreakageShape::TFamily { t: t_family_at(law.t10(ecs)) }),
         }
     }
+}
 
+impl SeedLaw {
     /// `m = a1 + a2 ε`, `κ = a3 + a4 ε` at compression ratio ε; an error (field
     /// `compression_ratio`, to be prefixed with the zone) when `m ≤ 0` or `κ ∉ [0, 1]`, for which
     /// B would not be a cumulative distribution (MODEL.md §6).
-    pub fn seed_shape(&self, epsilon: f64) -> Result<BreakageShape, ValidationError> {
+    pub fn shape(&self, epsilon: f64) -> Result<BreakageShape, ValidationError> {
         let m = self.a1 + self.a2 * epsilon;
         let kappa = self.a3 + self.a4 * epsilon;
         if !(m > 0.0 && m.is_finite()) {
@@ -255,20 +278,20 @@ mod tests {
 
     #[test]
     fn default_shape_is_valid_on_the_calibrated_range() {
-        let b = Breakage::default();
+        let b = SeedLaw::default();
         for eps in [0.05, 0.1, 0.2, 0.3] {
-            assert!(b.seed_shape(eps).is_ok(), "ε = {eps}");
+            assert!(b.shape(eps).is_ok(), "ε = {eps}");
         }
         // κ = 0.152 − 0.505 ε < 0 beyond ε ≈ 0.301.
-        assert_eq!(b.seed_shape(0.35).unwrap_err().field, "compression_ratio");
-        let m_bad = Breakage::new(1.0, -5.0, 0.1, 0.0).unwrap();
-        assert!(m_bad.seed_shape(0.2).unwrap_err().reason.contains("exponent"));
+        assert_eq!(b.shape(0.35).unwrap_err().field, "compression_ratio");
+        let m_bad = SeedLaw { a1: 1.0, a2: -5.0, a3: 0.1, a4: 0.0 };
+        assert!(m_bad.shape(0.2).unwrap_err().reason.contains("exponent"));
     }
 
     #[test]
     fn columns_sum_to_one_and_are_non_negative() {
         let c = SizeClasses::new(&[0.1, 0.07, 0.05, 0.03, 0.02, 0.01], None).unwrap();
-        let b = Breakage::default().seed_shape(0.2).unwrap().matrix(&c);
+        let b = SeedLaw::default().shape(0.2).unwrap().matrix(&c);
         for j in 0..c.len() {
             let col = b.column(j);
             assert!((col.sum() - 1.0).abs() < COLUMN_SUM);

@@ -18,7 +18,7 @@ pub mod laws;
 pub mod selection;
 pub mod zones;
 
-pub use breakage::{Breakage, BreakageShape};
+pub use breakage::{Breakage, BreakageShape, SeedLaw, T10Law};
 pub use classes::{Distribution, FractionUnit, Quantile, SizeClasses, MAX_SIEVES, SUM_TOLERANCE};
 pub use laws::{sqrt2_series, SizeLaw};
 pub use selection::Selection;

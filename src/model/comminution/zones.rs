@@ -243,15 +243,11 @@ impl SizeReduction {
         let shapes = zones
             .iter()
             .enumerate()
-            .map(|(k, z)| {
-                if z.compresses() && breakage.t10.is_none() {
-                    breakage
-                        .seed_shape(z.compression_ratio)
-                        .map(Some)
-                        .map_err(|e| e.at(FieldPath::name("zones").item(k)))
-                } else {
-                    Ok(None)
+            .map(|(k, z)| match breakage.seed().filter(|_| z.compresses()) {
+                Some(seed) => {
+                    seed.shape(z.compression_ratio).map(Some).map_err(|e| e.at(FieldPath::name("zones").item(k)))
                 }
+                None => Ok(None),
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self { classes, feed, zones, selection, breakage, pressure, bulk_density: DEFAULT_BULK_DENSITY, shapes })
@@ -276,8 +272,8 @@ impl SizeReduction {
         let zone = self.zones.get(k)?;
         let selection =
             self.selection.diagonal(&self.classes, zone.closed_gap, zone.compression_ratio) * (zone.share * zone.fill);
-        let shape = match (self.breakage.t10, self.shapes.get(k)?) {
-            (Some(_), _) if zone.compresses() => {
+        let shape = match (self.breakage, self.shapes.get(k)?) {
+            (Breakage::T10(_), _) if zone.compresses() => {
                 let ecs = self.stroke_specific_energy(k, sigma)?;
                 self.breakage.shape_at(zone.compression_ratio, ecs).ok()
             }

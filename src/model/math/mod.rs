@@ -16,31 +16,14 @@ pub type Mat6 = Matrix6<f64>;
 
 /// `body` six times, with `$k` the constant 0, 1, …, 5.
 macro_rules! unroll_six {
-    ($k:ident => $body:block) => {{
-        {
-            let $k: usize = 0;
+    ($k:ident => $body:block) => {
+        unroll_six!(@each $k => $body; 0 1 2 3 4 5)
+    };
+    (@each $k:ident => $body:block; $($n:literal)*) => {{
+        $({
+            let $k: usize = $n;
             $body
-        }
-        {
-            let $k: usize = 1;
-            $body
-        }
-        {
-            let $k: usize = 2;
-            $body
-        }
-        {
-            let $k: usize = 3;
-            $body
-        }
-        {
-            let $k: usize = 4;
-            $body
-        }
-        {
-            let $k: usize = 5;
-            $body
-        }
+        })*
     }};
 }
 

@@ -44,15 +44,10 @@ pub struct Gyration {
 }
 
 impl Gyration {
-    /// Field paths: `omega`, `eccentric_angle`, `pivot`, `phase`, `spin` (home comes from the design).
-    pub fn new(
-        omega: f64,
-        eccentric_angle: f64,
-        pivot: Vec3,
-        home: Vec3,
-        phase: f64,
-        spin: f64,
-    ) -> Result<Self, ValidationError> {
+    /// The gyration if its numbers are finite and θ in [0, 85°]. Field paths: `omega`,
+    /// `eccentric_angle`, `pivot`, `phase`, `spin` (home comes from the design).
+    pub fn validated(self) -> Result<Self, ValidationError> {
+        let Self { omega, eccentric_angle, pivot, phase, spin, .. } = self;
         finite("omega", omega)?;
         finite("eccentric_angle", eccentric_angle)?;
         if !(0.0..=MAX_ECCENTRIC_ANGLE).contains(&eccentric_angle) {
@@ -64,7 +59,7 @@ impl Gyration {
         finite_slice("pivot", pivot.as_slice())?;
         finite("phase", phase)?;
         finite("spin", spin)?;
-        Ok(Self { omega, eccentric_angle, pivot, home, phase, spin })
+        Ok(self)
     }
 
     /// Rotation, angular velocity and angular acceleration (base frame) at `t`.
@@ -138,7 +133,15 @@ mod tests {
 
     #[test]
     fn refuses_a_lying_mantle() {
-        let e = Gyration::new(1.0, 1.6, Vec3::zeros(), Vec3::zeros(), 0.0, 0.0).unwrap_err();
+        let steep = Gyration {
+            omega: 1.0,
+            eccentric_angle: 1.6,
+            pivot: Vec3::zeros(),
+            home: Vec3::zeros(),
+            phase: 0.0,
+            spin: 0.0,
+        };
+        let e = steep.validated().unwrap_err();
         assert_eq!(e.field, "eccentric_angle");
     }
 }
