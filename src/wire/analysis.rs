@@ -2,7 +2,7 @@
 //! thread; the CLI calls them directly, so both paths give byte-identical JSON.
 
 use super::output::Format;
-use super::output::{check_answer_size, output_spec, SectionBytes};
+use super::output::{check_answer_size, check_rows_size, output_spec, SectionBytes};
 use super::problem::RequestError;
 use super::{CycleRequest, FitRequest, ForwardKinematicsRequest, LegLengthsDto, SizeReductionRequest};
 use crate::config::Limits;
@@ -107,6 +107,8 @@ pub fn forward_kinematics(
     limits: &Limits,
 ) -> Result<ForwardKinematicsReport, RequestError> {
     let (design, rows, start, options) = request.to_model(limits.max_samples)?;
+    // Per sample: t, the pose, iterations, residual and cond(J_x).
+    check_rows_size("lengths", rows.len(), 1 + 6 + 3, limits.max_response_bytes)?;
     let mut report =
         engine::forward_kinematics(&design, &rows, start, &options, request.t.as_deref()).map_err(|e| match e {
             ForwardKinematicsError::Sample { index, error } => {
@@ -224,6 +226,10 @@ pub fn size_reduction(
     Ok(report)
 }
 
+/// Numbers a monitor answer holds per sample: t, the pose, `valid`, its velocity and acceleration,
+/// the six no-load forces, the crushing wrench, CSS and OSS (the events and summary are bounded).
+const MONITOR_NUMBERS_PER_SAMPLE: u64 = 1 + 6 + 1 + 6 + 6 + 6 + 6 + 2;
+
 /// `POST /v1/monitor` (and `crusher-cycle monitor`): the estimated state of the whole series
 /// (engine::monitor, MODEL.md §9); unrecognised request fields become `unknown_field` warnings.
 pub fn monitor(
@@ -233,6 +239,7 @@ pub fn monitor(
 ) -> Result<crate::engine::monitor::MonitorReport, RequestError> {
     let setup = super::monitor::setup(&request.design, request.crushing.as_ref(), &request.options)?;
     let chunk = request.measured.chunk(limits.max_samples).map_err(|e| e.at("measured"))?;
+    check_rows_size("measured.t", chunk.t.len(), MONITOR_NUMBERS_PER_SAMPLE, limits.max_response_bytes)?;
     let mut report = crate::engine::monitor::monitor(setup, &chunk).map_err(|e| match e {
         EngineError::Invalid(v) => RequestError::Invalid(v.at("measured")),
         other => other.into(),

@@ -194,6 +194,30 @@ impl SectionBytes {
     }
 }
 
+/// Refuse, before computing, a JSON answer of `rows` samples of `numbers_per_row` numbers each
+/// (forward kinematics' poses and residuals, the monitor's estimated columns) over
+/// `max_response_bytes`: a 422 naming `field`, whose samples make it.
+pub fn check_rows_size(
+    field: &str,
+    rows: usize,
+    numbers_per_row: u64,
+    max_response_bytes: usize,
+) -> Result<(), RequestError> {
+    let estimate = (rows as u64).saturating_mul(numbers_per_row.saturating_mul(MAX_NUMBER_BYTES));
+    let estimate = estimate.saturating_add(FIXED_ANSWER_BYTES as u64);
+    if estimate <= max_response_bytes as u64 {
+        return Ok(());
+    }
+    Err(ValidationError::new(
+        field,
+        format!(
+            "the answer would be about {estimate} bytes ({rows} samples of {numbers_per_row} numbers), over the limit \
+             of {max_response_bytes} bytes (--max-response-bytes): send fewer samples per request"
+        ),
+    )
+    .into())
+}
+
 /// Refuse, before computing, an answer in `format` estimated over `max_response_bytes` (422
 /// naming `crushing` when its size reduction and chamber ([`SectionBytes`]) make most of it,
 /// else `output.fields` when it names the series, else `time`), and a CSV or Arrow answer

@@ -615,3 +615,41 @@ async fn sigterm_ends_a_stream_with_its_final_line() {
     assert_eq!(end["problem"]["status"], 503, "{last}");
     assert!(end["count"].as_u64().unwrap() < 200, "the drain did not stop the stream: {last}");
 }
+
+/// `body` POSTed to `path` under `--max-response-bytes limit`.
+async fn post_limited(path: &str, body: &Value, limit: usize) -> common::Reply {
+    let request = Request::post(path)
+        .header(header::CONTENT_TYPE, "application/json")
+        .body(Body::from(serde_json::to_vec(body).unwrap()))
+        .unwrap();
+    send_with(Limits { max_response_bytes: limit, ..Limits::default() }, request).await
+}
+
+/// Forward kinematics and the monitor answer a few numbers per sample: a request whose answer
+/// would pass `--max-response-bytes` is refused before computing, naming the samples, and one
+/// under it is answered within the limit (the estimate bounds the real answer).
+#[tokio::test]
+async fn per_sample_answers_keep_to_the_answer_size_limit() {
+    const LIMIT: usize = 100_000;
+    let paper = paper_example();
+    let mut kinematics = paper.clone();
+    kinematics["output"] = json!({"fields": ["legs"]});
+    let legs = post_json("/v1/kinematics", &kinematics).await;
+    let row: Vec<Value> = (0..6).map(|i| legs.body["legs"][i]["length"][0].clone()).collect();
+    let forward = |rows: usize| json!({"design": paper["design"], "lengths": vec![row.clone(); rows]});
+    let small = post_limited("/v1/forward-kinematics", &forward(100), LIMIT).await;
+    assert_eq!(small.status, StatusCode::OK, "{}", small.short());
+    assert!(small.raw.len() < LIMIT, "{} bytes", small.raw.len());
+    assert_problem(&post_limited("/v1/forward-kinematics", &forward(1000), LIMIT).await, 422, Some("lengths"));
+    // The estimate bounds the answer: a limit a byte short of the real answer refuses it.
+    let short = small.raw.len() - 1;
+    assert_problem(&post_limited("/v1/forward-kinematics", &forward(100), short).await, 422, Some("lengths"));
+
+    let monitor: Value = serde_json::from_str(crusher_cycle::api::monitor::MONITOR_EXAMPLE).unwrap();
+    let samples = monitor["measured"]["t"].as_array().unwrap().len();
+    let answered = post_limited("/v1/monitor", &monitor, 40 * LIMIT).await;
+    assert_eq!(answered.status, StatusCode::OK, "{}", answered.short());
+    assert!(answered.raw.len() < 40 * LIMIT, "{} bytes for {samples} samples", answered.raw.len());
+    let short = answered.raw.len() - 1;
+    assert_problem(&post_limited("/v1/monitor", &monitor, short).await, 422, Some("measured.t"));
+}
