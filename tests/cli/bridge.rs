@@ -574,3 +574,16 @@ async fn bridge_trend_follows_a_drifting_setting() {
     assert!(((got - hours) / hours).abs() <= TOLERANCE, "hours_to_limit {got} vs the fit's {hours}");
     assert!(hours > 1.0, "the limit lies ahead: {hours} h");
 }
+
+/// The Kubernetes overlay's stream configuration (deploy/overlays/bridge/stream.json) is one the
+/// bridge accepts whole: its design and chamber are the monitor example's, no field unread.
+#[test]
+fn the_deployed_stream_configuration_is_accepted_whole() {
+    let bytes = include_bytes!("../../deploy/overlays/bridge/stream.json");
+    let setup = crusher_cycle::bridge::setup::BridgeSetup::parse(bytes).expect("a valid --config file");
+    assert_eq!(setup.ignored, IgnoredFields::default(), "every field is read");
+    let example: Value = serde_json::from_str(EXAMPLE).unwrap();
+    let stream: Value = serde_json::from_slice(bytes).unwrap();
+    assert_eq!(stream["design"], example["design"]);
+    assert_eq!(stream["crushing"], example["crushing"]);
+}
