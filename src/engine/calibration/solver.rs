@@ -18,12 +18,14 @@ const XTOL: f64 = 1e-12;
 /// Cosine between the residual vector and any free Jacobian column below which the fit has
 /// converged (MINPACK's gtol).
 const GTOL: f64 = 1e-12;
+
 /// Margin below which a point is on an edge of the laws' validity (the margins m, κ, 1 − κ and
 /// α2 − α1 are dimensionless and of order one).
 pub(super) const EDGE_TOL: f64 = 1e-7;
 /// Fraction of the way to an edge a step stops short of it: a point on an edge keeps the strict
 /// m > 0 and α1 < α2.
 const EDGE_BACKOFF: f64 = 1e-9;
+
 /// Initial damping λ relative to the scaled curvature (Marquardt's diag(JᵀJ) scaling).
 const LAMBDA_START: f64 = 1e-3;
 

@@ -15,6 +15,7 @@ const RANK_TOLERANCE: f64 = 1e-10;
 /// A parameter with a component above this in a null-space eigenvector of the scaled JᵀJ
 /// takes part in the deficiency and is reported not identifiable.
 const NULL_COMPONENT: f64 = 0.1;
+
 /// Rounds of reweighting (variance components, multinomial weights) before the fit stops with
 /// the latest weights (feasible GLS usually settles in a few).
 const MAX_ROUNDS: usize = 30;
@@ -23,6 +24,7 @@ const ROUND_TOL: f64 = 1e-6;
 /// Smallest variance component (a standard deviation of 1e-12 of a fraction, or relative):
 /// noise-free data keep finite weights.
 const VARIANCE_FLOOR: f64 = 1e-24;
+
 /// Profile evaluations per interval end before the Wald end is kept for it.
 const PROFILE_EVALUATIONS: usize = 12;
 /// Relative tolerance on the profile's signed root τ at an interval end.
